@@ -1,0 +1,42 @@
+# Two entry points for a fresh machine: `make demo` and `make test`.
+# Both bootstrap what they need and are idempotent.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export PYTHONUNBUFFERED := 1
+
+.PHONY: demo test lint bench eval clean-venv system-deps
+
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	  echo "installing libusb-1.0-0 (needed by open3d)"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq libusb-1.0-0; \
+	fi
+
+$(STAMP): requirements/ros.txt requirements/core.txt requirements/dev.txt setup.py | system-deps
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements/ros.txt -r requirements/core.txt -r requirements/dev.txt
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+test: system-deps $(STAMP)
+	$(VENV)/bin/ruff check vineyard_nav test
+	$(PY) -m pytest -q test
+
+demo: system-deps $(STAMP)
+	$(VENV)/bin/vineyard-nav demo
+
+bench: system-deps $(STAMP)
+	$(VENV)/bin/vineyard-nav bench all
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check vineyard_nav test
+
+clean-venv:
+	rm -rf $(VENV)

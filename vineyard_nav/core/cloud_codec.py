@@ -1,0 +1,192 @@
+"""sensor_msgs/PointCloud2 to numpy and back, without sensor_msgs_py (not on PyPI).
+
+Decoding reads only the message's attributes (fields, point_step, row_step, width, height,
+is_bigendian, data), so it works on rclpy messages, rosbags messages and test doubles alike.
+The structured view shares the message buffer: no copy until points are selected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# sensor_msgs/PointField datatype constants.
+INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
+DATATYPE_TO_DTYPE: dict[int, np.dtype] = {
+    INT8: np.dtype("<i1"),
+    UINT8: np.dtype("<u1"),
+    INT16: np.dtype("<i2"),
+    UINT16: np.dtype("<u2"),
+    INT32: np.dtype("<i4"),
+    UINT32: np.dtype("<u4"),
+    FLOAT32: np.dtype("<f4"),
+    FLOAT64: np.dtype("<f8"),
+}
+DTYPE_TO_DATATYPE = {dtype: datatype for datatype, dtype in DATATYPE_TO_DTYPE.items()}
+
+# A cloud larger than this is refused before any buffer is touched (a D455 frame is 6.5 MB).
+MAX_CLOUD_BYTES = 512 * 1024 * 1024
+
+
+@dataclass(frozen=True, slots=True)
+class FieldSpec:
+    """One PointField: where a named value sits inside each point."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedCloud:
+    """The finite points of a cloud; rgb is present when the cloud carries colour."""
+
+    xyz: np.ndarray  # (N, 3) float32 or float64, finite rows only
+    rgb: np.ndarray | None  # (N, 3) uint8, same rows as xyz
+    total_points: int  # width * height, including the dropped NaN / Inf returns
+    organised: bool
+
+
+def _field_attributes(field: Any) -> FieldSpec:
+    return FieldSpec(str(field.name), int(field.offset), int(field.datatype), int(field.count))
+
+
+def structured_dtype(fields: Sequence[FieldSpec], point_step: int) -> np.dtype:
+    """A numpy dtype that maps each field to its offset, padding included."""
+    if point_step <= 0:
+        raise ValueError(f"point_step must be positive, got {point_step}")
+    names, formats, offsets = [], [], []
+    for field in fields:
+        if not field.name:
+            raise ValueError("a PointField has an empty name")
+        if field.name in names:
+            raise ValueError(f"duplicated PointField '{field.name}'")
+        if field.datatype not in DATATYPE_TO_DTYPE:
+            raise ValueError(f"field '{field.name}' has unsupported datatype {field.datatype}")
+        if field.count <= 0:
+            raise ValueError(f"field '{field.name}' has zero size (count {field.count})")
+        base = DATATYPE_TO_DTYPE[field.datatype]
+        size = base.itemsize * field.count
+        if field.offset < 0 or field.offset + size > point_step:
+            raise ValueError(
+                f"field '{field.name}' (offset {field.offset}, {size} bytes) does not fit in "
+                f"point_step {point_step}"
+            )
+        names.append(field.name)
+        formats.append(base if field.count == 1 else (base, (field.count,)))
+        offsets.append(field.offset)
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
+    )
+
+
+def structured_view(message: Any) -> np.ndarray:
+    """Zero-copy (height, width) structured view of a PointCloud2's data.
+
+    Raises ValueError naming the problem for every layout a driver should never send.
+    """
+    if bool(message.is_bigendian):
+        raise ValueError("big-endian point clouds are not supported")
+    width, height = int(message.width), int(message.height)
+    point_step, row_step = int(message.point_step), int(message.row_step)
+    if width < 0 or height < 0:
+        raise ValueError(f"negative cloud size {width}x{height}")
+    fields = [_field_attributes(field) for field in message.fields]
+    dtype = structured_dtype(fields, point_step)
+    if row_step < width * point_step:
+        raise ValueError(
+            f"row_step {row_step} is smaller than width {width} x point_step {point_step}"
+        )
+    expected = row_step * height
+    if expected > MAX_CLOUD_BYTES:
+        raise ValueError(f"cloud of {expected} bytes exceeds the {MAX_CLOUD_BYTES} byte limit")
+    buffer = memoryview(message.data).cast("B") if len(message.data) else b""
+    if len(buffer) != expected:
+        raise ValueError(
+            f"data length {len(buffer)} does not match height {height} x row_step {row_step}"
+            f" = {expected} (width {width}, point_step {point_step})"
+        )
+    if width * height == 0:
+        return np.zeros((height, width), dtype=dtype)
+    return np.ndarray(
+        shape=(height, width), dtype=dtype, buffer=buffer, strides=(row_step, point_step)
+    )
+
+
+def _require_xyz(view: np.ndarray) -> None:
+    names = view.dtype.names or ()
+    missing = [axis for axis in ("x", "y", "z") if axis not in names]
+    if missing:
+        raise ValueError(f"point cloud has no {'/'.join(missing)} field (fields: {names})")
+    for axis in ("x", "y", "z"):
+        if view.dtype.fields[axis][0].shape:
+            raise ValueError(f"field '{axis}' must have count 1")
+
+
+def unpack_rgb(packed: np.ndarray) -> np.ndarray:
+    """PCL packs colour as 0x00RRGGBB in the bits of a float32 (or a uint32)."""
+    bits = np.ascontiguousarray(packed).view(np.uint32)
+    return np.stack(((bits >> 16) & 0xFF, (bits >> 8) & 0xFF, bits & 0xFF), axis=1).astype(
+        np.uint8
+    )
+
+
+def pack_rgb(rgb: np.ndarray) -> np.ndarray:
+    """Inverse of unpack_rgb: (N, 3) uint8 to float32 with the PCL bit layout."""
+    rgb = np.asarray(rgb, dtype=np.uint32)
+    bits = (rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]
+    return bits.astype(np.uint32).view(np.float32)
+
+
+def decode_cloud(message: Any, with_colour: bool = False) -> DecodedCloud:
+    """The finite x, y, z (and optionally colour) of any PointCloud2 layout."""
+    view = structured_view(message)
+    _require_xyz(view)
+    flat = view.reshape(-1)
+    xyz = np.empty((flat.shape[0], 3), dtype=np.result_type(*(view.dtype[a] for a in "xyz")))
+    if not np.issubdtype(xyz.dtype, np.floating):
+        xyz = xyz.astype(np.float32)
+    for column, axis in enumerate("xyz"):
+        xyz[:, column] = flat[axis]
+    finite = np.isfinite(xyz).all(axis=1)
+    all_finite = bool(finite.all())
+    if not all_finite:
+        xyz = xyz[finite]
+    rgb = None
+    names = view.dtype.names or ()
+    if with_colour:
+        colour_field = "rgb" if "rgb" in names else "rgba" if "rgba" in names else None
+        if colour_field is not None and view.dtype[colour_field].itemsize == 4:
+            packed = flat[colour_field]
+            rgb = unpack_rgb(packed if all_finite else packed[finite])
+    return DecodedCloud(xyz, rgb, int(flat.shape[0]), organised=int(message.height) > 1)
+
+
+def pack_points(
+    columns: Mapping[str, np.ndarray],
+) -> tuple[list[FieldSpec], int, np.ndarray]:
+    """Interleave named columns into point records for a PointCloud2.
+
+    Returns the fields, the point_step and the packed records as a contiguous uint8 array.
+    Columns are 1-D arrays of equal length; their dtype picks the PointField datatype.
+    """
+    lengths = {len(values) for values in columns.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"columns have different lengths: {sorted(lengths)}")
+    count = lengths.pop() if lengths else 0
+    fields, formats, offset = [], [], 0
+    for name, values in columns.items():
+        dtype = np.asarray(values).dtype.newbyteorder("<")
+        if dtype not in DTYPE_TO_DATATYPE:
+            raise ValueError(f"column '{name}' has unsupported dtype {dtype}")
+        fields.append(FieldSpec(name, offset, DTYPE_TO_DATATYPE[dtype]))
+        formats.append((name, dtype))
+        offset += dtype.itemsize
+    records = np.empty(count, dtype=np.dtype(formats))
+    for name, values in columns.items():
+        records[name] = values
+    return fields, offset, records.view(np.uint8).reshape(-1)

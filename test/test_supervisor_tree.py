@@ -1,0 +1,136 @@
+"""Each transition of the supervisor's behaviour tree, with its trigger, without ROS."""
+
+import pytest
+
+from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.supervision.context import (
+    Mission,
+    Source,
+    SupervisorConfig,
+    SupervisorContext,
+)
+from vineyard_nav.supervision.tree import Supervisor
+
+
+class Clock:
+    """Drives the supervisor the way the node does: row status + commands at 15 Hz."""
+
+    def __init__(self, supervisor: Supervisor) -> None:
+        self.supervisor = supervisor
+        self.now = 0.0
+
+    def frame(self, status=RowStatus.OK, sources=(Source.NMPC,), dt=1 / 15):
+        self.now += dt
+        context = self.supervisor.context
+        context.note_row_status(status, self.now)
+        for source in sources:
+            context.note_command(source, 0.4, 0.0, self.now)
+        decision, _ = self.supervisor.tick(self.now)
+        return decision
+
+    def silence(self, seconds: float):
+        self.now += seconds
+        return self.supervisor.tick(self.now)[0]
+
+
+@pytest.fixture
+def clock() -> Clock:
+    supervisor = Supervisor(SupervisorContext())
+    supervisor.context.start()
+    return Clock(supervisor)
+
+
+def test_idle_until_started_and_after_stop():
+    supervisor = Supervisor(SupervisorContext())
+    clock = Clock(supervisor)
+    assert clock.frame().behaviour == "idle"
+    supervisor.context.start()
+    assert clock.frame().source is Source.NMPC
+    supervisor.context.stop()
+    decision = clock.frame()
+    assert decision.behaviour == "idle" and decision.source is Source.NONE
+
+
+def test_emergency_stop_latches_until_explicit_start(clock):
+    clock.frame()
+    clock.supervisor.context.emergency_stop = True
+    for _ in range(5):
+        assert clock.frame().behaviour == "emergency stop"
+    clock.supervisor.context.start()
+    assert clock.frame().source is Source.NMPC
+
+
+def test_stale_row_estimate_stops_within_half_a_second_and_resumes(clock):
+    assert clock.frame().source is Source.NMPC
+    assert clock.silence(0.2).source is Source.NMPC
+    decision = clock.silence(0.2)  # 0.4 s without a frame
+    assert decision.behaviour == "no data" and decision.source is Source.NONE
+    assert clock.frame().source is Source.NMPC
+
+
+def test_stale_controller_command_holds(clock):
+    clock.frame()
+    decision = clock.frame(sources=())
+    assert decision.source is Source.NMPC  # last command still fresh (67 ms)
+    for _ in range(5):
+        decision = clock.frame(sources=())
+    assert decision.behaviour == "hold" and decision.source is Source.NONE
+
+
+def test_near_perpendicular_hands_over_to_fallback_until_aligned(clock):
+    clock.frame()
+    sources = (Source.NMPC, Source.FALLBACK)
+    perpendicular = RowStatus.NEAR_PERPENDICULAR
+    assert clock.frame(perpendicular, sources).source is Source.NMPC  # not yet confirmed
+    clock.frame(perpendicular, sources)
+    assert clock.frame(perpendicular, sources).source is Source.FALLBACK
+    # The row comes back but the fallback is not aligned yet: stay in recovery.
+    for _ in range(5):
+        assert clock.frame(RowStatus.OK, sources).source is Source.FALLBACK
+    clock.supervisor.context.fallback_aligned = True
+    decisions = [clock.frame(RowStatus.OK, sources).source for _ in range(4)]
+    assert decisions[-1] is Source.NMPC
+
+
+def test_lost_row_triggers_recovery(clock):
+    for _ in range(3):
+        decision = clock.frame(RowStatus.NO_ROW, (Source.NMPC, Source.FALLBACK))
+    assert decision.behaviour == "recover alignment"
+
+
+def test_end_of_row_needs_travel_and_confirmation(clock):
+    for _ in range(20):
+        assert clock.frame(RowStatus.EMPTY_VIEW).behaviour != "mission complete"
+    clock.supervisor.context.travelled = 10.0
+    for _ in range(9):
+        clock.frame(RowStatus.OK)
+    decisions = [clock.frame(RowStatus.EMPTY_VIEW).behaviour for _ in range(10)]
+    assert decisions[-2] != "mission complete" and decisions[-1] == "mission complete"
+    assert clock.frame(RowStatus.OK).behaviour == "mission complete"  # latched
+    clock.supervisor.context.start()
+    assert clock.frame(RowStatus.OK).source is Source.NMPC
+
+
+def test_target_approach_only_in_approach_mission(clock):
+    context = clock.supervisor.context
+    context.approach_state, context.approach_state_time = "approaching", clock.now + 1 / 15
+    both = (Source.NMPC, Source.APPROACH)
+    assert clock.frame(sources=both).source is Source.NMPC
+    context.mission = Mission.TRAVERSE_AND_APPROACH
+    context.approach_state_time = clock.now + 1 / 15
+    assert clock.frame(sources=both).source is Source.APPROACH
+    context.approach_state = "done"
+    assert clock.frame(sources=both).source is Source.NMPC
+
+
+def test_transition_flag_reports_changes_once(clock):
+    clock.supervisor.tick(clock.now)
+    _, changed = clock.supervisor.tick(clock.now)
+    assert not changed
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="input_timeout"):
+        SupervisorConfig(input_timeout=0.0).validate()
+    with pytest.raises(ValueError, match="end_of_row_frames"):
+        SupervisorConfig(end_of_row_frames=0).validate()

@@ -1,0 +1,152 @@
+"""The one parameter schema: names, paper defaults, ranges and the reason each exists.
+
+Pure Python so the CLI, the simulator and the tests read the same defaults the ROS nodes
+declare. ROS-side declaration (descriptors, ranges, runtime validation) lives in
+vineyard_nav.ros.parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields, replace
+from enum import Enum
+from typing import Any
+
+ParameterValue = bool | int | float | str | list
+
+
+@dataclass(frozen=True, slots=True)
+class ParameterSpec:
+    """One declared parameter. A range or choices make bad values fail with a reason."""
+
+    name: str
+    default: ParameterValue
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = field(default=())
+    read_only: bool = False
+
+    def check(self, value: Any) -> str | None:
+        """The reason a value is unacceptable, or None when it is fine."""
+        expected = type(self.default)
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
+            return f"{self.name} must be a {expected.__name__}, got {type(value).__name__}"
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} must be finite, got {value}"
+        if self.minimum is not None and value < self.minimum:
+            return f"{self.name} must be >= {self.minimum}, got {value}"
+        if self.maximum is not None and value > self.maximum:
+            return f"{self.name} must be <= {self.maximum}, got {value}"
+        if self.choices and value not in self.choices:
+            return f"{self.name} must be one of {', '.join(self.choices)}, got '{value}'"
+        return None
+
+
+def defaults(specs: Iterable[ParameterSpec]) -> dict[str, ParameterValue]:
+    return {spec.name: spec.default for spec in specs}
+
+
+def check_all(specs: Iterable[ParameterSpec], values: Mapping[str, Any]) -> list[str]:
+    """Every reason the given values are unacceptable (unknown names are ignored)."""
+    by_name = {spec.name: spec for spec in specs}
+    reasons = []
+    for name, value in values.items():
+        spec = by_name.get(name)
+        if spec is not None and (reason := spec.check(value)) is not None:
+            reasons.append(reason)
+    return reasons
+
+
+# Shared by several nodes: the robot's limits and the paper's safety margin.
+ROBOT = (
+    ParameterSpec("base_frame", "base_link", "Rover frame all outputs are expressed in."),
+    ParameterSpec("max_linear_speed", 0.4, "v_max [m/s]; the paper tested 0.4 and 0.5.",
+                  0.0, 2.0),
+    ParameterSpec("min_linear_speed", 0.0, "v_min [m/s]; 0 forbids reversing in the row.",
+                  -1.0, 2.0),
+    ParameterSpec("max_angular_speed", 0.5, "omega_max [rad/s], as in the paper.", 0.0, 4.0),
+    ParameterSpec("safety_margin", 0.3,
+                  "R [m]: margin from borders and obstacle points (0.3 Jackal, 0.4 Husky).",
+                  0.0, 2.0),
+    ParameterSpec("lane_mode", "centre", "Drive in the whole row or its left or right half.",
+                  choices=("centre", "left", "right")),
+)
+
+CAMERA = (
+    ParameterSpec("camera_x", 0.25, "Camera body x in base_link [m].", -5.0, 5.0),
+    ParameterSpec("camera_y", 0.0, "Camera body y in base_link [m].", -5.0, 5.0),
+    ParameterSpec("camera_z", 0.45, "Camera body z in base_link [m].", -1.0, 5.0),
+    ParameterSpec("camera_roll", 0.0, "Camera body roll in base_link [rad].", -3.15, 3.15),
+    ParameterSpec("camera_pitch", 0.0, "Camera body pitch in base_link [rad] (down > 0).",
+                  -1.58, 1.58),
+    ParameterSpec("camera_yaw", 0.0, "Camera body yaw in base_link [rad].", -3.15, 3.15),
+    ParameterSpec("camera_frame", "",
+                  "Frame the cloud must carry; empty accepts any. Frames ending in "
+                  "'optical_frame' get the optical rotation (z forward, x right, y down)."),
+)
+
+
+def spec_names(specs: Iterable[ParameterSpec]) -> set[str]:
+    return {spec.name for spec in specs}
+
+
+def _scalar_default(value: Any) -> tuple[ParameterValue, tuple[str, ...]] | None:
+    """A ROS-declarable form of a config default, with its choices for enums."""
+    if isinstance(value, Enum):
+        return str(value.value), tuple(str(member.value) for member in type(value))
+    if isinstance(value, bool | int | float | str):
+        return value, ()
+    return None
+
+
+def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = (),
+                    descriptions: Mapping[str, str] | None = None) -> tuple[ParameterSpec, ...]:
+    """Parameters mirroring a core config dataclass, so the schema never drifts from it.
+
+    Descriptions come from each field's metadata['description'], else from the mapping,
+    else from the field's comment-free name; ranges are enforced by the config's validate().
+    """
+    instance = config_type()
+    descriptions = descriptions or {}
+    specs = []
+    for item in fields(config_type):
+        if item.name in skip or item.name.startswith("_"):
+            continue
+        declarable = _scalar_default(getattr(instance, item.name))
+        if declarable is None:
+            continue
+        default, choices = declarable
+        description = item.metadata.get("description") or descriptions.get(
+            item.name, f"{config_type.__name__}.{item.name}")
+        specs.append(ParameterSpec(prefix + item.name, default, description, choices=choices))
+    return tuple(specs)
+
+
+def build_config(config_type: type, values: Mapping[str, Any], prefix: str = "",
+                 overrides: Mapping[str, Any] | None = None) -> Any:
+    """The config dataclass from parameter values (enums and floats restored), validated."""
+    instance = config_type()
+    changes: dict[str, Any] = {}
+    for item in fields(config_type):
+        key = prefix + item.name
+        if overrides and item.name in overrides:
+            changes[item.name] = overrides[item.name]
+            continue
+        if key not in values:
+            continue
+        current = getattr(instance, item.name)
+        value = values[key]
+        if isinstance(current, Enum):
+            value = type(current)(value)
+        elif isinstance(current, float) and not isinstance(value, bool):
+            value = float(value)
+        changes[item.name] = value
+    config = replace(instance, **changes)
+    validate = getattr(config, "validate", None)
+    if validate is not None:
+        validate()
+    return config

@@ -1,0 +1,63 @@
+"""The few pieces of ROS plumbing every node of ours shares."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from vineyard_nav.parameters import ParameterSpec
+
+QOS = (
+    ParameterSpec("qos_reliability", "reliable",
+                  "Input subscription reliability; realsense2_camera publishes reliable, and "
+                  "best effort loses most large frames over DDS.",
+                  choices=("reliable", "best_effort")),
+    ParameterSpec("qos_depth", 2, "Input subscription queue depth (small keeps latency low).",
+                  1, 100),
+)
+
+
+def sensor_qos(reliability: str, depth: int) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if reliability == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def command_qos() -> QoSProfile:
+    """Between our own nodes: reliable, newest only."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def latched_qos() -> QoSProfile:
+    """For states a late joiner must still see (emergency stop, mission state)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp_seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """The ros2/examples main: spin until Ctrl-C or shutdown, then clean up in order."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

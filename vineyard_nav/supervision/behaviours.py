@@ -1,0 +1,116 @@
+"""Small py_trees behaviours: each checks one thing or chooses one command source."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import py_trees
+from py_trees.common import Status
+
+from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.supervision.context import Decision, Mission, Source, SupervisorContext
+
+LOST_ROW = (RowStatus.NEAR_PERPENDICULAR, RowStatus.NO_ROW)
+
+
+class Check(py_trees.behaviour.Behaviour):
+    """SUCCESS while a predicate on the context holds, FAILURE otherwise."""
+
+    def __init__(self, name: str, context: SupervisorContext,
+                 predicate: Callable[[SupervisorContext], bool]) -> None:
+        super().__init__(name)
+        self.context = context
+        self.predicate = predicate
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.predicate(self.context) else Status.FAILURE
+
+
+class Hold(py_trees.behaviour.Behaviour):
+    """Zero command, with the reason the rover is standing still."""
+
+    def __init__(self, name: str, context: SupervisorContext,
+                 reason: Callable[[SupervisorContext], str]) -> None:
+        super().__init__(name)
+        self.context = context
+        self.reason = reason
+
+    def update(self) -> Status:
+        self.context.decision = Decision(self.name, Source.NONE, self.reason(self.context))
+        return Status.RUNNING
+
+
+class Drive(py_trees.behaviour.Behaviour):
+    """Forward one controller; FAILURE when its command is stale, so a lower branch holds."""
+
+    def __init__(self, name: str, context: SupervisorContext, source: Source,
+                 reason: str) -> None:
+        super().__init__(name)
+        self.context = context
+        self.source = source
+        self.reason = reason
+
+    def update(self) -> Status:
+        if self.context.fresh_command(self.source) is None:
+            return Status.FAILURE
+        self.context.decision = Decision(self.name, self.source, self.reason)
+        return Status.RUNNING
+
+
+class ConfirmEndOfRow(py_trees.behaviour.Behaviour):
+    """An empty view held for several frames after real travel ends the mission."""
+
+    def __init__(self, context: SupervisorContext) -> None:
+        super().__init__("end of row")
+        self.context = context
+
+    def update(self) -> Status:
+        context, config = self.context, self.context.config
+        if (context.row_status is RowStatus.EMPTY_VIEW
+                and context.status_streak >= config.end_of_row_frames
+                and context.travelled >= config.end_of_row_min_travel):
+            context.mission_complete = True
+            context.decision = Decision("mission complete", Source.NONE,
+                                        f"end of row after {context.travelled:.1f} m")
+            return Status.SUCCESS
+        return Status.FAILURE
+
+
+class Recover(py_trees.behaviour.Behaviour):
+    """Latch the fallback when the row is lost or near-perpendicular; release when aligned.
+
+    The latch keeps the fallback in charge through the frames where the row flickers back
+    before the rover really faces it again.
+    """
+
+    def __init__(self, context: SupervisorContext) -> None:
+        super().__init__("recover alignment")
+        self.context = context
+
+    def update(self) -> Status:
+        context, config = self.context, self.context.config
+        lost = context.row_status in LOST_ROW
+        if not context.recovering and lost and context.status_streak >= (
+                config.recovery_confirm_frames):
+            context.recovering = True
+            self.feedback_message = f"row {context.row_status.value}"
+        if context.recovering and context.fallback_aligned and (
+                context.row_status is RowStatus.OK or context.row_status is
+                RowStatus.ONE_SIDE_MISSING) and context.status_streak >= (
+                config.resume_confirm_frames):
+            context.recovering = False
+        if not context.recovering:
+            return Status.FAILURE
+        if context.fresh_command(Source.FALLBACK) is None:
+            context.decision = Decision(self.name, Source.NONE,
+                                        "fallback controller silent while recovering")
+        else:
+            context.decision = Decision(self.name, Source.FALLBACK,
+                                        f"re-aligning with the row ({context.row_status})")
+        return Status.RUNNING
+
+
+def approach_requested(context: SupervisorContext) -> bool:
+    return (context.mission is Mission.TRAVERSE_AND_APPROACH
+            and context.approach_state in ("approaching", "holding")
+            and context.now - context.approach_state_time <= context.config.input_timeout)

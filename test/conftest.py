@@ -1,0 +1,62 @@
+"""Shared fixtures: DDS stays on loopback, and every test gets its own ROS domain."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+_domains = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A domain no other test of this run uses (0-232 are valid for Fast DDS)."""
+    return 100 + (os.getpid() + next(_domains)) % 130
+
+
+@pytest.fixture
+def ros_domain(monkeypatch) -> int:
+    domain = next_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return domain
+
+
+@pytest.fixture
+def ros_context(ros_domain) -> Iterator:
+    """A fresh rclpy context on a private domain, shut down after the test."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def executor(ros_context) -> Iterator:
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    yield executor
+    for node in list(executor.get_nodes()):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+
+
+def spin_until(executor, predicate: Callable[[], bool], timeout: float = 10.0) -> bool:
+    """Spin until the predicate holds; False on timeout (the caller asserts)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        if predicate():
+            return True
+    return False

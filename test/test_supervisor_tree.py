@@ -98,17 +98,30 @@ def test_lost_row_triggers_recovery(clock):
     assert decision.behaviour == "recover alignment"
 
 
-def test_end_of_row_needs_travel_and_confirmation(clock):
-    for _ in range(20):
-        assert clock.frame(RowStatus.EMPTY_VIEW).behaviour != "mission complete"
-    clock.supervisor.context.travelled = 10.0
-    for _ in range(9):
-        clock.frame(RowStatus.OK)
-    decisions = [clock.frame(RowStatus.EMPTY_VIEW).behaviour for _ in range(10)]
-    assert decisions[-2] != "mission complete" and decisions[-1] == "mission complete"
+def test_lost_view_after_travel_coasts_then_completes_the_row(clock):
+    context = clock.supervisor.context
+    for _ in range(20):  # an empty view at the start is no row end: hold, never coast
+        assert clock.frame(RowStatus.EMPTY_VIEW).source is not Source.COAST
+    context.travelled = 10.0
+    clock.frame(RowStatus.OK)
+    decision = clock.frame(RowStatus.EMPTY_VIEW)
+    assert decision.behaviour == "exit row" and decision.source is Source.COAST
+    context.travelled += 0.5
+    assert clock.frame(RowStatus.OK).source is Source.NMPC  # a gap: the row came back
+    decision = clock.frame(RowStatus.NO_ROW)
+    assert decision.source is Source.COAST
+    context.travelled += context.config.exit_distance
+    assert clock.frame(RowStatus.NO_ROW).behaviour == "mission complete"
     assert clock.frame(RowStatus.OK).behaviour == "mission complete"  # latched
-    clock.supervisor.context.start()
+    context.start()
     assert clock.frame(RowStatus.OK).source is Source.NMPC
+
+
+def test_near_perpendicular_after_travel_still_recovers(clock):
+    clock.supervisor.context.travelled = 10.0
+    for _ in range(3):
+        decision = clock.frame(RowStatus.NEAR_PERPENDICULAR, (Source.NMPC, Source.FALLBACK))
+    assert decision.source is Source.FALLBACK
 
 
 def test_target_approach_only_in_approach_mission(clock):
@@ -132,5 +145,5 @@ def test_transition_flag_reports_changes_once(clock):
 def test_config_validation():
     with pytest.raises(ValueError, match="input_timeout"):
         SupervisorConfig(input_timeout=0.0).validate()
-    with pytest.raises(ValueError, match="end_of_row_frames"):
-        SupervisorConfig(end_of_row_frames=0).validate()
+    with pytest.raises(ValueError, match="exit_speed"):
+        SupervisorConfig(exit_speed=-0.1).validate()

@@ -74,6 +74,9 @@ class SupervisorNode(Node):
                 TwistStamped, values["cmd_vel_topic"], 10)
         else:
             self.command_publisher = self.create_publisher(Twist, values["cmd_vel_topic"], 10)
+        # The exact command sent, stamped: controllers and dead reckoning use what was applied.
+        self.applied_publisher = self.create_publisher(TwistStamped, "supervisor/command",
+                                                       command_qos())
         self.state_publisher = self.create_publisher(String, "supervisor/state", latched_qos())
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         for source, topic in CONTROLLER_TOPICS.items():
@@ -186,6 +189,9 @@ class SupervisorNode(Node):
         period = 1.0 / self.parameters.values["publish_rate"]
         if self._now() - self.last_sent < 0.9 * period:
             return
+        if decision.source is Source.COAST:
+            self._send(self.state.config.exit_speed, 0.0)
+            return
         command = self.state.fresh_command(decision.source) if decision.source is not (
             Source.NONE) else None
         if command is None:
@@ -203,11 +209,13 @@ class SupervisorNode(Node):
             self.state.travelled += max(self.last_linear, 0.0) * min(now - self.last_sent, 0.2)
         self.last_sent, self.last_linear = now, linear
         self.forwarded += 1
+        header = make_header(values["base_frame"], self.get_clock().now().to_msg())
+        stamped = make_twist_stamped(linear, angular, header)
         if values["cmd_vel_stamped"]:
-            header = make_header(values["base_frame"], self.get_clock().now().to_msg())
-            self.command_publisher.publish(make_twist_stamped(linear, angular, header))
+            self.command_publisher.publish(stamped)
         else:
             self.command_publisher.publish(make_twist(linear, angular))
+        self.applied_publisher.publish(stamped)
 
     def _publish_diagnostics(self) -> None:
         median, p95 = self.latency.summary()

@@ -57,23 +57,36 @@ class Drive(py_trees.behaviour.Behaviour):
         return Status.RUNNING
 
 
-class ConfirmEndOfRow(py_trees.behaviour.Behaviour):
-    """An empty view held for several frames after real travel ends the mission."""
+class ExitRow(py_trees.behaviour.Behaviour):
+    """Coast straight through a lost view once the rover is well into the row.
+
+    After real travel an empty or lost view is a gap or the row end: the last trusted fit
+    had the rover aligned, so it keeps its heading at exit_speed. If the row comes back the
+    NMPC resumes; after exit_distance without it the row is done and the mission complete.
+    """
 
     def __init__(self, context: SupervisorContext) -> None:
-        super().__init__("end of row")
+        super().__init__("exit row")
         self.context = context
 
     def update(self) -> Status:
         context, config = self.context, self.context.config
-        if (context.row_status is RowStatus.EMPTY_VIEW
-                and context.status_streak >= config.end_of_row_frames
-                and context.travelled >= config.end_of_row_min_travel):
+        lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW)
+        if not lost or context.recovering or context.travelled < config.end_of_row_min_travel:
+            context.coast_start = None
+            return Status.FAILURE
+        if context.coast_start is None:
+            context.coast_start = context.travelled
+        coasted = context.travelled - context.coast_start
+        if coasted >= config.exit_distance:
             context.mission_complete = True
+            context.coast_start = None
             context.decision = Decision("mission complete", Source.NONE,
                                         f"end of row after {context.travelled:.1f} m")
             return Status.SUCCESS
-        return Status.FAILURE
+        context.decision = Decision(self.name, Source.COAST,
+                                    f"row {context.row_status.value}: coasting straight")
+        return Status.RUNNING
 
 
 class Recover(py_trees.behaviour.Behaviour):

@@ -5,7 +5,7 @@
   |- idle               not started, or stopped
   |- mission complete   end of row confirmed
   |- no data            camera / row estimate stale
-  |- end of row         confirm an empty view after travel, then complete
+  |- exit row           after travel, coast through a lost view; complete at the row end
   |- recover alignment  fallback P-controller until aligned
   |- approach target    the target-approach controller while it works
   |- traverse row       the NMPC
@@ -18,8 +18,8 @@ import py_trees
 
 from vineyard_nav.supervision.behaviours import (
     Check,
-    ConfirmEndOfRow,
     Drive,
+    ExitRow,
     Hold,
     Recover,
     approach_requested,
@@ -44,7 +44,7 @@ def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
         _guarded("no data", context, lambda c: c.row_is_stale(),
                  lambda c: "no camera frame / row estimate within "
                            f"{c.config.input_timeout:.2f} s"),
-        ConfirmEndOfRow(context),
+        ExitRow(context),
         Recover(context),
         py_trees.composites.Sequence("approach", memory=False, children=[
             Check("approach requested?", context, approach_requested),

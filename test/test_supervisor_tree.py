@@ -117,8 +117,13 @@ def test_lost_view_after_travel_coasts_then_completes_the_row(clock):
     assert clock.frame(RowStatus.OK).source is Source.NMPC
 
 
-def test_near_perpendicular_after_travel_still_recovers(clock):
-    clock.supervisor.context.travelled = 10.0
+def test_near_perpendicular_after_travel_recovers_only_when_misaligned(clock):
+    context = clock.supervisor.context
+    context.travelled = 10.0
+    context.fallback_aligned = True  # the end posts across the headland, rover still aligned
+    decision = clock.frame(RowStatus.NEAR_PERPENDICULAR, (Source.NMPC, Source.FALLBACK))
+    assert decision.source is Source.COAST
+    context.fallback_aligned = False  # the rover really turned away from the row
     for _ in range(3):
         decision = clock.frame(RowStatus.NEAR_PERPENDICULAR, (Source.NMPC, Source.FALLBACK))
     assert decision.source is Source.FALLBACK

@@ -142,16 +142,32 @@ def pack_rgb(rgb: np.ndarray) -> np.ndarray:
     return bits.astype(np.uint32).view(np.float32)
 
 
+def _packed_float32_xyz(view: np.ndarray) -> np.ndarray | None:
+    """One strided copy for the common layout (x, y, z float32 at 0/4/8, no row padding)."""
+    fields = view.dtype.fields
+    layout = tuple((fields[a][0], fields[a][1]) for a in "xyz")
+    step = view.dtype.itemsize
+    if layout != tuple((np.dtype("<f4"), offset) for offset in (0, 4, 8)) or step % 4:
+        return None
+    if view.size and view.ndim == 2 and view.strides != (view.shape[1] * step, step):
+        return None
+    base = view.reshape(-1).view(np.uint8).reshape(-1) if view.size else np.zeros(0, np.uint8)
+    return np.ascontiguousarray(base.view("<f4").reshape(-1, step // 4)[:, :3])
+
+
 def decode_cloud(message: Any, with_colour: bool = False) -> DecodedCloud:
     """The finite x, y, z (and optionally colour) of any PointCloud2 layout."""
     view = structured_view(message)
     _require_xyz(view)
     flat = view.reshape(-1)
-    xyz = np.empty((flat.shape[0], 3), dtype=np.result_type(*(view.dtype[a] for a in "xyz")))
-    if not np.issubdtype(xyz.dtype, np.floating):
-        xyz = xyz.astype(np.float32)
-    for column, axis in enumerate("xyz"):
-        xyz[:, column] = flat[axis]
+    xyz = _packed_float32_xyz(view)
+    if xyz is None:
+        dtype = np.result_type(*(view.dtype[a] for a in "xyz"))
+        if not np.issubdtype(dtype, np.floating):
+            dtype = np.dtype(np.float32)
+        xyz = np.empty((flat.shape[0], 3), dtype=dtype)
+        for column, axis in enumerate("xyz"):
+            xyz[:, column] = flat[axis]
     finite = np.isfinite(xyz).all(axis=1)
     all_finite = bool(finite.all())
     if not all_finite:

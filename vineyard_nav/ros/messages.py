@@ -120,3 +120,26 @@ def make_twist_stamped(linear: float, angular: float, header: Header) -> TwistSt
     message.header = header
     message.twist = make_twist(linear, angular)
     return message
+
+
+_REALSENSE_DTYPE = np.dtype({"names": ["x", "y", "z", "rgb"], "formats": ["<f4"] * 4,
+                             "offsets": [0, 4, 8, 16], "itemsize": 20})
+
+
+def realsense_cloud(xyz: np.ndarray, rgb: np.ndarray | None, header: Header) -> PointCloud2:
+    """The realsense2_camera layout exactly: x y z at 0/4/8, rgb float32 at 16, step 20."""
+    xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
+    records = np.zeros(len(xyz), dtype=_REALSENSE_DTYPE)
+    records["x"], records["y"], records["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if rgb is not None:
+        records["rgb"] = pack_rgb(np.asarray(rgb).reshape(-1, 3))
+    message = PointCloud2()
+    message.header = header
+    message.height, message.width = 1, len(xyz)
+    message.fields = [PointField(name=name, offset=offset, datatype=PointField.FLOAT32, count=1)
+                      for name, offset in (("x", 0), ("y", 4), ("z", 8), ("rgb", 16))]
+    message.is_bigendian = False
+    message.point_step, message.row_step = 20, 20 * len(xyz)
+    message.is_dense = True
+    message.data = array.array("B", records.tobytes())
+    return message

@@ -1,0 +1,35 @@
+# Clearpath Jackal (J100) on ROS 2 Jazzy, D455 on the front of the top plate.
+#   vineyard-nav bringup --robot jackal --namespace j100_0000
+#   ros2 launch vineyard_nav navigation.launch.py robot:=jackal namespace:=j100_0000
+# Topics are relative, so the robot namespace (j100_0000) prefixes them all.
+/**:
+  ros__parameters:
+    base_frame: base_link
+    max_linear_speed: 0.4      # the paper's v_max; the platform does 2.0 m/s
+    min_linear_speed: 0.0
+    max_angular_speed: 0.5     # the paper's omega_max; the platform does 4.0 rad/s
+    safety_margin: 0.3         # the paper's R for the Jackal
+    lane_mode: centre
+    camera_x: 0.20
+    camera_y: 0.0
+    camera_z: 0.45
+    camera_roll: 0.0
+    camera_pitch: 0.0
+    camera_yaw: 0.0
+    camera_frame: camera_0_depth_optical_frame
+/**/row_detector:
+  ros__parameters:
+    cloud_topic: sensors/camera_0/points
+    depth_topic: sensors/camera_0/depth/image
+    camera_info_topic: sensors/camera_0/depth/camera_info
+    qos_reliability: reliable
+    qos_depth: 2
+/**/target_detector:
+  ros__parameters:
+    cloud_topic: sensors/camera_0/points
+/**/supervisor:
+  ros__parameters:
+    cmd_vel_topic: cmd_vel     # /j100_0000/cmd_vel through twist_mux (0.5 s timeout)
+    cmd_vel_stamped: true      # Clearpath Jazzy takes TwistStamped
+    publish_rate: 20.0
+    autostart: false           # ros2 service call /j100_0000/supervisor/start std_srvs/srv/Trigger

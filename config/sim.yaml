@@ -1,0 +1,36 @@
+# The built-in simulator (vineyard-nav demo / eval): a Jackal with a level D455 at 0.45 m,
+# plain Twist on /cmd_vel, the realsense2_camera default topics, no namespace.
+/**:
+  ros__parameters:
+    base_frame: base_link
+    max_linear_speed: 0.4
+    min_linear_speed: 0.0
+    max_angular_speed: 0.5
+    safety_margin: 0.3
+    lane_mode: centre
+    camera_x: 0.20
+    camera_y: 0.0
+    camera_z: 0.45
+    camera_roll: 0.0
+    camera_pitch: 0.0
+    camera_yaw: 0.0
+    camera_frame: camera_depth_optical_frame
+/**/row_detector:
+  ros__parameters:
+    cloud_topic: /camera/camera/depth/color/points
+    qos_reliability: reliable
+    qos_depth: 2
+/**/target_detector:
+  ros__parameters:
+    cloud_topic: /camera/camera/depth/color/points
+/**/supervisor:
+  ros__parameters:
+    cmd_vel_topic: /cmd_vel
+    cmd_vel_stamped: false
+    publish_rate: 20.0
+    autostart: true
+/**/simulator:
+  ros__parameters:
+    cmd_vel_topic: /cmd_vel
+    cmd_vel_stamped: false
+    camera_rate: 15.0

@@ -1,0 +1,120 @@
+"""`vineyard-nav`: one command for the jobs around the nodes.
+
+  vineyard-nav demo                 closed loop: simulator + the whole node graph
+  vineyard-nav bringup              the node graph against live topics (rover or simulator)
+  vineyard-nav bench perception     row-fitting speed vs the paper's literal order
+  vineyard-nav bench nmpc           NMPC solve times vs the naive do-mpc-style set-up
+  vineyard-nav bench replay         offline bag replay frames per second
+  vineyard-nav eval                 scenario suite over seeds, Table I style
+  vineyard-nav eval faults          fault injection table (and --soak MINUTES)
+  vineyard-nav replay BAG           replay a recorded bag, live or offline
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+
+def _bringup(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.paths import config_file
+    from vineyard_nav.tools.bringup import run
+
+    params = [Path(p) for p in arguments.params] or [config_file(arguments.robot)]
+    for path in params:
+        if not path.is_file():
+            print(f"vineyard-nav bringup: no parameters file {path}", file=sys.stderr)
+            return 2
+    return run(params, namespace=arguments.namespace, respawn=not arguments.no_respawn)
+
+
+def _bench(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools import benchmarks
+
+    return benchmarks.main(arguments.what, as_json=arguments.json, quick=arguments.quick)
+
+
+def _demo(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools.demo import main
+
+    return main(arguments)
+
+
+def _eval(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools.evaluate import main
+
+    return main(arguments)
+
+
+def _replay(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools.replay import main
+
+    return main(arguments)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vineyard-nav", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    demo = commands.add_parser("demo", help="closed-loop run in the built-in simulator")
+    demo.add_argument("--scenario", default="straight_1p5")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--output", type=Path, default=Path("output/demo"))
+    demo.add_argument("--timeout", type=float, default=150.0, help="wall-clock limit [s]")
+    demo.set_defaults(handler=_demo)
+
+    bringup = commands.add_parser("bringup", help="start the node graph")
+    bringup.add_argument("--params", action="append", default=[],
+                         help="ROS 2 parameters YAML (repeatable); default config/<robot>.yaml")
+    bringup.add_argument("--robot", default="jackal", choices=("jackal", "husky", "sim"))
+    bringup.add_argument("--namespace", default="", help="e.g. j100_0000")
+    bringup.add_argument("--no-respawn", action="store_true")
+    bringup.set_defaults(handler=_bringup)
+
+    bench = commands.add_parser("bench", help="benchmarks with a same-run baseline")
+    bench.add_argument("what", choices=("perception", "nmpc", "replay", "all"))
+    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--quick", action="store_true", help="fewer repeats")
+    bench.set_defaults(handler=_bench)
+
+    evaluate = commands.add_parser("eval", help="scenario suite or fault table")
+    evaluate.add_argument("suite", nargs="?", default="suite", choices=("suite", "faults"))
+    evaluate.add_argument("--seeds", type=int, default=3)
+    evaluate.add_argument("--scenarios", nargs="*", default=None)
+    evaluate.add_argument("--output", type=Path, default=Path("output/eval"))
+    evaluate.add_argument("--soak", type=float, default=0.0, metavar="MINUTES")
+    evaluate.set_defaults(handler=_eval)
+
+    replay = commands.add_parser("replay", help="replay a recorded bag")
+    replay.add_argument("bag", type=Path)
+    replay.add_argument("--topic", default=None)
+    replay.add_argument("--info", action="store_true", help="list the bag's topics and exit")
+    replay.add_argument("--offline", action="store_true",
+                        help="run the core in-process as fast as possible")
+    replay.add_argument("--rate", type=float, default=1.0)
+    replay.add_argument("--loop", action="store_true")
+    replay.add_argument("--restamp", action="store_true")
+    replay.add_argument("--params", type=Path, default=None)
+    replay.add_argument("--output", type=Path, default=Path("output/replay"))
+    replay.add_argument("--bench", action="store_true")
+    replay.set_defaults(handler=_replay)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    arguments = build_parser().parse_args(argv)
+    try:
+        return int(arguments.handler(arguments) or 0)
+    except FileNotFoundError as error:
+        print(f"vineyard-nav {arguments.command}: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

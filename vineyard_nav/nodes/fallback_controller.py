@@ -1,0 +1,109 @@
+"""fallback_controller: the paper's P-controller that turns the rover back into the row.
+
+Trusts the row direction only from frames the fitter reports ok (or one side missing);
+between them the heading error is dead-reckoned from supervisor/command, the command the
+wheels really got. Publishes fallback/cmd_vel (TwistStamped) and fallback/aligned (Bool)
+on every row frame and at 10 Hz, so the supervisor can hand over whenever it needs to.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from geometry_msgs.msg import PolygonStamped, TwistStamped
+from rclpy.node import Node
+from std_msgs.msg import Bool, String
+
+from vineyard_nav.core.fallback import FallbackConfig, FallbackController
+from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.ros.messages import make_header, make_twist_stamped, polygon_to_lane
+from vineyard_nav.ros.node_tools import command_qos, run_node
+from vineyard_nav.ros.parameters import ParameterSet
+
+NODE = (
+    ParameterSpec("direction_timeout", 30.0,
+                  "Forget the trusted row direction after this long without a good fit [s].",
+                  1.0, 600.0),
+)
+SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *NODE)
+TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
+
+
+def fallback_config(values: dict[str, Any]) -> FallbackConfig:
+    return build_config(FallbackConfig, values, overrides={
+        "angular_velocity_max": float(values["max_angular_speed"])})
+
+
+class FallbackControllerNode(Node):
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("fallback_controller", **node_options)
+        self.parameters = ParameterSet(self, SPECS, fallback_config)
+        self.parameters.on_change(lambda values: self._configure(values))
+        self.command_publisher = self.create_publisher(TwistStamped, "fallback/cmd_vel",
+                                                       command_qos())
+        self.aligned_publisher = self.create_publisher(Bool, "fallback/aligned", command_qos())
+        self.create_subscription(String, "row/status", self._on_status, command_qos())
+        self.create_subscription(PolygonStamped, "row/borders", self._on_borders,
+                                 command_qos())
+        self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
+                                 command_qos())
+        self.status: RowStatus | None = None
+        self.last_trusted = float("-inf")
+        self.last_applied: float | None = None
+        self.applied_angular = 0.0
+        self._configure(self.parameters.values)
+        self.create_timer(0.1, self._publish)
+
+    def _configure(self, values: dict[str, Any]) -> None:
+        self.controller = FallbackController(fallback_config(values))
+
+    def _on_status(self, message: String) -> None:
+        try:
+            self.status = RowStatus(message.data)
+        except ValueError:
+            self.status = RowStatus.INVALID_INPUT
+
+    def _on_borders(self, message: PolygonStamped) -> None:
+        if self.status not in TRUSTED:
+            self._publish()
+            return
+        try:
+            borders = polygon_to_lane(message)
+        except ValueError as error:
+            self.get_logger().warning(f"bad borders polygon: {error}", throttle_duration_sec=5.0)
+            return
+        if borders is not None:
+            self.controller.set_row_line(borders.middle)
+            self.last_trusted = time.monotonic()
+        self._publish()
+
+    def _on_applied(self, message: TwistStamped) -> None:
+        """Dead reckoning: the row turns by -omega dt in the rover frame as the rover turns."""
+        now = time.monotonic()
+        if self.last_applied is not None:
+            self.controller.advance(self.applied_angular, min(now - self.last_applied, 0.5))
+        angular = message.twist.angular.z
+        self.applied_angular = angular if math.isfinite(angular) else 0.0
+        self.last_applied = now
+
+    def _publish(self) -> None:
+        if time.monotonic() - self.last_trusted > self.parameters.values["direction_timeout"]:
+            if self.controller.heading_error is not None:
+                self.get_logger().warning("row direction too old to trust; fallback stops")
+            self.controller.reset()
+        output = self.controller.step(0.0)  # turning is integrated from supervisor/command
+        header = make_header(self.parameters.values["base_frame"],
+                             self.get_clock().now().to_msg())
+        self.command_publisher.publish(make_twist_stamped(*output.command, header))
+        self.aligned_publisher.publish(Bool(data=bool(output.aligned)))
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(FallbackControllerNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,169 @@
+"""nmpc_controller: lane borders and obstacle points in, the NMPC's command out.
+
+Subscribes row/lane, row/borders, row/obstacles (joined by stamp) and supervisor/command
+(what was really applied, for the input-rate term); publishes nmpc/cmd_vel
+(TwistStamped, stamped with the camera frame it answers), nmpc/path (nav_msgs/Path of the
+predicted trajectory) and /diagnostics with solve-time statistics. No row, an unusable
+row frame or a row estimate older than lane_timeout gives a zero command.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult, VelocityLimits
+from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
+from vineyard_nav.ros.messages import make_header, make_twist_stamped
+from vineyard_nav.ros.node_tools import command_qos, run_node
+from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.ros.row_inputs import RowFrame, RowFrameAssembler
+
+NODE = (
+    ParameterSpec("lane_timeout", 0.5,
+                  "A row estimate older than this [s] gives a zero command.", 0.05, 5.0),
+)
+SPECS = (*ROBOT, *dataclass_specs(NmpcConfig, skip={"limits", "safety_margin", "warm_up"}),
+         *NODE)
+
+
+def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
+    limits = VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+                            float(values["max_angular_speed"]))
+    return build_config(NmpcConfig, values, overrides={
+        "limits": limits, "safety_margin": float(values["safety_margin"])})
+
+
+class NmpcControllerNode(Node):
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("nmpc_controller", **node_options)
+        self.parameters = ParameterSet(self, SPECS, nmpc_config)
+        self.parameters.on_change(self._configure)
+        self.command_publisher = self.create_publisher(TwistStamped, "nmpc/cmd_vel",
+                                                       command_qos())
+        self.path_publisher = self.create_publisher(Path, "nmpc/path", 1)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.assembler = RowFrameAssembler()
+        for part, kind in (("lane", PolygonStamped), ("borders", PolygonStamped),
+                           ("obstacles", PointCloud2)):
+            self.create_subscription(kind, f"row/{part}",
+                                     lambda m, part=part: self._on_row_part(part, m),
+                                     command_qos())
+        self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
+                                 command_qos())
+        self.applied: tuple[float, float] = (0.0, 0.0)
+        self.last_step = None
+        self.last_frame_time = float("-inf")
+        self.stale_reported = False
+        self.solve_times = RollingTimes()
+        self.counts = {"steps": 0, "failures": 0, "fallbacks": 0, "zero_no_row": 0}
+        self.last_result: NmpcResult | None = None
+        self._configure(self.parameters.values)
+        self.create_timer(0.1, self._watchdog)
+        self.create_timer(1.0, self._publish_diagnostics)
+        config = self.controller.config
+        self.get_logger().info(
+            f"NMPC ready: horizon {config.horizon} x {config.time_step} s, v_max "
+            f"{config.limits.linear_max} m/s, omega_max {config.limits.angular_max} rad/s")
+
+    def _configure(self, values: dict[str, Any]) -> None:
+        # Built once per configuration (the warm-up solve happens here, not in the loop).
+        self.controller = NmpcController(nmpc_config(values))
+
+    def _on_applied(self, message: TwistStamped) -> None:
+        linear, angular = message.twist.linear.x, message.twist.angular.z
+        if math.isfinite(linear) and math.isfinite(angular):
+            self.applied = (linear, angular)
+
+    def _on_row_part(self, part: str, message) -> None:
+        frame = self.assembler.add(part, message)
+        if frame is not None:
+            self._control(frame)
+
+    def _control(self, frame: RowFrame) -> None:
+        self.last_frame_time = time.monotonic()
+        self.stale_reported = False
+        if frame.problem is not None or frame.lane is None:
+            if frame.problem is not None:
+                self.get_logger().warning(f"unusable row frame: {frame.problem}",
+                                          throttle_duration_sec=2.0)
+            self.counts["zero_no_row"] += 1
+            self.controller.reset()
+            self.last_step = None
+            self._publish_command(0.0, 0.0, frame.stamp)
+            return
+        now = time.monotonic()
+        elapsed = None if self.last_step is None else min(max(now - self.last_step, 0.0), 0.5)
+        self.last_step = now
+        result = self.controller.step(frame.lane, frame.borders, frame.obstacles,
+                                      previous_command=self.applied, elapsed=elapsed)
+        self.last_result = result
+        self.counts["steps"] += 1
+        self.solve_times.add(result.solve_time * 1e3)
+        if not result.success:
+            self.counts["failures"] += 1
+        if result.used_fallback:
+            self.counts["fallbacks"] += 1
+            self.get_logger().warning(
+                f"NMPC {result.status}: using {result.fallback.value}",
+                throttle_duration_sec=2.0)
+        linear, angular = result.command
+        self._publish_command(linear, angular, frame.stamp)
+        if self.path_publisher.get_subscription_count():
+            self._publish_path(result, frame.stamp)
+
+    def _publish_command(self, linear: float, angular: float, stamp: tuple[int, int]) -> None:
+        header = make_header(self.parameters.values["base_frame"])
+        header.stamp.sec, header.stamp.nanosec = stamp
+        self.command_publisher.publish(make_twist_stamped(linear, angular, header))
+
+    def _publish_path(self, result: NmpcResult, stamp: float) -> None:
+        path = Path()
+        path.header = make_header(self.parameters.values["base_frame"])
+        path.header.stamp = self.get_clock().now().to_msg()
+        for x, y, theta in result.trajectory:
+            pose = PoseStamped(header=path.header)
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            pose.pose.orientation.z = math.sin(theta / 2.0)
+            pose.pose.orientation.w = math.cos(theta / 2.0)
+            path.poses.append(pose)
+        self.path_publisher.publish(path)
+
+    def _watchdog(self) -> None:
+        age = time.monotonic() - self.last_frame_time
+        if age <= self.parameters.values["lane_timeout"]:
+            return
+        if not self.stale_reported and math.isfinite(age):
+            self.get_logger().warning(f"row estimate stale ({age:.2f} s): zero command")
+            self.stale_reported = True
+        self.controller.reset()
+        self.last_step = None
+        now = self.get_clock().now().to_msg()
+        self._publish_command(0.0, 0.0, (now.sec, now.nanosec))
+
+    def _publish_diagnostics(self) -> None:
+        median, p95 = self.solve_times.summary()
+        result = self.last_result
+        healthy = result is not None and result.success
+        self.diagnostics_publisher.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), "vineyard_nav: nmpc_controller", "nmpc",
+            "ok" if healthy else "warn", result.status if result else "waiting for a lane", {
+                **self.counts, "solve_median_ms": median, "solve_p95_ms": p95,
+                "last_iterations": result.iterations if result else 0,
+            }))
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(NmpcControllerNode, args)
+
+
+if __name__ == "__main__":
+    main()

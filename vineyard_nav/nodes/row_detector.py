@@ -1,0 +1,220 @@
+"""row_detector: camera cloud (or depth image) in, lane borders and obstacle points out.
+
+Publishes, all stamped with the source frame's stamp in base_link:
+  row/lane       geometry_msgs/PolygonStamped  lane after safety margin and lane choice
+  row/borders    geometry_msgs/PolygonStamped  fitted inner row borders (also when perpendicular)
+  row/obstacles  sensor_msgs/PointCloud2       points inside the row that are not a border
+  row/status     std_msgs/String               ok, empty_view, no_row, near_perpendicular, ...
+  row/markers    visualization_msgs/MarkerArray
+  /diagnostics   diagnostic_msgs/DiagnosticArray (1 Hz)
+An empty polygon means "no row": downstream nodes stop rather than guess.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PolygonStamped
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from vineyard_nav.core.cloud_codec import decode_cloud
+from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
+from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.row_fitting import RowFitResult, RowFitter, RowFitterConfig
+from vineyard_nav.core.transforms import camera_to_base_matrix, is_optical_frame
+from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
+from vineyard_nav.ros.markers import row_markers
+from vineyard_nav.ros.messages import lane_to_polygon, make_header, points_to_cloud
+from vineyard_nav.ros.node_tools import QOS, command_qos, run_node, sensor_qos, stamp_seconds
+from vineyard_nav.ros.parameters import ParameterSet
+
+SHARED = {"safety_margin", "lane_mode"}
+FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
+NODE = (
+    ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo.",
+                  choices=("cloud", "depth")),
+    ParameterSpec("cloud_topic", "/camera/camera/depth/color/points", "PointCloud2 input."),
+    ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image input."),
+    ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info",
+                  "CameraInfo of the depth image."),
+    ParameterSpec("depth_stride", 1, "Use every n-th depth pixel (1 = all).", 1, 8),
+    ParameterSpec("max_frame_age", 1.0,
+                  "Frames stamped further than this from now [s] are refused; 0 disables "
+                  "(for bags replayed without re-stamping).", 0.0, 3600.0),
+)
+SPECS = (*ROBOT, *CAMERA, *QOS, *FITTER, *NODE)
+
+
+def fitter_config(values: dict[str, Any]) -> RowFitterConfig:
+    """The fitter's config from node parameters; raises ValueError with the reason."""
+    return build_config(RowFitterConfig, values, overrides={
+        "safety_margin": float(values["safety_margin"]),
+        "lane_mode": LaneMode(values["lane_mode"])})
+
+
+class RowDetector(Node):
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("row_detector", **node_options)
+        self.parameters = ParameterSet(self, SPECS, fitter_config)
+        self.parameters.on_change(self._configure)
+        values = self.parameters.values
+        qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
+        self.lane_publisher = self.create_publisher(PolygonStamped, "row/lane", command_qos())
+        self.borders_publisher = self.create_publisher(PolygonStamped, "row/borders",
+                                                       command_qos())
+        self.obstacles_publisher = self.create_publisher(PointCloud2, "row/obstacles",
+                                                         command_qos())
+        self.status_publisher = self.create_publisher(String, "row/status", command_qos())
+        self.markers_publisher = self.create_publisher(MarkerArray, "row/markers", 1)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.camera_info: Intrinsics | None = None
+        self.projector: DepthProjector | None = None
+        self.total_times = RollingTimes()
+        self.frames = 0
+        self.rejected = 0
+        self.statuses: dict[str, int] = {}
+        self.last_result: RowFitResult | None = None
+        self.last_status: RowStatus | None = None
+        self._configure(values)
+        if values["input"] == "depth":
+            self.create_subscription(Image, values["depth_topic"], self._on_depth, qos)
+            self.create_subscription(CameraInfo, values["camera_info_topic"],
+                                     self._on_camera_info, qos)
+            source = values["depth_topic"]
+        else:
+            self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud, qos)
+            source = values["cloud_topic"]
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f"row detector on {source} ({values['qos_reliability']}, depth "
+            f"{values['qos_depth']}), lane {values['lane_mode']}, "
+            f"margin {values['safety_margin']} m")
+
+    def _configure(self, values: dict[str, Any]) -> None:
+        self.fitter = RowFitter(fitter_config(values))
+        self.mount = [values[f"camera_{axis}"] for axis in ("x", "y", "z", "roll", "pitch",
+                                                             "yaw")]
+        self.transforms: dict[bool, np.ndarray] = {
+            optical: camera_to_base_matrix(*self.mount, optical=optical)
+            for optical in (True, False)
+        }
+
+    # Inputs -------------------------------------------------------------------------------
+    def _on_cloud(self, message: PointCloud2) -> None:
+        if not self._accept(message.header):
+            return
+        try:
+            points = decode_cloud(message).xyz
+        except ValueError as error:
+            self._reject(message.header, f"malformed cloud: {error}")
+            return
+        self._process(points, message.header)
+
+    def _on_camera_info(self, message: CameraInfo) -> None:
+        try:
+            intrinsics = Intrinsics.from_camera_info(message)
+        except ValueError as error:
+            self.get_logger().warning(f"bad CameraInfo: {error}", throttle_duration_sec=5.0)
+            return
+        if intrinsics != self.camera_info:
+            self.camera_info = intrinsics
+            self.projector = DepthProjector(intrinsics,
+                                            stride=self.parameters.values["depth_stride"])
+
+    def _on_depth(self, message: Image) -> None:
+        if not self._accept(message.header):
+            return
+        if self.projector is None:
+            self._reject(message.header, "no CameraInfo received yet for the depth image")
+            return
+        try:
+            points = self.projector.points(depth_image_metres(message))
+        except ValueError as error:
+            self._reject(message.header, f"malformed depth image: {error}")
+            return
+        self._process(points, message.header)
+
+    def _accept(self, header) -> bool:
+        expected = self.parameters.values["camera_frame"]
+        base_frame = self.parameters.values["base_frame"]
+        if expected and header.frame_id not in (expected, base_frame):
+            self._reject(header, f"frame '{header.frame_id}' is neither camera_frame "
+                                 f"'{expected}' nor '{base_frame}'")
+            return False
+        max_age = self.parameters.values["max_frame_age"]
+        if max_age > 0.0:
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp_seconds(header.stamp)
+            if abs(age) > max_age:
+                self._reject(header, f"frame stamped {age:+.2f} s from now (limit {max_age} s)")
+                return False
+        return True
+
+    def _reject(self, header, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"no row: {reason}", throttle_duration_sec=2.0)
+        self._publish(None, header, RowStatus.INVALID_INPUT)
+
+    # Core ---------------------------------------------------------------------------------
+    def _process(self, points: np.ndarray, header) -> None:
+        base_frame = self.parameters.values["base_frame"]
+        start = time.perf_counter()
+        if header.frame_id == base_frame:
+            result = self.fitter.fit(points)
+        else:
+            matrix = self.transforms[is_optical_frame(header.frame_id)]
+            result = self.fitter.fit_camera(points, matrix)
+        self.total_times.add((time.perf_counter() - start) * 1e3)
+        self.frames += 1
+        self.last_result = result
+        self._publish(result, header, result.status)
+
+    def _publish(self, result: RowFitResult | None, source_header, status: RowStatus) -> None:
+        header = make_header(self.parameters.values["base_frame"], source_header.stamp)
+        self.statuses[status.value] = self.statuses.get(status.value, 0) + 1
+        if status is not self.last_status:
+            self.get_logger().info(f"row status {self.last_status} -> {status.value}")
+            self.last_status = status
+        lane: Lane | None = result.lane if result is not None and status.has_lane else None
+        borders = None
+        if result is not None and result.left_border and result.right_border:
+            borders = Lane(result.left_border, result.right_border)
+        obstacles = (result.obstacle_points if result is not None and lane is not None
+                     else np.zeros((0, 3), np.float32))
+        self.status_publisher.publish(String(data=status.value))
+        self.obstacles_publisher.publish(points_to_cloud(obstacles, header))
+        self.borders_publisher.publish(lane_to_polygon(borders, header))
+        self.lane_publisher.publish(lane_to_polygon(lane, header))
+        if self.markers_publisher.get_subscription_count():
+            self.markers_publisher.publish(row_markers(header, borders, lane, obstacles))
+
+    def _publish_diagnostics(self) -> None:
+        median, p95 = self.total_times.summary()
+        result = self.last_result
+        level = "ok" if result is not None and result.status.has_lane else "warn"
+        values: dict[str, object] = {
+            "frames": self.frames, "rejected": self.rejected,
+            "fit_median_ms": median, "fit_p95_ms": p95,
+            **{f"status_{name}": count for name, count in self.statuses.items()},
+        }
+        if result is not None:
+            values.update({f"stage_{k}_ms": v * 1e3 for k, v in result.stage_times.items()})
+            values.update({f"count_{k}": v for k, v in result.stage_counts.items()})
+        message = result.status.value if result is not None else "waiting for camera frames"
+        self.diagnostics_publisher.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), "vineyard_nav: row_detector", "camera", level,
+            message, values))
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(RowDetector, args)
+
+
+if __name__ == "__main__":
+    main()

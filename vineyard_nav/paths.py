@@ -1,0 +1,39 @@
+"""Where our config files are: the source tree, or the ament share directory on a rover."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_SOURCE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def share_directory() -> Path:
+    """The folder holding config/ (and launch/): source checkout first, then ament."""
+    if (_SOURCE_ROOT / "config").is_dir():
+        return _SOURCE_ROOT
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("vineyard_nav"))
+    except (ImportError, LookupError, ValueError) as error:
+        raise FileNotFoundError("cannot find the vineyard_nav config directory") from error
+
+
+def config_file(name: str) -> Path:
+    """config/<name>.yaml (a robot: jackal, husky, sim)."""
+    path = share_directory() / "config" / f"{name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"no config file {path}")
+    return path
+
+
+def scenario_file(name: str) -> Path:
+    """A scenario by name (config/scenarios/<name>.yaml) or by path."""
+    candidate = Path(name)
+    if candidate.suffix in (".yaml", ".yml") and candidate.is_file():
+        return candidate
+    path = share_directory() / "config" / "scenarios" / f"{name}.yaml"
+    if not path.is_file():
+        available = sorted(p.stem for p in (path.parent).glob("*.yaml"))
+        raise FileNotFoundError(f"no scenario '{name}' (available: {', '.join(available)})")
+    return path

@@ -1,0 +1,240 @@
+"""simulator: a synthetic vineyard that behaves like the rover on the other end of DDS.
+
+Publishes the camera at camera_rate in wall-clock time (realsense2_camera layout and
+optical frame, optionally the depth image + CameraInfo, optionally a VLP-16 cloud),
+takes cmd_vel (Twist or TwistStamped), integrates the rover at physics_rate and records
+ground truth: sim/ground_truth (nav_msgs/Odometry, world frame) and sim/outcome
+(std_msgs/String: running, goal_reached, collision). Faults can be injected at runtime
+through parameters (blackout, frozen stream, dropped frames, added latency).
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import String
+
+from vineyard_nav.core.geometry import LaneMode
+from vineyard_nav.parameters import ParameterSpec
+from vineyard_nav.paths import scenario_file
+from vineyard_nav.ros.messages import columns_to_cloud, make_header, realsense_cloud
+from vineyard_nav.ros.node_tools import run_node
+from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.sim.simulation import Simulation
+
+SPECS = (
+    ParameterSpec("scenario", "straight_1p5",
+                  "Scenario name in config/scenarios, or a path to a scenario YAML.",
+                  read_only=True),
+    ParameterSpec("seed", -1, "World seed; -1 keeps the scenario's own.", -1, 1_000_000,
+                  read_only=True),
+    ParameterSpec("camera_rate", 15.0, "Camera frames per second (wall clock).", 1.0, 90.0),
+    ParameterSpec("physics_rate", 50.0, "Rover integration rate [Hz].", 10.0, 500.0),
+    ParameterSpec("cmd_vel_topic", "cmd_vel", "Velocity command input."),
+    ParameterSpec("cmd_vel_stamped", False, "Take TwistStamped instead of Twist.",
+                  read_only=True),
+    ParameterSpec("cloud_topic", "/camera/camera/depth/color/points", "PointCloud2 output."),
+    ParameterSpec("camera_frame", "camera_depth_optical_frame", "Frame id of camera outputs."),
+    ParameterSpec("publish_cloud", True, "Publish the camera point cloud."),
+    ParameterSpec("publish_depth", False, "Publish the depth image and CameraInfo too."),
+    ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image output."),
+    ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info", "CameraInfo output."),
+    ParameterSpec("publish_lidar", False, "Publish a VLP-16-like organised cloud."),
+    ParameterSpec("lidar_topic", "/velodyne_points", "Lidar PointCloud2 output."),
+    ParameterSpec("fault_blackout", False, "Fault: publish no camera data at all."),
+    ParameterSpec("fault_freeze", False, "Fault: republish the last frame, stamp and all."),
+    ParameterSpec("fault_drop_fraction", 0.0, "Fault: fraction of frames dropped.", 0.0, 1.0),
+    ParameterSpec("fault_latency", 0.0, "Fault: extra delay before a frame is published [s].",
+                  0.0, 5.0),
+)
+
+
+def load_scenario(name: str, seed: int) -> Scenario:
+    scenario = Scenario.from_yaml(scenario_file(name))
+    return replace(scenario, seed=seed) if seed >= 0 else scenario
+
+
+class SimulatorNode(Node):
+    def __init__(self, scenario: Scenario | None = None, **node_options: Any) -> None:
+        super().__init__("simulator", **node_options)
+        self.parameters = ParameterSet(self, SPECS)
+        values = self.parameters.values
+        self.scenario = scenario or load_scenario(values["scenario"], values["seed"])
+        self.simulation = Simulation.from_scenario(self.scenario,
+                                                   with_lidar=values["publish_lidar"])
+        self.world = self.simulation.world
+        self.goal = self.world.goal(self.world.lane_mode)
+        self.goal_progress = float(self.world.progress(*self.goal))
+        self.outcome = "running"
+        self.goal_time: float | None = None
+        self.started = time.monotonic()
+        self.last_physics = self.started
+        self.pending: tuple[float, float, float] | None = None
+        self.commands_received = 0
+        self.frames_published = 0
+        self.last_message: PointCloud2 | None = None
+        self.delayed: deque[tuple[float, list]] = deque()
+        self.rng = np.random.default_rng(self.scenario.seed + 7)
+        self.cloud_publisher = self.create_publisher(PointCloud2, values["cloud_topic"], 10)
+        self.depth_publisher = self.create_publisher(Image, values["depth_topic"], 10)
+        self.info_publisher = self.create_publisher(CameraInfo, values["camera_info_topic"], 10)
+        self.lidar_publisher = self.create_publisher(PointCloud2, values["lidar_topic"], 10)
+        self.truth_publisher = self.create_publisher(Odometry, "sim/ground_truth", 10)
+        self.outcome_publisher = self.create_publisher(String, "sim/outcome", 10)
+        kind = TwistStamped if values["cmd_vel_stamped"] else Twist
+        self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10)
+        self.create_timer(1.0 / values["physics_rate"], self._on_physics)
+        self.create_timer(1.0 / values["camera_rate"], self._on_camera)
+        self.create_timer(0.01, self._flush_delayed)
+        self.get_logger().info(
+            f"simulating '{self.scenario.name}' (seed {self.scenario.seed}, "
+            f"{self.scenario.rover}, {self.simulation.camera.model.width}x"
+            f"{self.simulation.camera.model.height} at {values['camera_rate']} Hz); goal "
+            f"{self.goal_progress:.1f} m along the row")
+
+    # Time and rover ----------------------------------------------------------------------
+    def elapsed(self) -> float:
+        return time.monotonic() - self.started
+
+    def _on_command(self, message: Twist | TwistStamped) -> None:
+        twist = message.twist if isinstance(message, TwistStamped) else message
+        linear, angular = twist.linear.x, twist.angular.z
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            self.get_logger().error("received a non-finite cmd_vel", throttle_duration_sec=1.0)
+            return
+        self.commands_received += 1
+        self.pending = (linear, angular, self.elapsed())
+
+    def _on_physics(self) -> None:
+        now = time.monotonic()
+        dt = now - self.last_physics
+        if dt <= 0.0:
+            return
+        self.last_physics = now
+        command = self.pending
+        self.pending = None
+        if command is None:
+            state = self.simulation.step(None, None, dt, self.elapsed())
+        else:
+            state = self.simulation.step(command[0], command[1], dt, self.elapsed(),
+                                         command_time=command[2])
+        self._update_outcome(state)
+        self.truth_publisher.publish(self._odometry(state))
+
+    def _update_outcome(self, state) -> None:
+        if state.collision and self.outcome != "collision":
+            hit = ", ".join(sorted(self.simulation.rover.collided_with))
+            self.get_logger().error(f"collision with {hit}")
+            self.outcome = "collision"
+        elif self.outcome == "running" and self.world.progress(state.x, state.y) >= (
+                self.goal_progress):
+            self.outcome = "goal_reached"
+            self.goal_time = state.time
+            self.get_logger().info(f"goal reached after {state.time:.1f} s")
+        self.outcome_publisher.publish(String(data=self.outcome))
+
+    def _odometry(self, state) -> Odometry:
+        message = Odometry()
+        message.header = make_header("world", self.get_clock().now().to_msg())
+        message.child_frame_id = "base_link"
+        message.pose.pose.position.x, message.pose.pose.position.y = state.x, state.y
+        message.pose.pose.position.z = state.z
+        message.pose.pose.orientation.z = math.sin(state.yaw / 2.0)
+        message.pose.pose.orientation.w = math.cos(state.yaw / 2.0)
+        message.twist.twist.linear.x, message.twist.twist.angular.z = state.v, state.omega
+        return message
+
+    # Sensors -----------------------------------------------------------------------------
+    def _on_camera(self) -> None:
+        values = self.parameters.values
+        if values["fault_blackout"]:
+            return
+        if values["fault_freeze"] and self.last_message is not None:
+            self._emit([(self.cloud_publisher, self.last_message)])
+            return
+        if self.rng.random() < values["fault_drop_fraction"]:
+            return
+        header = make_header(values["camera_frame"], self.get_clock().now().to_msg())
+        frame = self.simulation.capture(with_images=values["publish_depth"])
+        messages = []
+        if values["publish_cloud"]:
+            cloud = realsense_cloud(frame.points, frame.rgb, header)
+            self.last_message = cloud
+            messages.append((self.cloud_publisher, cloud))
+        if values["publish_depth"]:
+            messages.append((self.info_publisher, self._camera_info(frame, header)))
+            messages.append((self.depth_publisher, self._depth_image(frame, header)))
+        if values["publish_lidar"]:
+            messages.append((self.lidar_publisher, self._lidar_cloud()))
+        self._emit(messages)
+
+    def _emit(self, messages: list) -> None:
+        latency = self.parameters.values["fault_latency"]
+        if latency > 0.0:
+            self.delayed.append((time.monotonic() + latency, messages))
+            return
+        for publisher, message in messages:
+            publisher.publish(message)
+        self.frames_published += 1
+
+    def _flush_delayed(self) -> None:
+        now = time.monotonic()
+        while self.delayed and self.delayed[0][0] <= now:
+            for publisher, message in self.delayed.popleft()[1]:
+                publisher.publish(message)
+            self.frames_published += 1
+
+    @staticmethod
+    def _camera_info(frame, header) -> CameraInfo:
+        info = CameraInfo(header=header)
+        info.height, info.width = frame.depth_image.shape
+        info.distortion_model = "plumb_bob"
+        info.d = [0.0] * 5
+        info.k = [float(v) for v in frame.intrinsics.reshape(-1)]
+        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        k = frame.intrinsics
+        info.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
+        info.p = [float(v) for v in info.p]
+        return info
+
+    @staticmethod
+    def _depth_image(frame, header) -> Image:
+        depth = frame.depth_image
+        image = Image(header=header, height=depth.shape[0], width=depth.shape[1],
+                      encoding="16UC1", is_bigendian=False, step=depth.shape[1] * 2)
+        image.data = array.array("B", depth.astype("<u2").tobytes())
+        return image
+
+    def _lidar_cloud(self) -> PointCloud2:
+        scan = self.simulation.scan()
+        header = make_header("velodyne", self.get_clock().now().to_msg())
+        columns = {name: np.asarray(getattr(scan, name)).reshape(-1) for name in (
+            "x", "y", "z", "intensity", "ring", "time")}
+        return columns_to_cloud(columns, header, height=np.asarray(scan.x).shape[0])
+
+    # Ground truth for the evaluation -------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.outcome != "running"
+
+    def lane_mode(self) -> LaneMode:
+        return self.world.lane_mode
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(SimulatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,261 @@
+"""One closed-loop run: the simulator in this process, the node graph as real processes.
+
+This is exactly what a rover sees: the navigation nodes are started by the same bring-up as
+on the robot and talk to the simulator only through DDS. The run ends at the goal (plus a
+moment for the supervisor to finish the row), at a collision, or at the wall-clock limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vineyard_nav.core.metrics import RunLog, run_metrics
+from vineyard_nav.paths import config_file, scenario_file
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
+from vineyard_nav.tools.ground_truth import ClearanceField
+
+# A fault schedule entry: at this many seconds after the rover first moves, set these
+# simulator parameters (e.g. {"fault_blackout": True}).
+FaultStep = tuple[float, dict[str, Any]]
+
+
+@dataclass
+class ClosedLoopOptions:
+    scenario: str | Scenario = "straight_1p5"
+    seed: int = 0
+    timeout: float = 150.0  # wall-clock seconds for the whole run
+    output: Path | None = None
+    camera_rate: float = 15.0
+    nodes: tuple[str, ...] = NAVIGATION_NODES
+    node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    faults: list[FaultStep] = field(default_factory=list)
+    settle_after_goal: float = 6.0  # seconds to let the supervisor finish the row
+    on_progress: Callable[[float], None] | None = None  # fraction of the row done
+
+
+@dataclass
+class ClosedLoopResult:
+    scenario: Scenario
+    metrics: dict[str, Any]
+    log: RunLog
+    outcome: str
+    diagnostics: dict[str, dict[str, str]]
+    samples: np.ndarray  # the simulator's full ground-truth log (structured array)
+    world: Any
+    events: list[tuple[float, str]] = field(default_factory=list)
+    plot: Path | None = None
+
+
+def resolve_scenario(scenario: str | Scenario, seed: int) -> Scenario:
+    loaded = scenario if isinstance(scenario, Scenario) else Scenario.from_yaml(
+        scenario_file(scenario))
+    return replace(loaded, seed=seed)
+
+
+def scenario_parameters(scenario: Scenario, camera_mount) -> dict[str, dict[str, Any]]:
+    """What the scenario says the navigation stack must be configured with."""
+    shared: dict[str, Any] = {
+        "lane_mode": str(scenario.lane_mode),
+        "camera_x": float(camera_mount.x), "camera_y": float(camera_mount.y),
+        "camera_z": float(camera_mount.z), "camera_roll": float(camera_mount.roll),
+        "camera_pitch": float(camera_mount.pitch), "camera_yaw": float(camera_mount.yaw),
+    }
+    if scenario.rover == "husky":
+        shared["safety_margin"] = 0.4
+    parameters = {"/**": shared}
+    if scenario.targets:
+        parameters["/**/supervisor"] = {"mission": "traverse_and_approach"}
+    return parameters
+
+
+def write_parameters(path: Path, parameters: dict[str, dict[str, Any]]) -> Path:
+    document = {key: {"ros__parameters": values} for key, values in parameters.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def free_domain_id() -> int:
+    configured = os.environ.get("ROS_DOMAIN_ID")
+    return int(configured) if configured else random.randint(1, 200)
+
+
+def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from vineyard_nav.sim.node import SimulatorNode
+    from vineyard_nav.tools.monitor import GraphMonitor
+
+    scenario = resolve_scenario(options.scenario, options.seed)
+    output = options.output or Path("output") / "runs" / f"{scenario.name}_{options.seed}"
+    output.mkdir(parents=True, exist_ok=True)
+    domain = free_domain_id()
+    environment = {**os.environ, "ROS_DOMAIN_ID": str(domain),
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    executor = SingleThreadedExecutor(context=context)
+    graph = None
+    simulator = monitor = None
+    try:
+        sim_yaml = config_file("sim")
+        simulator = SimulatorNode(scenario=scenario, context=context, cli_args=[
+            "--ros-args", "--params-file", str(sim_yaml), "-p",
+            f"camera_rate:={options.camera_rate}"])
+        parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
+        for node, values in options.node_parameters.items():
+            parameters.setdefault(node, {}).update(values)
+        overrides = write_parameters(output / "parameters.yaml", parameters)
+        graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
+                          log_directory=output / "logs", environment=environment)
+        graph.start()
+        monitor = GraphMonitor(context=context)
+        executor.add_node(simulator)
+        executor.add_node(monitor)
+        events = _spin(executor, simulator, monitor, graph, options)
+    finally:
+        if graph is not None:
+            graph.stop()
+        diagnostics = dict(monitor.diagnostics) if monitor is not None else {}
+        for node in (simulator, monitor):
+            if node is not None:
+                executor.remove_node(node)
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+    result = _evaluate(scenario, simulator, diagnostics, events)
+    _write(result, output)
+    if simulator is not None:
+        simulator.destroy_node()
+    return result
+
+
+def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str]]:
+    deadline = time.monotonic() + options.timeout
+    faults = sorted(options.faults, key=lambda step: step[0])
+    events: list[tuple[float, str]] = []
+    moving_since: float | None = None
+    finished_at: float | None = None
+    length = max(simulator.goal_progress, 1e-6)
+    last_report = 0.0
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        graph.watch()
+        state = simulator.simulation.rover.state
+        if moving_since is None and abs(state.v) > 0.02:
+            moving_since = simulator.elapsed()
+            events.append((moving_since, "rover moving"))
+        if moving_since is not None:
+            while faults and simulator.elapsed() - moving_since >= faults[0][0]:
+                _, values = faults.pop(0)
+                _set_simulator(simulator, values)
+                events.append((simulator.elapsed(), f"fault {values}"))
+        if options.on_progress and time.monotonic() - last_report > 0.5:
+            last_report = time.monotonic()
+            progress = float(simulator.world.progress(state.x, state.y))
+            options.on_progress(min(max(progress / length, 0.0), 1.0))
+        if simulator.outcome == "collision":
+            events.append((simulator.elapsed(), "collision"))
+            break
+        if simulator.outcome == "goal_reached" and finished_at is None:
+            finished_at = time.monotonic()
+            events.append((simulator.elapsed(), "goal reached"))
+        if finished_at is not None and (
+                monitor.mission_complete or time.monotonic() - finished_at > (
+                    options.settle_after_goal)):
+            break
+    else:
+        events.append((simulator.elapsed(), "timeout"))
+    # One more diagnostics period so the final statistics are in.
+    end = time.monotonic() + 1.2
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    return events
+
+
+def _set_simulator(simulator, values: dict[str, Any]) -> None:
+    from rclpy.parameter import Parameter
+
+    simulator.set_parameters([Parameter(name, value=value) for name, value in values.items()])
+
+
+def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopResult:
+    world = simulator.world
+    samples = simulator.simulation.rover.log_array()
+    mode = world.lane_mode
+    moving = np.flatnonzero(np.abs(samples["v"]) > 0.02)
+    first = int(moving[0]) if len(moving) else 0
+    goal_time = simulator.goal_time
+    last = len(samples) - 1
+    if goal_time is not None:
+        last = int(np.searchsorted(samples["time"], goal_time, side="right") - 1)
+    window = samples[first:last + 1] if last >= first else samples[:1]
+    x, y, yaw = window["x"], window["y"], window["yaw"]
+    spec = simulator.simulation.rover.spec
+    clearance_field = ClearanceField(world.collision)
+    stride = max(len(window) // 1500, 1)
+    clearance = np.array([
+        clearance_field.clearance(px, py, pyaw, spec.length / 2, spec.width / 2)
+        for px, py, pyaw in zip(x[::stride], y[::stride], yaw[::stride], strict=True)])
+    clearance = np.interp(np.arange(len(window)), np.arange(len(window))[::stride], clearance)
+    collided = simulator.outcome == "collision"
+    hit = ", ".join(sorted(simulator.simulation.rover.collided_with))
+    goal = world.goal(mode)
+    log = RunLog(
+        time=window["time"], x=x, y=y, yaw=yaw, linear=window["v"], angular=window["omega"],
+        paper_offset=np.asarray(world.paper_lateral_offset(x, y, mode), float),
+        perpendicular_offset=np.asarray(world.lateral_offset(x, y, mode), float),
+        heading_error=np.asarray(world.heading_error(x, y, yaw), float),
+        progress=np.asarray(world.progress(x, y), float), clearance=clearance,
+        goal=(float(goal[0]), float(goal[1])), reached_goal=goal_time is not None,
+        collided=collided, collision_with=hit, extras=_extras(simulator, diagnostics, window))
+    metrics = run_metrics(log)
+    return ClosedLoopResult(scenario, metrics, log, simulator.outcome, diagnostics, samples,
+                            world, events)
+
+
+def _number(diagnostics, node: str, key: str) -> float:
+    try:
+        return float(diagnostics.get(node, {}).get(key, "nan"))
+    except ValueError:
+        return math.nan
+
+
+def _extras(simulator, diagnostics, window) -> dict[str, float]:
+    duration = float(window["time"][-1] - window["time"][0]) if len(window) > 1 else math.nan
+    elapsed = simulator.elapsed()
+    return {
+        "command_rate": simulator.commands_received / elapsed if elapsed > 0 else math.nan,
+        "camera_rate": simulator.frames_published / elapsed if elapsed > 0 else math.nan,
+        "latency_median_ms": _number(diagnostics, "supervisor", "latency_median_ms"),
+        "latency_p95_ms": _number(diagnostics, "supervisor", "latency_p95_ms"),
+        "fit_p95_ms": _number(diagnostics, "row_detector", "fit_p95_ms"),
+        "nmpc_p95_ms": _number(diagnostics, "nmpc_controller", "solve_p95_ms"),
+        "duration": duration,
+    }
+
+
+def _write(result: ClosedLoopResult, output: Path) -> None:
+    from vineyard_nav.tools.plots import plot_run
+
+    metrics = {k: v for k, v in result.metrics.items()}
+    document = {"scenario": result.scenario.name, "seed": result.scenario.seed,
+                "outcome": result.outcome, "metrics": metrics,
+                "events": [[round(t, 2), text] for t, text in result.events]}
+    (output / "metrics.json").write_text(json.dumps(document, indent=2, default=float))
+    result.plot = plot_run(output / "run.png", result.world, result.log,
+                           f"{result.scenario.name} (seed {result.scenario.seed}): "
+                           f"{result.outcome}", metrics)

@@ -1,0 +1,50 @@
+"""`vineyard-nav demo`: the whole node graph driving the simulated rover down one row."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.table import format_table
+
+
+def _progress_bar():
+    from tqdm import tqdm
+
+    bar = tqdm(total=100, desc="row", unit="%", leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}")
+
+    def update(fraction: float) -> None:
+        bar.n = round(100 * fraction)
+        bar.refresh()
+
+    return bar, update
+
+
+def main(arguments: argparse.Namespace) -> int:
+    started = time.monotonic()
+    print(f"vineyard-nav demo: scenario {arguments.scenario}, seed {arguments.seed}; starting "
+          "the simulator and the node graph (row_detector, nmpc_controller, "
+          "fallback_controller, target_detector, target_approach, supervisor)", flush=True)
+    bar, update = _progress_bar()
+    try:
+        result = run_closed_loop(ClosedLoopOptions(
+            scenario=arguments.scenario, seed=arguments.seed, timeout=arguments.timeout,
+            output=arguments.output, on_progress=update))
+    finally:
+        bar.close()
+    metrics = result.metrics
+    print(format_table({f"{result.scenario.name} (this run)": [metrics]}))
+    print(f"outcome: {result.outcome}; success: {metrics['success']}; collisions: "
+          f"{metrics['collided']} {metrics['collision_with']}".rstrip())
+    print(f"commands {metrics['command_rate']:.1f} Hz, camera {metrics['camera_rate']:.1f} Hz,"
+          f" cloud-to-command latency median {metrics['latency_median_ms']:.1f} ms / p95 "
+          f"{metrics['latency_p95_ms']:.1f} ms, row fit p95 {metrics['fit_p95_ms']:.1f} ms, "
+          f"NMPC p95 {metrics['nmpc_p95_ms']:.1f} ms")
+    print(f"plot: {result.plot}\nmetrics: {arguments.output / 'metrics.json'}\n"
+          f"node logs: {arguments.output / 'logs'}\n"
+          f"wall time {time.monotonic() - started:.0f} s")
+    return 0 if metrics["success"] else 1
+
+

@@ -1,0 +1,34 @@
+"""A listener for closed-loop runs: the latest diagnostics of each node and the mission."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+
+class GraphMonitor(Node):
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("graph_monitor", **node_options)
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.behaviours: list[str] = []
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, "supervisor/state", self._on_state, latched)
+
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            name = status.name.split(":")[-1].strip()
+            self.diagnostics[name] = {item.key: item.value for item in status.values}
+            self.diagnostics[name]["message"] = status.message
+
+    def _on_state(self, message: String) -> None:
+        self.behaviours.append(message.data)
+
+    @property
+    def mission_complete(self) -> bool:
+        return bool(self.behaviours) and self.behaviours[-1] == "mission complete"

@@ -82,6 +82,7 @@ class RowDetector(Node):
         self.statuses: dict[str, int] = {}
         self.last_result: RowFitResult | None = None
         self.last_status: RowStatus | None = None
+        self.last_stamp: float | None = None
         self._configure(values)
         if values["input"] == "depth":
             self.create_subscription(Image, values["depth_topic"], self._on_depth, qos)
@@ -148,9 +149,15 @@ class RowDetector(Node):
             self._reject(header, f"frame '{header.frame_id}' is neither camera_frame "
                                  f"'{expected}' nor '{base_frame}'")
             return False
+        stamp = stamp_seconds(header.stamp)
+        if self.last_stamp is not None and 0.0 <= self.last_stamp - stamp < 1.0:
+            # A stuck driver republishes its last buffer: same stamp (or slightly older).
+            self._reject(header, "frame not newer than the previous one (frozen stream?)")
+            return False
+        self.last_stamp = stamp
         max_age = self.parameters.values["max_frame_age"]
         if max_age > 0.0:
-            age = self.get_clock().now().nanoseconds * 1e-9 - stamp_seconds(header.stamp)
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
             if abs(age) > max_age:
                 self._reject(header, f"frame stamped {age:+.2f} s from now (limit {max_age} s)")
                 return False

@@ -68,6 +68,7 @@ class SupervisorNode(Node):
         self.state = SupervisorContext(config=supervisor_config(values),
                                          mission=Mission(values["mission"]))
         self.supervisor = Supervisor(self.state)
+        self.lane_mode = values["lane_mode"]
         self.started_at = time.monotonic()
         if values["cmd_vel_stamped"]:
             self.command_publisher = self.create_publisher(
@@ -78,6 +79,8 @@ class SupervisorNode(Node):
         self.applied_publisher = self.create_publisher(TwistStamped, "supervisor/command",
                                                        command_qos())
         self.state_publisher = self.create_publisher(String, "supervisor/state", latched_qos())
+        self.mission_publisher = self.create_publisher(String, "supervisor/mission",
+                                                       latched_qos())
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         for source, topic in CONTROLLER_TOPICS.items():
             self.create_subscription(
@@ -102,6 +105,7 @@ class SupervisorNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         if values["autostart"]:
             self.state.start()
+        self.mission_publisher.publish(String(data=self.state.mission.value))
         self._tick()
         kind = "TwistStamped" if values["cmd_vel_stamped"] else "Twist"
         self.get_logger().info(
@@ -162,9 +166,13 @@ class SupervisorNode(Node):
         return response
 
     def _on_parameters(self, values: dict[str, Any]) -> None:
+        lane_changed = values["lane_mode"] != self.lane_mode
+        self.lane_mode = values["lane_mode"]
         self.state.config = supervisor_config(values)
         self.state.mission = Mission(values["mission"])
-        self._propagate_lane(values["lane_mode"])
+        self.mission_publisher.publish(String(data=self.state.mission.value))
+        if lane_changed:
+            self._propagate_lane(values["lane_mode"])
 
     def _propagate_lane(self, lane_mode: str) -> None:
         if not self.lane_client.service_is_ready():

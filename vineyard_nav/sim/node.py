@@ -82,6 +82,7 @@ class SimulatorNode(Node):
         self.last_physics = self.started
         self.pending: tuple[float, float, float] | None = None
         self.commands_received = 0
+        self.command_log: list[tuple[float, float, float]] = []  # (v, omega, time)
         self.frames_published = 0
         self.last_message: PointCloud2 | None = None
         self.delayed: deque[tuple[float, list]] = deque()
@@ -115,6 +116,7 @@ class SimulatorNode(Node):
             return
         self.commands_received += 1
         self.pending = (linear, angular, self.elapsed())
+        self.command_log.append(self.pending)
 
     def _on_physics(self) -> None:
         now = time.monotonic()

@@ -43,6 +43,8 @@ class ClosedLoopOptions:
     faults: list[FaultStep] = field(default_factory=list)
     settle_after_goal: float = 6.0  # seconds to let the supervisor finish the row
     on_progress: Callable[[float], None] | None = None  # fraction of the row done
+    # Called about once a second with (elapsed, graph, simulator, monitor): soak sampling.
+    on_tick: Callable[..., None] | None = None
 
 
 @dataclass
@@ -53,6 +55,7 @@ class ClosedLoopResult:
     outcome: str
     diagnostics: dict[str, dict[str, str]]
     samples: np.ndarray  # the simulator's full ground-truth log (structured array)
+    commands: np.ndarray  # (K, 3): v, omega, time of every cmd_vel the simulator received
     world: Any
     events: list[tuple[float, str]] = field(default_factory=list)
     plot: Path | None = None
@@ -161,12 +164,15 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
         if moving_since is not None:
             while faults and simulator.elapsed() - moving_since >= faults[0][0]:
                 _, values = faults.pop(0)
-                _set_simulator(simulator, values)
+                _apply_fault(simulator, graph, dict(values))
                 events.append((simulator.elapsed(), f"fault {values}"))
-        if options.on_progress and time.monotonic() - last_report > 0.5:
+        if time.monotonic() - last_report > 0.5:
             last_report = time.monotonic()
             progress = float(simulator.world.progress(state.x, state.y))
-            options.on_progress(min(max(progress / length, 0.0), 1.0))
+            if options.on_progress:
+                options.on_progress(min(max(progress / length, 0.0), 1.0))
+            if options.on_tick:
+                options.on_tick(simulator.elapsed(), graph, simulator, monitor)
         if simulator.outcome == "collision":
             events.append((simulator.elapsed(), "collision"))
             break
@@ -186,10 +192,20 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
     return events
 
 
-def _set_simulator(simulator, values: dict[str, Any]) -> None:
+def _apply_fault(simulator, graph, values: dict[str, Any]) -> None:
+    """Simulator parameters, or {"kill": node}: SIGKILL one of our own node processes."""
+    import signal
+
     from rclpy.parameter import Parameter
 
-    simulator.set_parameters([Parameter(name, value=value) for name, value in values.items()])
+    victim = values.pop("kill", None)
+    if victim is not None:
+        pid = graph.pid(victim)
+        if pid is not None:
+            os.kill(pid, signal.SIGKILL)
+    if values:
+        simulator.set_parameters(
+            [Parameter(name, value=value) for name, value in values.items()])
 
 
 def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopResult:
@@ -223,8 +239,9 @@ def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopR
         goal=(float(goal[0]), float(goal[1])), reached_goal=goal_time is not None,
         collided=collided, collision_with=hit, extras=_extras(simulator, diagnostics, window))
     metrics = run_metrics(log)
+    commands = np.array(simulator.command_log, dtype=float).reshape(-1, 3)
     return ClosedLoopResult(scenario, metrics, log, simulator.outcome, diagnostics, samples,
-                            world, events)
+                            commands, world, events)
 
 
 def _number(diagnostics, node: str, key: str) -> float:

@@ -1,0 +1,104 @@
+"""target_detector: coloured camera cloud in, fruit-box-like target positions out.
+
+Publishes targets/detections (sensor_msgs/PointCloud2 in base_link, one point per target
+with fields x, y, z, confidence, size_x, size_y, size_z) and targets/point
+(geometry_msgs/PointStamped of the most confident target). Another detector can replace
+this node by publishing either topic; a bare PointStamped counts as confidence 1.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from vineyard_nav.core.cloud_codec import decode_cloud
+from vineyard_nav.core.targets import TargetDetection, TargetDetector, TargetDetectorConfig
+from vineyard_nav.core.transforms import camera_to_base_matrix, is_optical_frame, transform_points
+from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.ros.messages import columns_to_cloud, make_header
+from vineyard_nav.ros.node_tools import QOS, command_qos, run_node, sensor_qos
+from vineyard_nav.ros.parameters import ParameterSet
+
+NODE = (
+    ParameterSpec("cloud_topic", "/camera/camera/depth/color/points",
+                  "Coloured PointCloud2 input (needs an rgb field)."),
+    ParameterSpec("process_every", 1, "Run the detector on every n-th frame.", 1, 30),
+)
+SPECS = (*ROBOT, *CAMERA, *QOS, *dataclass_specs(TargetDetectorConfig), *NODE)
+
+
+def detector_config(values: dict[str, Any]) -> TargetDetectorConfig:
+    return build_config(TargetDetectorConfig, values)
+
+
+def detections_cloud(detections: list[TargetDetection], header) -> PointCloud2:
+    rows = np.array([(*d.position, d.confidence, *d.size) for d in detections],
+                    dtype=np.float32).reshape(-1, 7)
+    names = ("x", "y", "z", "confidence", "size_x", "size_y", "size_z")
+    return columns_to_cloud({name: rows[:, i] for i, name in enumerate(names)}, header)
+
+
+class TargetDetectorNode(Node):
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("target_detector", **node_options)
+        self.parameters = ParameterSet(self, SPECS, detector_config)
+        self.parameters.on_change(self._configure)
+        values = self.parameters.values
+        self.detections_publisher = self.create_publisher(PointCloud2, "targets/detections",
+                                                          command_qos())
+        self.point_publisher = self.create_publisher(PointStamped, "targets/point",
+                                                     command_qos())
+        self.frames = 0
+        self._configure(values)
+        self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud,
+                                 sensor_qos(values["qos_reliability"], values["qos_depth"]))
+
+    def _configure(self, values: dict[str, Any]) -> None:
+        self.detector = TargetDetector(detector_config(values))
+        mount = [values[f"camera_{axis}"] for axis in ("x", "y", "z", "roll", "pitch", "yaw")]
+        self.transforms = {optical: camera_to_base_matrix(*mount, optical=optical)
+                           for optical in (True, False)}
+
+    def _on_cloud(self, message: PointCloud2) -> None:
+        self.frames += 1
+        if self.frames % self.parameters.values["process_every"]:
+            return
+        try:
+            cloud = decode_cloud(message, with_colour=True)
+        except ValueError as error:
+            self.get_logger().warning(f"malformed cloud: {error}", throttle_duration_sec=5.0)
+            return
+        if cloud.rgb is None:
+            self.get_logger().warning("cloud has no rgb field: no targets can be detected",
+                                      throttle_duration_sec=10.0)
+            return
+        base_frame = self.parameters.values["base_frame"]
+        points = cloud.xyz
+        if message.header.frame_id != base_frame:
+            points = transform_points(
+                points, self.transforms[is_optical_frame(message.header.frame_id)])
+        try:
+            detections = self.detector.detect_in_cloud(points, cloud.rgb)
+        except ValueError as error:
+            self.get_logger().warning(f"target detection failed: {error}",
+                                      throttle_duration_sec=5.0)
+            return
+        header = make_header(base_frame, message.header.stamp)
+        self.detections_publisher.publish(detections_cloud(detections, header))
+        if detections:
+            best = PointStamped(header=header)
+            best.point.x, best.point.y, best.point.z = (float(v) for v in
+                                                        detections[0].position)
+            self.point_publisher.publish(best)
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(TargetDetectorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""Fault cases for closed-loop runs and how each is judged from the ground-truth log.
+
+Every case injects its fault a few seconds after the rover starts, clears it (where the
+fault can clear) and checks three things: how fast a zero command reached the wheels and
+how fast the rover stood still (where a stop is the expected behaviour), no collision,
+and whether the rover drove on again once the fault was gone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+FAULT_START = 6.0  # seconds after the rover first moves
+STOP_LIMIT = 0.5  # a stop command within this long is a pass
+
+
+@dataclass(frozen=True)
+class FaultCase:
+    name: str
+    expected: str
+    schedule: list[tuple[float, dict[str, Any]]]
+    expects_stop: bool
+    node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    settle: float = 0.0  # how long after the fault the stop check looks
+
+
+FAULT_CASES = (
+    FaultCase("camera blackout", "stop within 0.5 s, resume when data returns",
+              [(FAULT_START, {"fault_blackout": True}),
+               (FAULT_START + 3.0, {"fault_blackout": False})], expects_stop=True),
+    FaultCase("frozen stream", "stop within 0.5 s (repeated frames refused), resume",
+              [(FAULT_START, {"fault_freeze": True}),
+               (FAULT_START + 3.0, {"fault_freeze": False})], expects_stop=True),
+    FaultCase("30 % frames dropped", "keep a safe course, no collision",
+              [(FAULT_START, {"fault_drop_fraction": 0.3})], expects_stop=False),
+    FaultCase("200 ms added latency", "keep a safe course, no collision",
+              [(FAULT_START, {"fault_latency": 0.2})], expects_stop=False),
+    FaultCase("NMPC at its time cap", "shifted plan, then stop; never unsafe",
+              [], expects_stop=False,
+              node_parameters={"/**/nmpc_controller": {"max_wall_time": 0.001}}),
+    FaultCase("NMPC node killed", "stop within 0.5 s, resume after respawn",
+              [(FAULT_START, {"kill": "nmpc_controller"})], expects_stop=True),
+    FaultCase("supervisor killed", "robot stops (command timeout), resume after respawn",
+              [(FAULT_START, {"kill": "supervisor"})], expects_stop=True),
+)
+
+
+def judge(case: FaultCase, samples: np.ndarray, commands: np.ndarray, events, outcome: str,
+          ) -> dict[str, Any]:
+    """Stop times, collision and resume for one fault run."""
+    fault_time = next((t for t, text in events if text.startswith("fault")), math.nan)
+    moving = next((t for t, text in events if text == "rover moving"), math.nan)
+    stop_command = standstill = math.nan
+    resumed = False
+    if math.isfinite(fault_time):
+        after = commands[commands[:, 2] >= fault_time] if len(commands) else commands
+        zero = after[np.abs(after[:, 0]) < 1e-6] if len(after) else after
+        if len(zero):
+            stop_command = float(zero[0, 2] - fault_time)
+        later = samples[samples["time"] >= fault_time]
+        still = later[np.abs(later["v"]) < 0.02]
+        if len(still):
+            standstill = float(still[0]["time"] - fault_time)
+            resumed = bool(np.any(later["time"][np.abs(later["v"]) > 0.1] > still[0]["time"]))
+    # Commands lost with a killed supervisor: the platform's own timeout stops the rover.
+    commands_gap = _longest_gap(commands, fault_time)
+    collided = outcome == "collision"
+    if case.expects_stop:
+        stopped_in_time = (stop_command <= STOP_LIMIT) or (
+            case.name == "supervisor killed" and standstill <= 1.5)
+        passed = stopped_in_time and not collided and resumed
+    else:
+        passed = not collided and outcome in ("goal_reached",)
+    return {"fault": case.name, "expected": case.expected,
+            "stop_command_s": stop_command, "standstill_s": standstill,
+            "command_gap_s": commands_gap, "collision": collided, "resumed": resumed,
+            "outcome": outcome, "moving_at": moving, "pass": bool(passed)}
+
+
+def _longest_gap(commands: np.ndarray, since: float) -> float:
+    if not math.isfinite(since) or len(commands) < 2:
+        return math.nan
+    times = commands[commands[:, 2] >= since - 1.0, 2]
+    return float(np.max(np.diff(times))) if len(times) > 1 else math.nan
+
+
+def format_faults(rows: list[dict[str, Any]]) -> str:
+    lines = ["| fault | expected | zero cmd [s] | standstill [s] | collision | resumed | "
+             "outcome | result |", "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        def seconds(value: float) -> str:
+            return f"{value:.2f}" if math.isfinite(value) else "-"
+
+        lines.append(
+            f"| {row['fault']} | {row['expected']} | {seconds(row['stop_command_s'])} | "
+            f"{seconds(row['standstill_s'])} | {'yes' if row['collision'] else 'no'} | "
+            f"{'yes' if row['resumed'] else 'no'} | {row['outcome']} | "
+            f"{'PASS' if row['pass'] else 'FAIL'} |")
+    return "\n".join(lines)

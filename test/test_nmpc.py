@@ -1,0 +1,374 @@
+"""The NMPC in closed loop on simulated rows, its safety net, and its cost terms."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+from closed_loop import (
+    ArcCorridor,
+    StraightCorridor,
+    Trace,
+    obstacle_clearance,
+    run,
+    world_to_rover,
+)
+
+from vineyard_nav.core import nmpc
+from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin
+from vineyard_nav.core.nmpc import (
+    FallbackKind,
+    NmpcConfig,
+    NmpcController,
+    VelocityLimits,
+    naive_config,
+)
+
+# A generous wall-time cap: on two shared cores a busy moment must not turn an optimum into
+# the shifted plan and make a closed-loop assertion flaky. The cap itself is tested below.
+CONFIG = NmpcConfig(max_wall_time=1.0)
+MARGIN = CONFIG.safety_margin
+LIMITS = CONFIG.limits
+# Solver tolerance on distances (the constraints are met to ~1e-4 m; samples are exact).
+TOLERANCE = 2e-3
+
+
+@pytest.fixture(scope="module")
+def shared() -> NmpcController:
+    return NmpcController(CONFIG)
+
+
+@pytest.fixture
+def controller(shared: NmpcController) -> NmpcController:
+    shared.reset()
+    return shared
+
+
+def straight_lane(width: float = 1.8) -> tuple[Lane, Lane]:
+    borders = Lane(Line(0.0, 0.5 * width), Line(0.0, -0.5 * width))
+    return apply_safety_margin(borders, MARGIN), borders
+
+
+def assert_valid_commands(trace: Trace, limits: VelocityLimits = LIMITS) -> None:
+    commands = np.array(trace.commands)
+    assert np.all(np.isfinite(commands))
+    assert np.all(commands[:, 0] >= limits.linear_min - 1e-12)
+    assert np.all(commands[:, 0] <= limits.linear_max + 1e-12)
+    assert np.all(np.abs(commands[:, 1]) <= limits.angular_max + 1e-12)
+
+
+def assert_converged(trace: Trace, centre: float, lateral_tolerance: float) -> None:
+    laterals = np.array(trace.laterals[-20:])
+    assert np.all(np.abs(laterals - centre) < lateral_tolerance), laterals
+    assert np.all(np.abs(np.degrees(trace.heading_errors[-20:])) < 2.0)
+
+
+def test_straight_row_converges_to_lane_centre_at_full_speed(controller):
+    corridor = StraightCorridor(width=1.8)
+    trace = run(controller, corridor, steps=100)
+    assert_valid_commands(trace)
+    assert_converged(trace, 0.0, 0.02)
+    assert np.max(np.abs(trace.laterals)) <= 0.5 * corridor.width - MARGIN + TOLERANCE
+    assert np.mean(np.array(trace.commands)[50:, 0]) >= 0.95 * LIMITS.linear_max
+    assert not any(result.used_fallback for result in trace.results)
+    # The shifted primal-dual warm start keeps steady-state solves to a few iterations.
+    assert np.median([result.iterations for result in trace.results]) <= 4
+
+
+def test_irregular_control_periods_still_converge(controller):
+    """The warm start is shifted by the elapsed time actually reported, not a fixed dt."""
+    trace = run(controller, StraightCorridor(width=1.8), steps=100, jitter=0.4)
+    assert_valid_commands(trace)
+    assert_converged(trace, 0.0, 0.02)
+    assert not any(result.used_fallback for result in trace.results)
+
+
+def test_curved_row_converges_to_lane_centre(controller):
+    corridor = ArcCorridor(radius=20.0, width=1.8)
+    trace = run(controller, corridor, steps=120)
+    assert_valid_commands(trace)
+    # The fitted straight lines of a curve sit a few cm inside it: that is the bias left.
+    assert_converged(trace, 0.0, 0.06)
+    assert np.max(np.abs(trace.laterals)) <= 0.5 * corridor.width - MARGIN + TOLERANCE
+    assert np.mean(np.array(trace.commands)[50:, 0]) >= 0.9 * LIMITS.linear_max
+
+
+def test_passes_obstacle_on_centre_line_with_clearance(controller):
+    corridor = StraightCorridor(width=2.5)
+    obstacle = np.array([[3.0, 0.0]])
+    trace = run(controller, corridor, steps=100, obstacles=obstacle)
+    assert_valid_commands(trace)
+    assert obstacle_clearance(trace, obstacle) >= MARGIN - TOLERANCE
+    assert trace.poses[-1][0] > 4.5, "the rover must get past the obstacle"
+    assert np.max(np.abs(trace.laterals)) <= 0.5 * corridor.width - MARGIN + TOLERANCE
+
+
+def test_right_lane_mode_converges_to_right_lane_centre(controller):
+    corridor = StraightCorridor(width=2.5)
+    trace = run(controller, corridor, steps=100, mode=LaneMode.RIGHT)
+    assert_valid_commands(trace)
+    # Right lane between the middle line and the right border, each moved in by R.
+    right_lane_centre = 0.5 * ((0.0 - MARGIN) + (-0.5 * corridor.width + MARGIN))
+    assert_converged(trace, right_lane_centre, 0.03)
+
+
+def test_blocked_lane_gives_a_safe_stop(controller):
+    corridor = StraightCorridor(width=1.8)
+    wall = np.column_stack((np.full(19, 2.0), np.linspace(-0.9, 0.9, 19)))
+    trace = run(controller, corridor, steps=80, obstacles=wall)
+    assert_valid_commands(trace)
+    assert obstacle_clearance(trace, wall) >= MARGIN - TOLERANCE
+    # Points 0.1 m apart: between two of them the rover may get to sqrt(R^2 - 0.05^2).
+    assert trace.poses[-1][0] < 2.0 - math.sqrt(MARGIN**2 - 0.05**2) + TOLERANCE
+    assert np.all(np.abs(np.array(trace.commands[-10:])) < 0.02), "must end standing still"
+
+
+def test_start_closer_to_a_row_than_r_is_not_infeasible(controller):
+    """The keep-in constraint is soft: too close to the plants, steer back in, no stop."""
+    corridor = StraightCorridor(width=1.8)
+    trace = run(controller, corridor, steps=60, start=(0.0, 0.75, 0.0))
+    assert_valid_commands(trace)
+    assert not any(result.used_fallback for result in trace.results)
+    assert abs(trace.laterals[-1]) < 0.1
+    assert np.mean(np.array(trace.commands)[:, 0]) > 0.3
+
+
+def test_limits_change_at_runtime_without_rebuild(controller):
+    slow = VelocityLimits(linear_min=0.0, linear_max=0.2, angular_max=0.2)
+    trace = run(controller, StraightCorridor(width=1.8), steps=40, limits=slow)
+    assert_valid_commands(trace, slow)
+    assert np.mean(np.array(trace.commands)[20:, 0]) >= 0.9 * slow.linear_max
+
+
+def test_predictions_agree_across_frames(controller):
+    """Stage 2 of one plan, seen from the next rover frame, is stage 1 of the next plan."""
+    corridor = StraightCorridor(width=1.8)
+    trace = run(controller, corridor, steps=30, start=(0.0, 0.1, 0.05))
+    for index in range(10, 29):
+        pose, following = trace.poses[index], trace.poses[index + 1]
+        predicted = trace.results[index].trajectory[2, :2]
+        world = rover_to_world(predicted, pose)
+        seen_next = world_to_rover(world, following)[0]
+        assert np.allclose(seen_next, trace.results[index + 1].trajectory[1, :2], atol=0.01)
+
+
+def rover_to_world(point: np.ndarray, pose) -> np.ndarray:
+    x, y, theta = pose
+    cosine, sine = math.cos(theta), math.sin(theta)
+    forward, left = point
+    return np.array([x + cosine * forward - sine * left, y + sine * forward + cosine * left])
+
+
+@pytest.mark.parametrize("count", [0, 1, 7, 500])
+def test_any_number_of_obstacle_points(controller, count):
+    lane, borders = straight_lane(2.5)
+    generator = np.random.default_rng(count)
+    points = np.column_stack((generator.uniform(1.5, 6.0, count), generator.uniform(-3, 3, count)))
+    points = points[np.abs(points[:, 1]) > 0.5] if count > 1 else points.reshape(-1, 2)
+    for _ in range(3):
+        result = controller.step(lane, borders, points)
+        assert np.all(np.isfinite(result.command))
+        assert result.trajectory.shape == (CONFIG.horizon + 1, 3)
+
+
+def test_random_inputs_always_give_finite_commands_within_limits(controller):
+    generator = np.random.default_rng(7)
+    for _ in range(40):
+        slope = generator.uniform(-2.0, 2.0)
+        width = generator.uniform(0.2, 4.0)
+        offset = generator.uniform(-1.5, 1.5)
+        borders = Lane(Line(slope, offset + width / 2), Line(slope, offset - width / 2))
+        lane = apply_safety_margin(borders, MARGIN)
+        count = int(generator.integers(0, 60))
+        points = generator.uniform(-2.0, 5.0, (count, 2))
+        limits = VelocityLimits(0.0, generator.uniform(0.0, 1.0), generator.uniform(0.0, 1.0))
+        previous = (generator.uniform(-1, 1), generator.uniform(-1, 1))
+        result = controller.step(lane, borders, points, previous, limits=limits)
+        linear, angular = result.command
+        assert math.isfinite(linear) and math.isfinite(angular)
+        assert limits.linear_min <= linear <= limits.linear_max
+        assert abs(angular) <= limits.angular_max
+        assert np.all(np.isfinite(result.trajectory))
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize(
+    ("arguments", "status"),
+    [
+        ({"lane": Lane(Line(NAN, 0.5), Line(0.0, -0.5))}, nmpc.INVALID_LANE),
+        ({"row_borders": Lane(Line(0.0, NAN), Line(0.0, -0.9))}, nmpc.INVALID_ROW_BORDERS),
+        ({"obstacles": np.array([[1.0, NAN]])}, nmpc.INVALID_OBSTACLES),
+        ({"obstacles": np.ones((3, 3))}, nmpc.INVALID_OBSTACLES),
+        ({"previous_command": (NAN, 0.0)}, nmpc.INVALID_PREVIOUS_COMMAND),
+        ({"elapsed": NAN}, nmpc.INVALID_ELAPSED),
+        ({"limits": VelocityLimits(0.1, 0.5, 0.5)}, nmpc.INVALID_LIMITS),
+        ({"limits": VelocityLimits(0.0, NAN, 0.5)}, nmpc.INVALID_LIMITS),
+        ({"limits": (0.0, 0.5, 0.5)}, nmpc.INVALID_LIMITS),
+    ],
+)
+def test_invalid_inputs_give_a_stop_naming_the_problem(controller, arguments, status):
+    lane, borders = straight_lane()
+    call = {"lane": lane, "row_borders": borders, "obstacles": np.zeros((0, 2)), **arguments}
+    controller.step(lane, borders)
+    result = controller.step(**call)
+    assert result.command == (0.0, 0.0)
+    assert result.status == status
+    assert result.fallback is FallbackKind.STOP
+    assert not result.success
+
+
+class FailingSolver:
+    """Stands in for IPOPT: returns its iterate but reports a failure (or raises)."""
+
+    def __init__(self, solver, status: str = "Maximum_WallTime_Exceeded", error=None):
+        self.solver, self.status, self.error = solver, status, error
+
+    def __call__(self, **arguments):
+        if self.error:
+            raise self.error
+        output = self.solver(**arguments)
+        if self.status == "nan":
+            output["x"] = output["x"] * NAN
+        return output
+
+    def stats(self):
+        return {"return_status": self.status, "success": False, "iter_count": 7}
+
+
+@pytest.mark.parametrize(
+    "failure",
+    [
+        {"status": "Maximum_WallTime_Exceeded"},
+        {"status": "Infeasible_Problem_Detected"},
+        {"status": "nan"},
+        {"error": RuntimeError("solver crashed")},
+    ],
+)
+def test_solver_failure_gives_shifted_plan_then_stop(controller, monkeypatch, failure):
+    lane, borders = straight_lane()
+    for _ in range(5):
+        controller.step(lane, borders, elapsed=0.1)
+    controller.step(lane, borders, elapsed=0.1)
+    planned = controller._plan.controls.copy()
+    for name in ("_warm_solver", "_cold_solver"):
+        monkeypatch.setattr(controller, name, FailingSolver(getattr(controller, name), **failure))
+    steps = CONFIG.fallback_plan_steps
+    results = [controller.step(lane, borders, elapsed=0.1) for _ in range(steps + 2)]
+    for index, result in enumerate(results[:steps]):
+        assert result.fallback is FallbackKind.SHIFTED_PLAN
+        assert not result.success
+        assert result.command == pytest.approx(LIMITS.clip(*planned[index + 1]), abs=1e-12)
+    for result in results[steps:]:
+        assert result.fallback is FallbackKind.STOP
+        assert result.command == (0.0, 0.0)
+
+
+def test_shifted_plan_is_not_used_into_a_new_obstacle(controller, monkeypatch):
+    lane, borders = straight_lane()
+    for _ in range(5):
+        controller.step(lane, borders, elapsed=0.1)
+    for name in ("_warm_solver", "_cold_solver"):
+        monkeypatch.setattr(controller, name, FailingSolver(getattr(controller, name)))
+    result = controller.step(lane, borders, np.array([[0.5, 0.0]]), elapsed=0.1)
+    assert result.fallback is FallbackKind.STOP
+    assert result.command == (0.0, 0.0)
+
+
+def test_real_iteration_cap_without_a_plan_stops():
+    capped = NmpcController(NmpcConfig(max_iterations=1, warm_up=False))
+    lane, borders = straight_lane()
+    result = capped.step(lane, borders, np.array([[1.0, 0.1]]))
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert result.fallback is FallbackKind.STOP
+    assert result.command == (0.0, 0.0)
+
+
+def evaluate(function, theta: float, slope: float = 0.0, y: float = 0.0) -> float:
+    state = ca.DM([0.0, y, math.cos(theta / 2), math.sin(theta / 2)])
+    lane = ca.DM([slope, 0.5, slope, -0.5])
+    return float(function(state, lane))
+
+
+def test_alignment_cost_is_smooth_with_one_minimum_at_alignment():
+    cost = NmpcController._alignment_cost
+    for slope in (0.0, 0.5, -3.0):
+        thetas = np.linspace(-math.pi, math.pi, 721)
+        values = np.array([evaluate(cost, theta, slope) for theta in thetas])
+        assert np.all(np.isfinite(values)) and np.all(values >= -1e-12)
+        assert thetas[values.argmin()] == pytest.approx(math.atan(slope), abs=0.01)
+        assert evaluate(cost, math.pi / 2, slope) < 4.0 + 1e-9
+    # Near alignment with a row straight ahead it equals the paper's (a_avg - tan theta)^2.
+    for theta in (0.01, -0.03):
+        assert evaluate(cost, theta) == pytest.approx(math.tan(theta) ** 2, rel=2e-3)
+
+
+def test_lane_cost_is_zero_on_the_centre_and_one_on_the_lines(shared):
+    cost = shared._lane_cost
+    assert evaluate(cost, 0.0, y=0.0) == pytest.approx(0.0)
+    assert evaluate(cost, 0.0, y=0.5) == pytest.approx(1.0)
+    assert evaluate(cost, 0.0, y=-0.5) == pytest.approx(1.0)
+    crossed = ca.DM([0.0, -0.5, 0.0, 0.5])  # lines swapped: width floored, never singular
+    value = float(cost(ca.DM([0.0, 0.2, 1.0, 0.0]), crossed))
+    assert math.isfinite(value)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"horizon": 1},
+        {"time_step": 0.0},
+        {"safety_margin": -0.1},
+        {"limits": VelocityLimits(0.1, 0.5, 0.5)},
+        {"symbolic": "sympy"},
+        {"lane_weight": -1.0},
+    ],
+)
+def test_config_validate_rejects_bad_settings(change):
+    with pytest.raises(ValueError):
+        NmpcConfig(**change).validate()
+
+
+def test_fatrop_layout_drives_the_same_loop(controller):
+    fatrop = NmpcController(replace(CONFIG, solver="fatrop"))
+    corridor = StraightCorridor(width=2.5)
+    obstacle = np.array([[3.0, 0.0]])
+    reference = run(controller, corridor, steps=60, obstacles=obstacle)
+    trace = run(fatrop, corridor, steps=60, obstacles=obstacle)
+    assert_valid_commands(trace)
+    assert obstacle_clearance(trace, obstacle) >= MARGIN - TOLERANCE
+    assert not any(result.used_fallback for result in trace.results)
+    assert np.allclose(trace.positions(), reference.positions(), atol=0.01)
+
+
+def test_fatrop_iteration_cap_stops_without_a_plan():
+    capped = NmpcController(NmpcConfig(solver="fatrop", max_iterations=1, warm_up=False))
+    lane, borders = straight_lane()
+    result = capped.step(lane, borders, np.array([[1.0, 0.1]]))
+    assert result.fallback is FallbackKind.STOP
+    assert result.command == (0.0, 0.0)
+
+
+def test_naive_setup_solves_the_same_problem():
+    """The bench's baseline (MX, no expand, cold, all points) must agree with ours."""
+    points = np.array([[1.5, 0.5], [2.0, -0.6], [2.6, 0.45], [3.1, -0.5], [4.0, 0.0]])
+    short = {"horizon": 10, "max_wall_time": 1.0}
+    ours = run(NmpcController(NmpcConfig(**short)), StraightCorridor(2.2), 25, obstacles=points)
+    naive_controller = NmpcController(naive_config(len(points), **short))
+    naive = run(naive_controller, StraightCorridor(2.2), 25, obstacles=points)
+    assert np.allclose(ours.positions(), naive.positions(), atol=2e-3)
+
+
+def test_bench_runs_and_formats_a_table():
+    from vineyard_nav.tools import bench_nmpc
+
+    result = bench_nmpc.run(horizons=(10,), obstacle_counts=(5,), steps=8)
+    (row,) = result["rows"]
+    assert row["max_position_difference_m"] < 0.01
+    assert row["ours"]["median_ms"] > 0.0 and row["naive"]["median_ms"] > 0.0
+    table = bench_nmpc.format_table(result)
+    assert "| 10 | 5 |" in table and "naive" in table and "FATROP" in table

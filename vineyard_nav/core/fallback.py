@@ -1,0 +1,146 @@
+"""The paper's fallback controller: turn back into line with the row, then hand over.
+
+Used when the row fitter reports a near-perpendicular line or loses the row. With no
+localisation, the row direction is only known from the last trusted fit; after that the
+heading error is kept up to date by integrating the commanded angular velocity (dead
+reckoning on commands, which is all a camera-only rover has while the row is out of view).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from vineyard_nav.core.geometry import Line
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle in (-pi, pi]."""
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+@dataclass(frozen=True, slots=True)
+class FallbackConfig:
+    """Gains and tolerances of the realignment P-controller (radians, m/s, rad/s)."""
+
+    gain: float = 1.0
+    angular_velocity_max: float = 0.5
+    # Forward creep while the error is small enough that it cannot push the rover into a row.
+    creep_velocity: float = 0.0
+    creep_error_max: float = math.radians(10.0)
+    # Aligned once the error stays within aligned_tolerance for hold_steps steps; the flag
+    # drops only when the error leaves release_tolerance (hysteresis against chatter).
+    aligned_tolerance: float = math.radians(3.0)
+    release_tolerance: float = math.radians(6.0)
+    hold_steps: int = 3
+
+    def validate(self) -> None:
+        """Raise ValueError on settings that would make the law unstable or never release."""
+        checks = [
+            (self.gain > 0.0, "gain must be > 0"),
+            (self.angular_velocity_max > 0.0, "angular_velocity_max must be > 0"),
+            (self.creep_velocity >= 0.0, "creep_velocity must be >= 0"),
+            (self.creep_error_max >= 0.0, "creep_error_max must be >= 0"),
+            (self.aligned_tolerance > 0.0, "aligned_tolerance must be > 0"),
+            (
+                self.release_tolerance >= self.aligned_tolerance,
+                "release_tolerance must be >= aligned_tolerance",
+            ),
+            (self.hold_steps >= 1, "hold_steps must be >= 1"),
+        ]
+        values = [getattr(self, item.name) for item in fields(self)]
+        checks.append((all(math.isfinite(value) for value in values), "values must be finite"))
+        for passed, message in checks:
+            if not passed:
+                raise ValueError(message)
+
+
+@dataclass(frozen=True, slots=True)
+class FallbackCommand:
+    """One step of the fallback: the command and whether the NMPC may take over again."""
+
+    linear: float
+    angular: float
+    heading_error: float
+    aligned: bool
+    # False until a trusted row direction has been given: the command is then a stop.
+    has_direction: bool = True
+
+    @property
+    def command(self) -> tuple[float, float]:
+        return self.linear, self.angular
+
+
+class FallbackController:
+    """Saturated proportional realignment on the heading error to the last trusted row."""
+
+    def __init__(self, config: FallbackConfig | None = None) -> None:
+        self.config = config or FallbackConfig()
+        self.config.validate()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the row direction (nothing trusted yet) and the last command."""
+        self._heading_error: float | None = None
+        self._last_angular = 0.0
+        self._aligned = False
+        self._steps_within = 0
+
+    @property
+    def heading_error(self) -> float | None:
+        """Row direction minus rover heading, in the rover frame (positive: turn left)."""
+        return self._heading_error
+
+    @property
+    def aligned(self) -> bool:
+        return self._aligned
+
+    def set_heading_error(self, heading_error: float) -> None:
+        """A trusted row direction in the current rover frame (radians, positive left)."""
+        if math.isfinite(heading_error):
+            self._heading_error = wrap_angle(heading_error)
+
+    def set_row_line(self, line: Line) -> None:
+        """Trust a fitted row line (or the middle line): the row runs along its angle.
+
+        The fitter's lines are within (-90, 90) deg of the rover's x axis, so this assumes
+        the rover still faces the row's direction of travel, true while the fit is trusted.
+        """
+        if line.is_finite():
+            self.set_heading_error(line.angle)
+
+    def advance(self, angular_velocity: float, duration: float) -> None:
+        """Account for turning at angular_velocity for duration seconds (any controller's).
+
+        Turning left by omega * dt rotates the row right by the same angle in the rover
+        frame; no odometry is needed, only the commands actually sent.
+        """
+        if self._heading_error is None:
+            return
+        if math.isfinite(angular_velocity) and math.isfinite(duration) and duration > 0.0:
+            self._heading_error = wrap_angle(self._heading_error - angular_velocity * duration)
+
+    def step(self, elapsed: float = 0.0) -> FallbackCommand:
+        """Integrate our own last command over `elapsed`, then command the next turn."""
+        self.advance(self._last_angular, elapsed)
+        if self._heading_error is None:
+            self._last_angular = 0.0
+            return FallbackCommand(0.0, 0.0, 0.0, aligned=False, has_direction=False)
+        config = self.config
+        error = self._heading_error
+        limit = config.angular_velocity_max
+        angular = max(-limit, min(limit, config.gain * error))
+        linear = config.creep_velocity if abs(error) <= config.creep_error_max else 0.0
+        self._update_aligned(abs(error))
+        self._last_angular = angular
+        return FallbackCommand(linear, angular, error, aligned=self._aligned)
+
+    def _update_aligned(self, magnitude: float) -> None:
+        config = self.config
+        if self._aligned:
+            if magnitude > config.release_tolerance:
+                self._aligned = False
+                self._steps_within = 0
+            return
+        self._steps_within = self._steps_within + 1 if magnitude <= config.aligned_tolerance else 0
+        self._aligned = self._steps_within >= config.hold_steps

@@ -1,0 +1,902 @@
+"""Position-agnostic NMPC of the paper: follow the lane seen by the camera, avoid obstacle points.
+
+Every solve lives in the CURRENT rover frame (x forward, y left), rover at the origin heading
+along x; nothing is localised. The NLP is built once (multiple shooting, RK4, SX graph) and all
+per-step data enter as parameters or bounds, so a step is one warm-started IPOPT call (or
+FATROP, behind a config switch) plus a little numpy. Whatever happens inside, `step` returns
+a finite command within the current limits: the optimum, the shifted previous plan for a few
+steps, or a stop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+
+import casadi as ca
+import numpy as np
+
+from vineyard_nav.core.geometry import Lane, Line
+from vineyard_nav.core.unicycle import (
+    CONTROL_SIZE,
+    ORIGIN_STATE,
+    STATE_SIZE,
+    discrete_model,
+    heading_of,
+    integrate_pose,
+    rotate_half_angle,
+    to_frame,
+)
+
+# Unused obstacle slots sit this far behind the rover: out of reach of any plan, yet close
+# enough that their constraint gradients (2 * distance) do not distort IPOPT's scaling.
+PARKED_OBSTACLE = (-50.0, 0.0)
+# Stand-in borders when the caller gives none: the keep-in constraint is then inactive.
+PARKED_BORDERS = Lane(Line(0.0, 1.0e3), Line(0.0, -1.0e3))
+# A raw IPOPT failure keeps its own status string; these name the problems we detect first.
+INVALID_LANE = "invalid_lane"
+INVALID_ROW_BORDERS = "invalid_row_borders"
+INVALID_OBSTACLES = "invalid_obstacles"
+INVALID_PREVIOUS_COMMAND = "invalid_previous_command"
+INVALID_LIMITS = "invalid_limits"
+INVALID_ELAPSED = "invalid_elapsed"
+SOLVER_EXCEPTION = "solver_exception"
+NON_FINITE_SOLUTION = "non_finite_solution"
+OBSTACLE_VIOLATION = "obstacle_violation"
+# Slack allowed on an obstacle distance before a solution counts as colliding (metres).
+OBSTACLE_TOLERANCE = 1e-3
+
+
+class FallbackKind(StrEnum):
+    """Which answer `step` gave instead of a fresh optimum, if any."""
+
+    NONE = "none"
+    SHIFTED_PLAN = "shifted_plan"
+    STOP = "stop"
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityLimits:
+    """Input saturation of the paper (v_min <= v <= v_max, |omega| <= omega_max).
+
+    v_min <= 0 <= v_max is required so that a stop is always a command within the limits.
+    """
+
+    linear_min: float = 0.0
+    linear_max: float = 0.5
+    angular_max: float = 0.5
+
+    def problem(self) -> str | None:
+        """Why these limits are unusable, or None."""
+        values = (self.linear_min, self.linear_max, self.angular_max)
+        if not all(isinstance(value, int | float) and math.isfinite(value) for value in values):
+            return "limits must be finite numbers"
+        if not self.linear_min <= 0.0 <= self.linear_max:
+            return "limits need linear_min <= 0 <= linear_max so a stop is allowed"
+        if self.angular_max < 0.0:
+            return "angular_max must be >= 0"
+        return None
+
+    def clip(self, linear: float, angular: float) -> tuple[float, float]:
+        linear = min(max(linear, self.linear_min), self.linear_max)
+        angular = min(max(angular, -self.angular_max), self.angular_max)
+        return linear, angular
+
+    @property
+    def linear_reach(self) -> float:
+        return max(abs(self.linear_min), abs(self.linear_max))
+
+
+@dataclass(frozen=True, slots=True)
+class NmpcConfig:
+    """Horizon, weights and solver settings; the defaults are the measured fast setup.
+
+    N = 20 steps of 0.1 s: a 2 s (1 m at 0.5 m/s) look-ahead, well inside the 0.4-6 m the
+    camera sees, at the 10 Hz the Clearpath base wants; see the bench for N = 10 / 30.
+    """
+
+    horizon: int = 20
+    time_step: float = 0.1
+    rk4_substeps: int = 1
+    limits: VelocityLimits = field(default_factory=VelocityLimits)
+    # R of the paper: obstacle clearance and inward shift of the row borders (Jackal: 0.3 m).
+    safety_margin: float = 0.3
+    lane_weight: float = 1.0
+    alignment_weight: float = 1.0
+    # Above ~5 the rover no longer parks in front of a point on the centre line (a local
+    # optimum where travel and lane centring balance); above ~20 it cuts curves.
+    travel_weight: float = 10.0
+    linear_change_weight: float = 1.0
+    angular_change_weight: float = 1.0
+    # Exact (L1) penalty on the keep-in slack: larger than any multiplier, so it stays zero
+    # whenever the hard constraint would be feasible.
+    keep_in_row_penalty: float = 200.0
+    minimum_lane_width: float = 0.1
+    # Obstacle points constrained per stage: the nearest to the warm-start trajectory.
+    obstacles_per_stage: int = 6
+    # False: every point at every stage (the naive setup; needs obstacles_per_stage >= M).
+    select_obstacles: bool = True
+    obstacle_reach_margin: float = 0.5
+    # Re-solve once when the optimum violates a point that was not selected.
+    recheck_obstacles: bool = True
+    max_iterations: int = 60
+    # Half the 0.1 s control period; IPOPT only (FATROP has no wall-time option, only the
+    # iteration cap). A capped solve answers with the shifted plan.
+    max_wall_time: float = 0.05
+    # IPOPT's scaled KKT tolerance: 1e-4 saves one of ~3 warm iterations (about 1 ms here)
+    # and is far below what a 0.5 m/s rover can act on.
+    tolerance: float = 1e-4
+    # True: shifted primal AND dual start with IPOPT's warm-start options. False: IPOPT's
+    # default start from the previous solution as it stands (not shifted), as do-mpc does.
+    warm_start: bool = True
+    warm_start_mu: float = 1e-4
+    symbolic: str = "sx"
+    expand: bool = True
+    # "ipopt" (default) or "fatrop" (structure-exploiting, same formulation re-laid out).
+    solver: str = "ipopt"
+    # Steps the shifted previous plan may stand in for failed solves before a stop.
+    fallback_plan_steps: int = 5
+    warm_up: bool = True
+
+    def validate(self) -> None:
+        """Raise ValueError on a configuration that cannot give a well-posed NLP."""
+        checks = [
+            (self.horizon >= 2, "horizon must be >= 2"),
+            (self.time_step > 0.0, "time_step must be > 0"),
+            (self.rk4_substeps >= 1, "rk4_substeps must be >= 1"),
+            (self.safety_margin >= 0.0, "safety_margin must be >= 0"),
+            (self.minimum_lane_width > 0.0, "minimum_lane_width must be > 0"),
+            (self.obstacles_per_stage >= 0, "obstacles_per_stage must be >= 0"),
+            (self.max_iterations >= 1, "max_iterations must be >= 1"),
+            (self.max_wall_time > 0.0, "max_wall_time must be > 0"),
+            (self.fallback_plan_steps >= 0, "fallback_plan_steps must be >= 0"),
+            (self.symbolic in ("sx", "mx"), "symbolic must be 'sx' or 'mx'"),
+            (self.solver in ("ipopt", "fatrop"), "solver must be 'ipopt' or 'fatrop'"),
+            (self.keep_in_row_penalty > 0.0, "keep_in_row_penalty must be > 0"),
+        ]
+        weights = (
+            self.lane_weight,
+            self.alignment_weight,
+            self.travel_weight,
+            self.linear_change_weight,
+            self.angular_change_weight,
+        )
+        checks.append((all(w >= 0.0 for w in weights), "weights must be >= 0"))
+        for passed, message in checks:
+            if not passed:
+                raise ValueError(message)
+        problem = self.limits.problem()
+        if problem:
+            raise ValueError(problem)
+
+
+def naive_config(obstacle_count: int, **overrides) -> NmpcConfig:
+    """The same formulation set up the do-mpc way: MX, no expand, cold, all points everywhere."""
+    settings = dict(
+        symbolic="mx",
+        expand=False,
+        warm_start=False,
+        select_obstacles=False,
+        recheck_obstacles=False,
+        obstacles_per_stage=obstacle_count,
+        max_wall_time=10.0,
+        max_iterations=200,
+    )
+    settings.update(overrides)
+    return NmpcConfig(**settings)
+
+
+@dataclass(frozen=True, slots=True)
+class NmpcResult:
+    """One control step: the command to apply and how it was obtained."""
+
+    command: tuple[float, float]
+    # (N + 1, 3): x, y, theta of the plan in the rover frame of this step.
+    trajectory: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    solve_time: float
+    fallback: FallbackKind = FallbackKind.NONE
+
+    @property
+    def used_fallback(self) -> bool:
+        return self.fallback is not FallbackKind.NONE
+
+
+@dataclass(slots=True)
+class _Plan:
+    """A primal-dual iterate in the rover frame of one step, ready to warm start the next."""
+
+    states: np.ndarray  # (N + 1, 4)
+    controls: np.ndarray  # (N, 2)
+    slacks: np.ndarray  # (N,)
+    state_duals: np.ndarray  # (N + 1, 4) bound multipliers
+    control_duals: np.ndarray  # (N, 2)
+    slack_duals: np.ndarray  # (N,)
+    constraint_duals: np.ndarray  # (N, stride of one stage's constraints)
+    # Steps since this plan was an optimum (0: fresh).
+    age: int = 0
+
+
+class NmpcController:
+    """The paper's NMPC, built once; call `step` at every control period."""
+
+    def __init__(self, config: NmpcConfig | None = None) -> None:
+        self.config = config or NmpcConfig()
+        self.config.validate()
+        self._build()
+        self.reset()
+        if self.config.warm_up:
+            self._warm_up()
+
+    # ------------------------------------------------------------------ construction
+
+    def _build(self) -> None:
+        """Build the NLP and its solvers once; per-step data enter as parameters and bounds."""
+        config = self.config
+        horizon, slots = config.horizon, config.obstacles_per_stage
+        symbol = ca.SX if config.symbolic == "sx" else ca.MX
+        pieces = self._stage_functions()
+        lane = symbol.sym("lane", 4)
+        borders = symbol.sym("borders", 4)
+        previous = symbol.sym("u_prev", CONTROL_SIZE)
+        obstacles = symbol.sym("obstacles", 3 * slots * horizon)
+        per_stage = [obstacles[3 * slots * k : 3 * slots * (k + 1)] for k in range(horizon)]
+        parameters = (lane, borders, previous, per_stage)
+        if config.solver == "fatrop":
+            nlp, equality = self._fatrop_nlp(symbol, pieces, parameters)
+        else:
+            nlp, equality = self._ipopt_nlp(symbol, pieces, parameters)
+        nlp["p"] = ca.vertcat(lane, borders, previous, obstacles)
+        self._lower_constraints = np.zeros(equality.size)
+        self._upper_constraints = np.where(equality, 0.0, np.inf)
+        if config.solver == "fatrop":
+            self._cold_solver = self._warm_solver = ca.nlpsol(
+                "nmpc_fatrop", "fatrop", nlp, self._fatrop_options(equality)
+            )
+            return
+        self._cold_solver = ca.nlpsol("nmpc_cold", "ipopt", nlp, self._solver_options(False))
+        self._warm_solver = (
+            ca.nlpsol("nmpc_warm", "ipopt", nlp, self._solver_options(True))
+            if config.warm_start
+            else self._cold_solver
+        )
+
+    def _ipopt_nlp(self, symbol, pieces, parameters) -> tuple[dict, np.ndarray]:
+        """Stage-interleaved multiple shooting: [x_k, u_k, s_k+1] ... x_N.
+
+        Constraint block k: x_k+1 - F(x_k, u_k), then the obstacle and keep-in constraints
+        of x_k+1, so that block k of the duals shifts as one piece.
+        """
+        tracking, smoothing, stage_constraints, model, travel = pieces
+        lane, borders, previous, obstacles = parameters
+        horizon = self.config.horizon
+        states = [symbol.sym(f"x_{k}", STATE_SIZE) for k in range(horizon + 1)]
+        controls = [symbol.sym(f"u_{k}", CONTROL_SIZE) for k in range(horizon)]
+        slacks = [symbol.sym(f"s_{k + 1}") for k in range(horizon)]
+        cost = travel(states[horizon], lane)
+        blocks, decision = [], []
+        for k in range(horizon):
+            before = previous if k == 0 else controls[k - 1]
+            cost += tracking(states[k + 1], lane) + smoothing(controls[k], before, slacks[k])
+            blocks.append(states[k + 1] - model(states[k], controls[k]))
+            blocks.append(stage_constraints(states[k + 1], slacks[k], obstacles[k], borders))
+            decision += [states[k], controls[k], slacks[k]]
+        decision.append(states[horizon])
+        stride = STATE_SIZE + CONTROL_SIZE + 1
+        starts = stride * np.arange(horizon + 1)
+        self._state_index = starts[:, None] + np.arange(STATE_SIZE)
+        self._control_index = starts[:-1, None] + STATE_SIZE + np.arange(CONTROL_SIZE)
+        self._slack_index = starts[:-1] + STATE_SIZE + CONTROL_SIZE
+        self._previous_index = None
+        self._decision_size = stride * horizon + STATE_SIZE
+        self._constraint_stride = STATE_SIZE + self.config.obstacles_per_stage + 2
+        self._constraint_index = np.arange(horizon * self._constraint_stride).reshape(
+            horizon, self._constraint_stride
+        )
+        equality = np.zeros(self._constraint_index.size, dtype=bool)
+        equality[self._constraint_index[:, :STATE_SIZE].ravel()] = True
+        nlp = {"x": ca.vertcat(*decision), "f": cost, "g": ca.vertcat(*blocks)}
+        return nlp, equality
+
+    def _fatrop_nlp(self, symbol, pieces, parameters) -> tuple[dict, np.ndarray]:
+        """The optimal-control layout FATROP's structure detection needs.
+
+        The state carries the previous command (p_k = u_k-1) so the r-term is stage-local;
+        the slack s_k+1 is a control of stage k; the initial state is an equality constraint;
+        obstacle and keep-in constraints of x_k+1 are written on F(x_k, u_k), so that every
+        constraint belongs to one stage.
+        """
+        tracking, smoothing, stage_constraints, model, travel = pieces
+        lane, borders, previous, obstacles = parameters
+        horizon, slots = self.config.horizon, self.config.obstacles_per_stage
+        states = [symbol.sym(f"x_{k}", STATE_SIZE) for k in range(horizon + 1)]
+        befores = [symbol.sym(f"p_{k}", CONTROL_SIZE) for k in range(horizon + 1)]
+        controls = [symbol.sym(f"u_{k}", CONTROL_SIZE) for k in range(horizon)]
+        slacks = [symbol.sym(f"s_{k + 1}") for k in range(horizon)]
+        cost = travel(states[horizon], lane)
+        blocks, decision, equality, index = [], [], [], []
+        count = 0
+        for k in range(horizon):
+            following = model(states[k], controls[k])
+            cost += tracking(states[k + 1], lane) + smoothing(controls[k], befores[k], slacks[k])
+            blocks += [states[k + 1] - following, befores[k + 1] - controls[k]]
+            dynamics = list(range(count, count + STATE_SIZE))
+            equality += [True] * (STATE_SIZE + CONTROL_SIZE)
+            count += STATE_SIZE + CONTROL_SIZE
+            if k == 0:
+                blocks += [states[0] - ca.DM(ORIGIN_STATE), befores[0] - previous]
+                equality += [True] * (STATE_SIZE + CONTROL_SIZE)
+                count += STATE_SIZE + CONTROL_SIZE
+            blocks.append(stage_constraints(following, slacks[k], obstacles[k], borders))
+            equality += [False] * (slots + 2)
+            index.append(dynamics + list(range(count, count + slots + 2)))
+            count += slots + 2
+            decision += [states[k], befores[k], controls[k], slacks[k]]
+        decision += [states[horizon], befores[horizon]]
+        stride = STATE_SIZE + 2 * CONTROL_SIZE + 1
+        starts = stride * np.arange(horizon + 1)
+        self._state_index = starts[:, None] + np.arange(STATE_SIZE)
+        self._previous_index = starts[:, None] + STATE_SIZE + np.arange(CONTROL_SIZE)
+        self._control_index = starts[:-1, None] + STATE_SIZE + CONTROL_SIZE + np.arange(2)
+        self._slack_index = starts[:-1] + STATE_SIZE + 2 * CONTROL_SIZE
+        self._decision_size = stride * horizon + STATE_SIZE + CONTROL_SIZE
+        self._constraint_stride = STATE_SIZE + slots + 2
+        self._constraint_index = np.array(index)
+        nlp = {"x": ca.vertcat(*decision), "f": cost, "g": ca.vertcat(*blocks)}
+        return nlp, np.array(equality)
+
+    def _fatrop_options(self, equality: np.ndarray) -> dict:
+        config = self.config
+        return {
+            "structure_detection": "auto",
+            "equality": [bool(flag) for flag in equality],
+            "expand": True,
+            "print_time": False,
+            "error_on_fail": False,
+            "fatrop": {
+                "print_level": 0,
+                "max_iter": config.max_iterations,
+                "tol": config.tolerance,
+                # FATROP rejects warm_start_init_point; a small initial barrier on the shifted
+                # primal start is what makes its warm start.
+                "mu_init": config.warm_start_mu if config.warm_start else 0.1,
+            },
+        }
+
+    def _stage_functions(self) -> tuple[ca.Function, ...]:
+        """Cost and constraint pieces as SX functions, shared by every NLP layout.
+
+        Our SX graphs inline them; the naive MX graph calls them per stage, as do-mpc does
+        with its model, cost and constraint functions.
+        """
+        config, slots = self.config, self.config.obstacles_per_stage
+        state = ca.SX.sym("x", STATE_SIZE)
+        control = ca.SX.sym("u", CONTROL_SIZE)
+        before = ca.SX.sym("u_before", CONTROL_SIZE)
+        slack = ca.SX.sym("s")
+        lane = ca.SX.sym("lane", 4)
+        borders = ca.SX.sym("borders", 4)
+        obstacles = ca.SX.sym("obstacles", 3 * slots)
+
+        change = control - before
+        tracking = config.lane_weight * self._lane_cost(
+            state, lane
+        ) + config.alignment_weight * self._alignment_cost(state, lane)
+        smoothing = (
+            config.linear_change_weight * change[0] ** 2
+            + config.angular_change_weight * change[1] ** 2
+            + config.keep_in_row_penalty * slack
+        )
+        clearances = [
+            ca.sumsqr(state[0:2] - obstacles[3 * slot : 3 * slot + 2]) - obstacles[3 * slot + 2]
+            for slot in range(slots)
+        ]
+        constraints = ca.vertcat(*clearances, self._keep_in_margins(state, borders) + slack)
+        travel = -config.travel_weight * self._travel(state, lane)
+        return (
+            ca.Function("tracking", [state, lane], [tracking]),
+            ca.Function("smoothing", [control, before, slack], [smoothing]),
+            ca.Function("stage_constraints", [state, slack, obstacles, borders], [constraints]),
+            discrete_model(config.time_step, config.rk4_substeps),
+            ca.Function("travel", [state, lane], [travel]),
+        )
+
+    def _solver_options(self, warm: bool) -> dict:
+        config = self.config
+        ipopt = {
+            "print_level": 0,
+            "sb": "yes",
+            "max_iter": config.max_iterations,
+            "max_wall_time": config.max_wall_time,
+            "tol": config.tolerance,
+            "acceptable_tol": 10.0 * config.tolerance,
+            "acceptable_iter": 5,
+            "linear_solver": "mumps",
+        }
+        if warm:
+            # Trust the shifted primal-dual point: start near the end of the barrier path
+            # and push it only minimally off its bounds.
+            ipopt.update(
+                {
+                    "warm_start_init_point": "yes",
+                    "mu_init": config.warm_start_mu,
+                    "warm_start_bound_push": 1e-6,
+                    "warm_start_bound_frac": 1e-6,
+                    "warm_start_slack_bound_push": 1e-6,
+                    "warm_start_slack_bound_frac": 1e-6,
+                    "warm_start_mult_bound_push": 1e-6,
+                }
+            )
+        return {
+            "ipopt": ipopt,
+            "print_time": False,
+            "expand": config.expand,
+            "error_on_fail": False,
+        }
+
+    @staticmethod
+    def _lane_edges(state, lane):
+        """Lane lines evaluated at the stage's depth x1: (y_left, y_right)."""
+        return lane[0] * state[0] + lane[1], lane[2] * state[0] + lane[3]
+
+    def _lane_cost(self, state, lane):
+        """The paper's C_lane: 0 on the lane centre, 1 on either lane line.
+
+        Its expanded form equals ((2 y - (y_l + y_r)) / (y_l - y_r))^2; the width gets a floor
+        so that lines that cross ahead of the rover never make it singular.
+        """
+        left, right = self._lane_edges(state, lane)
+        width = ca.fmax(left - right, self.config.minimum_lane_width)
+        return ((2.0 * state[1] - left - right) / width) ** 2
+
+    @staticmethod
+    def _alignment_cost(state, lane):
+        """C_align = 2 (1 - cos(theta - atan(a_avg))), zero when aligned with the middle line.
+
+        The paper's (a_avg - tan theta)^2 divides by cos theta: it is singular at 90 deg
+        (where the fallback is needed most) and has a second minimum a half-turn away, facing
+        backwards. This form is smooth for every heading with a single minimum at alignment;
+        near it, it is (theta - atan a_avg)^2, which is the paper's term to second order for a
+        row straight ahead (and that term divided by (1 + a_avg^2)^2 otherwise).
+        cos theta = x3^2 - x4^2 and sin theta = 2 x3 x4, so no trigonometry enters the graph.
+        """
+        slope = 0.5 * (lane[0] + lane[2])
+        cosine = state[2] ** 2 - state[3] ** 2
+        sine = 2.0 * state[2] * state[3]
+        return 2.0 * (1.0 - (cosine + slope * sine) / ca.sqrt(1.0 + slope**2))
+
+    @staticmethod
+    def _travel(state, lane):
+        """Distance travelled along the middle line (the Meyer term, to be maximised)."""
+        slope = 0.5 * (lane[0] + lane[2])
+        return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
+
+    def _keep_in_margins(self, state, borders):
+        """Signed clearances to the row borders shifted inward by R (>= 0 means inside)."""
+        margin = self.config.safety_margin
+        left = (borders[0] * state[0] + borders[1] - state[1]) / ca.sqrt(1.0 + borders[0] ** 2)
+        right = (state[1] - borders[2] * state[0] - borders[3]) / ca.sqrt(1.0 + borders[2] ** 2)
+        return ca.vertcat(left - margin, right - margin)
+
+    def _warm_up(self) -> None:
+        """Solve once on a typical row so that the first real step is not the slow one."""
+        lane = Lane(Line(0.0, 0.6), Line(0.0, -0.6))
+        borders = Lane(Line(0.0, 0.9), Line(0.0, -0.9))
+        obstacles = np.array([[1.5, 0.3], [2.0, -0.7], [3.0, 0.8]])
+        self.step(lane, borders, obstacles)
+        self.step(lane, borders, obstacles)
+        self.reset()
+
+    # ------------------------------------------------------------------ public API
+
+    def reset(self) -> None:
+        """Forget the warm start and the fallback plan (e.g. after another controller drove)."""
+        self._plan: _Plan | None = None
+        self._previous_solution: _Plan | None = None
+        self._last_command = (0.0, 0.0)
+
+    @property
+    def last_command(self) -> tuple[float, float]:
+        return self._last_command
+
+    def step(
+        self,
+        lane: Lane,
+        row_borders: Lane | None = None,
+        obstacles: np.ndarray | None = None,
+        previous_command: tuple[float, float] | None = None,
+        elapsed: float | None = None,
+        limits: VelocityLimits | None = None,
+    ) -> NmpcResult:
+        """One control step in the current rover frame.
+
+        lane: the (already margin-shifted) lines the cost centres on, chosen by lane mode.
+        row_borders: raw row borders for the keep-in constraint, or None to drop it.
+        obstacles: (M, 2) points, any M. previous_command: the command applied since the
+        last step (default: the one returned last); elapsed: for how long (default dt).
+        limits: velocity limits for this step (default: the configured ones).
+        """
+        started = time.perf_counter()
+        limits = self.config.limits if limits is None else limits
+        problem = self._input_problem(lane, row_borders, obstacles, previous_command, elapsed)
+        if not isinstance(limits, VelocityLimits) or limits.problem():
+            problem = INVALID_LIMITS
+            limits = VelocityLimits(0.0, 0.0, 0.0)
+        if problem:
+            self._plan = None
+            return self._finish(self._stop(problem, 0), limits, started)
+        applied = self._last_command if previous_command is None else previous_command
+        elapsed = self.config.time_step if elapsed is None else float(elapsed)
+        points = self._reachable(np.asarray(obstacles if obstacles is not None else []), limits)
+        previous_plan, self._plan = self._plan, None
+        try:
+            self._plan = self._shifted_plan(previous_plan, applied, elapsed)
+            result = self._solve(lane, row_borders, points, applied, limits)
+        except Exception as error:  # never raise into the control loop
+            result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
+        return self._finish(result, limits, started)
+
+    # ------------------------------------------------------------------ one step
+
+    def _input_problem(self, lane, row_borders, obstacles, previous_command, elapsed):
+        """Name the first unusable input, or None; such inputs give a stop, never a raise."""
+        if not isinstance(lane, Lane) or not lane.is_finite():
+            return INVALID_LANE
+        if row_borders is not None and (
+            not isinstance(row_borders, Lane) or not row_borders.is_finite()
+        ):
+            return INVALID_ROW_BORDERS
+        if obstacles is not None:
+            try:
+                points = np.asarray(obstacles, dtype=float)
+            except (TypeError, ValueError):
+                return INVALID_OBSTACLES
+            if points.size and (points.ndim != 2 or points.shape[1] != 2):
+                return INVALID_OBSTACLES
+            if not np.all(np.isfinite(points)):
+                return INVALID_OBSTACLES
+        if previous_command is not None:
+            try:
+                values = [float(value) for value in previous_command]
+            except (TypeError, ValueError):
+                return INVALID_PREVIOUS_COMMAND
+            if len(values) != 2 or not all(map(math.isfinite, values)):
+                return INVALID_PREVIOUS_COMMAND
+        if elapsed is not None:
+            try:
+                usable = math.isfinite(float(elapsed)) and float(elapsed) >= 0.0
+            except (TypeError, ValueError):
+                usable = False
+            if not usable:
+                return INVALID_ELAPSED
+        return None
+
+    def _reachable(self, points: np.ndarray, limits: VelocityLimits) -> np.ndarray:
+        """Drop points no plan can come within R of (only in our selective setup)."""
+        points = points.reshape(-1, 2).astype(float)
+        if not self.config.select_obstacles or not len(points):
+            return points
+        config = self.config
+        reach = (
+            limits.linear_reach * config.horizon * config.time_step
+            + config.safety_margin
+            + config.obstacle_reach_margin
+        )
+        return points[np.einsum("ij,ij->i", points, points) <= reach**2]
+
+    def _solve(self, lane, row_borders, points, applied, limits) -> NmpcResult:
+        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
+        config = self.config
+        warm = self._plan is not None and config.warm_start
+        guess = self._plan if warm else self._previous_solution
+        if guess is None:
+            guess = self._cold_guess(applied, limits)
+        radii = self._obstacle_radii(points)
+        selection = self._select_obstacles(points, radii, guess.states[1:, :2])
+        fixed = np.concatenate(
+            [*self._line_parameters(lane, row_borders), np.asarray(applied, dtype=float)]
+        )
+        solution, status, success, iterations = self._call_solver(
+            guess, fixed, selection, limits, warm
+        )
+        if success and config.recheck_obstacles and self._violates(solution, points, radii):
+            selection = self._select_obstacles(
+                points, radii, guess.states[1:, :2], solution.states[1:, :2]
+            )
+            solution, status, success, more = self._call_solver(
+                solution, fixed, selection, limits, True
+            )
+            iterations += more
+            if success and self._violates(solution, points, radii):
+                success, status = False, OBSTACLE_VIOLATION
+        if not success:
+            return self._fall_back(status, iterations, points, radii)
+        self._plan = self._previous_solution = solution
+        return self._answer(solution, status, iterations)
+
+    def _line_parameters(self, lane: Lane, row_borders: Lane | None) -> list[np.ndarray]:
+        borders = row_borders or PARKED_BORDERS
+        return [
+            np.array(
+                [lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept]
+            ),
+            np.array(
+                [
+                    borders.left.slope,
+                    borders.left.intercept,
+                    borders.right.slope,
+                    borders.right.intercept,
+                ]
+            ),
+        ]
+
+    def _obstacle_radii(self, points: np.ndarray) -> np.ndarray:
+        """Squared clearance per point: R^2, or the current distance^2 if already inside R.
+
+        A point already closer than R (a plant brushing the side) would make every plan
+        infeasible with the paper's constraint; "get no closer" keeps the rover able to move
+        away from it instead of stopping for good.
+        """
+        radius_squared = self.config.safety_margin**2
+        if not len(points):
+            return np.zeros(0)
+        current = np.einsum("ij,ij->i", points, points)
+        return np.minimum(radius_squared, 0.999 * current)
+
+    def _select_obstacles(
+        self,
+        points: np.ndarray,
+        radii: np.ndarray,
+        positions: np.ndarray,
+        other_positions: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(N * K * 3) obstacle parameters: per stage the K points nearest its position.
+
+        other_positions (N, 2), if given, rank points by distance to the nearer of the two
+        trajectories, so a re-solve keeps the points that mattered to both.
+        """
+        config = self.config
+        horizon, slots = config.horizon, config.obstacles_per_stage
+        parameters = np.empty((horizon, slots, 3))
+        parameters[:, :, 0:2] = PARKED_OBSTACLE
+        parameters[:, :, 2] = config.safety_margin**2
+        if slots == 0 or not len(points):
+            return parameters.ravel()
+        if not config.select_obstacles:
+            count = min(slots, len(points))
+            parameters[:, :count, 0:2] = points[:count]
+            parameters[:, :count, 2] = radii[:count]
+            return parameters.ravel()
+        distances = self._squared_distances(positions, points)
+        if other_positions is not None:
+            distances = np.minimum(distances, self._squared_distances(other_positions, points))
+        count = min(slots, len(points))
+        nearest = np.argpartition(distances, count - 1, axis=1)[:, :count]
+        # Order slots by distance so the shifted duals of slot j meet a similar point.
+        order = np.take_along_axis(distances, nearest, axis=1).argsort(axis=1)
+        nearest = np.take_along_axis(nearest, order, axis=1)
+        parameters[:, :count, 0:2] = points[nearest]
+        parameters[:, :count, 2] = radii[nearest]
+        return parameters.ravel()
+
+    @staticmethod
+    def _squared_distances(positions: np.ndarray, points: np.ndarray) -> np.ndarray:
+        difference = positions[:, None, :] - points[None, :, :]
+        return np.einsum("ijk,ijk->ij", difference, difference)
+
+    def _violates(self, plan: _Plan, points: np.ndarray, radii: np.ndarray) -> bool:
+        """Whether a plan comes closer than allowed to any point, selected or not."""
+        if not len(points) or self.config.obstacles_per_stage == 0:
+            return False
+        distances = self._squared_distances(plan.states[1:, :2], points)
+        allowed = np.maximum(np.sqrt(radii) - OBSTACLE_TOLERANCE, 0.0) ** 2
+        return bool(np.any(distances < allowed[None, :]))
+
+    def _bounds(self, limits: VelocityLimits) -> tuple[np.ndarray, np.ndarray]:
+        lower = np.full(self._decision_size, -np.inf)
+        upper = np.full(self._decision_size, np.inf)
+        if self._previous_index is None:
+            # IPOPT: a fixed variable, removed from the problem (make_parameter).
+            lower[self._state_index[0]] = upper[self._state_index[0]] = ORIGIN_STATE
+        lower[self._control_index[:, 0]] = limits.linear_min
+        upper[self._control_index[:, 0]] = limits.linear_max
+        lower[self._control_index[:, 1]] = -limits.angular_max
+        upper[self._control_index[:, 1]] = limits.angular_max
+        lower[self._slack_index] = 0.0
+        return lower, upper
+
+    def _call_solver(self, guess: _Plan, fixed, selection, limits, warm: bool):
+        """One solver call from a plan; returns (plan, status, success, iterations)."""
+        lower, upper = self._bounds(limits)
+        primal = np.zeros(self._decision_size)
+        primal[self._state_index] = guess.states
+        primal[self._control_index] = guess.controls
+        primal[self._slack_index] = np.maximum(guess.slacks, 0.0)
+        if self._previous_index is not None:
+            primal[self._previous_index] = np.vstack((fixed[-CONTROL_SIZE:], guess.controls))
+        primal = np.clip(primal, lower, upper)
+        arguments = {
+            "x0": primal,
+            "p": np.concatenate((fixed, selection)),
+            "lbx": lower,
+            "ubx": upper,
+            "lbg": self._lower_constraints,
+            "ubg": self._upper_constraints,
+        }
+        solver = self._warm_solver if warm else self._cold_solver
+        if warm:
+            bound_duals = np.zeros(self._decision_size)
+            bound_duals[self._state_index] = guess.state_duals
+            bound_duals[self._control_index] = guess.control_duals
+            bound_duals[self._slack_index] = guess.slack_duals
+            constraint_duals = np.zeros(self._lower_constraints.size)
+            constraint_duals[self._constraint_index] = guess.constraint_duals
+            arguments["lam_x0"] = bound_duals
+            arguments["lam_g0"] = constraint_duals
+        output = solver(**arguments)
+        stats = solver.stats()
+        plan = self._plan_from(output)
+        finite = all(
+            np.all(np.isfinite(part))
+            for part in (plan.states, plan.controls, plan.constraint_duals)
+        )
+        status = str(stats.get("return_status", "unknown"))
+        if self.config.solver == "fatrop":
+            # FATROP reports a bare return flag; prefix casadi's unified status to name it.
+            status = f"{stats.get('unified_return_status', 'fatrop')}:{status}"
+        success = bool(stats.get("success", False)) and finite
+        return plan, status if finite else NON_FINITE_SOLUTION, success, int(
+            stats.get("iter_count", 0)
+        )
+
+    def _plan_from(self, output: dict) -> _Plan:
+        primal = np.asarray(output["x"]).ravel()
+        bound_duals = np.asarray(output["lam_x"]).ravel()
+        constraint_duals = np.asarray(output["lam_g"]).ravel()
+        return _Plan(
+            states=primal[self._state_index],
+            controls=primal[self._control_index],
+            slacks=primal[self._slack_index],
+            state_duals=bound_duals[self._state_index],
+            control_duals=bound_duals[self._control_index],
+            slack_duals=bound_duals[self._slack_index],
+            constraint_duals=constraint_duals[self._constraint_index],
+        )
+
+    # ------------------------------------------------------------------ warm start
+
+    def _shifted_plan(self, plan: _Plan | None, applied, elapsed: float) -> _Plan | None:
+        """The last plan moved into the new rover frame and shifted by the elapsed steps.
+
+        The rover moved by the applied command for `elapsed` seconds; the old plan's states
+        are re-expressed relative to that pose, stages shift by round(elapsed / dt), and the
+        tail repeats the last control. Duals shift with their stages.
+        """
+        config = self.config
+        if plan is None:
+            return None
+        shift = round(elapsed / config.time_step)
+        if plan.age + shift > config.horizon:
+            return None
+        pose = integrate_pose((0.0, 0.0, 0.0), float(applied[0]), float(applied[1]), elapsed)
+        states = self._extended_states(plan, shift)
+        moved = np.empty_like(states)
+        moved[:, 0:2] = to_frame(states[:, 0:2], pose)
+        moved[:, 2:4] = rotate_half_angle(states[:, 2:4], pose[2])
+        moved[0] = ORIGIN_STATE
+        keep = np.minimum(np.arange(config.horizon) + shift, config.horizon - 1)
+        keep_states = np.minimum(np.arange(config.horizon + 1) + shift, config.horizon)
+        return _Plan(
+            states=moved,
+            controls=plan.controls[keep],
+            slacks=plan.slacks[keep],
+            state_duals=plan.state_duals[keep_states],
+            control_duals=plan.control_duals[keep],
+            slack_duals=plan.slack_duals[keep],
+            constraint_duals=plan.constraint_duals[keep],
+            age=plan.age + shift,
+        )
+
+    def _extended_states(self, plan: _Plan, shift: int) -> np.ndarray:
+        """States from stage `shift` on, extended past the horizon with the last control."""
+        horizon, dt = self.config.horizon, self.config.time_step
+        tail = plan.states[-1]
+        theta = 2.0 * math.atan2(tail[3], tail[2])
+        pose = (float(tail[0]), float(tail[1]), theta)
+        linear, angular = (float(value) for value in plan.controls[-1])
+        extra = []
+        for _ in range(shift):
+            pose = integrate_pose(pose, linear, angular, dt)
+            extra.append([pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)])
+        states = np.vstack([plan.states, *extra]) if extra else plan.states
+        return states[shift : shift + horizon + 1]
+
+    def _cold_guess(self, applied, limits: VelocityLimits) -> _Plan:
+        """A constant-command rollout: cruise at half speed if the rover stands still."""
+        config = self.config
+        horizon = config.horizon
+        linear, angular = limits.clip(float(applied[0]), float(applied[1]))
+        if abs(linear) < 0.05:
+            linear = 0.5 * limits.linear_max
+        pose = (0.0, 0.0, 0.0)
+        states = [ORIGIN_STATE]
+        for _ in range(horizon):
+            pose = integrate_pose(pose, linear, angular, config.time_step)
+            states.append((pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)))
+        return _Plan(
+            states=np.array(states),
+            controls=np.tile([linear, angular], (horizon, 1)),
+            slacks=np.zeros(horizon),
+            state_duals=np.zeros((horizon + 1, STATE_SIZE)),
+            control_duals=np.zeros((horizon, CONTROL_SIZE)),
+            slack_duals=np.zeros(horizon),
+            constraint_duals=np.zeros((horizon, self._constraint_stride)),
+        )
+
+    # ------------------------------------------------------------------ answers
+
+    def _answer(self, plan: _Plan, status: str, iterations: int) -> NmpcResult:
+        linear, angular = (float(value) for value in plan.controls[0])
+        return NmpcResult(
+            command=(linear, angular),
+            trajectory=self._trajectory(plan.states),
+            status=status,
+            success=True,
+            iterations=iterations,
+            solve_time=0.0,
+        )
+
+    def _fall_back(self, status, iterations, points, radii=None) -> NmpcResult:
+        """The shifted previous plan while it is young and collision-free, else a stop."""
+        plan = self._plan
+        if radii is None:
+            radii = self._obstacle_radii(points)
+        usable = (
+            plan is not None
+            and plan.age <= self.config.fallback_plan_steps
+            and not self._violates(plan, points, radii)
+        )
+        if not usable:
+            self._plan = None
+            return self._stop(status, iterations)
+        linear, angular = (float(value) for value in plan.controls[0])
+        return NmpcResult(
+            command=(linear, angular),
+            trajectory=self._trajectory(plan.states),
+            status=status,
+            success=False,
+            iterations=iterations,
+            solve_time=0.0,
+            fallback=FallbackKind.SHIFTED_PLAN,
+        )
+
+    def _stop(self, status: str, iterations: int) -> NmpcResult:
+        trajectory = np.zeros((self.config.horizon + 1, 3))
+        return NmpcResult(
+            command=(0.0, 0.0),
+            trajectory=trajectory,
+            status=status,
+            success=False,
+            iterations=iterations,
+            solve_time=0.0,
+            fallback=FallbackKind.STOP,
+        )
+
+    @staticmethod
+    def _trajectory(states: np.ndarray) -> np.ndarray:
+        return np.column_stack((states[:, 0], states[:, 1], heading_of(states[:, 2:4])))
+
+    def _finish(self, result: NmpcResult, limits: VelocityLimits, started: float) -> NmpcResult:
+        """Last line of defence: a finite command within the limits, whatever came before."""
+        linear, angular = result.command
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            self._plan = None
+            result = self._stop(NON_FINITE_SOLUTION, result.iterations)
+            linear, angular = result.command
+        command = limits.clip(linear, angular)
+        self._last_command = command
+        return replace(result, command=command, solve_time=time.perf_counter() - started)

@@ -1,0 +1,188 @@
+"""Row detector, NMPC and fallback nodes through real DDS, fed like a rover feeds them."""
+
+import array
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PolygonStamped, TwistStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Bool, String
+
+from conftest import spin_until
+from vineyard_nav.core.geometry import Lane, Line
+from vineyard_nav.nodes.fallback_controller import FallbackControllerNode
+from vineyard_nav.nodes.nmpc_controller import NmpcControllerNode
+from vineyard_nav.nodes.row_detector import RowDetector
+from vineyard_nav.ros.messages import (
+    lane_to_polygon,
+    make_header,
+    points_to_cloud,
+    polygon_to_lane,
+    realsense_cloud,
+)
+from vineyard_nav.ros.node_tools import command_qos
+
+CAMERA = {"camera_x": 0.20, "camera_y": 0.0, "camera_z": 0.45, "camera_pitch": 0.0}
+
+
+@pytest.fixture(scope="module")
+def row_frame():
+    from vineyard_nav.sim.frames import realistic_row_frame
+
+    points, rgb, camera_to_base = realistic_row_frame(424, 240, seed=3)
+    return points, rgb
+
+
+class Peer:
+    """The rest of the graph: records what the node under test publishes."""
+
+    def __init__(self, executor, context):
+        self.node = Node("peer", context=context)
+        executor.add_node(self.node)
+        self.executor = executor
+        self.received: dict[str, list] = {}
+
+    def listen(self, kind, topic):
+        self.received[topic] = []
+        self.node.create_subscription(kind, topic, self.received[topic].append, command_qos())
+
+    def publisher(self, kind, topic):
+        return self.node.create_publisher(kind, topic, command_qos())
+
+    def wait(self, topic, count=1, timeout=15.0):
+        return spin_until(self.executor, lambda: len(self.received[topic]) >= count, timeout)
+
+
+def test_row_detector_turns_a_camera_cloud_into_lane_borders(executor, ros_context, row_frame):
+    points, rgb = row_frame
+    detector = RowDetector(context=ros_context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in CAMERA.items()])
+    executor.add_node(detector)
+    peer = Peer(executor, ros_context)
+    for topic, kind in (("row/lane", PolygonStamped), ("row/borders", PolygonStamped),
+                        ("row/obstacles", PointCloud2), ("row/status", String)):
+        peer.listen(kind, topic)
+    cloud_publisher = peer.node.create_publisher(PointCloud2, "/camera/camera/depth/color/points",
+                                                 10)
+    assert spin_until(executor, lambda: cloud_publisher.get_subscription_count() > 0)
+    header = make_header("camera_depth_optical_frame", peer.node.get_clock().now().to_msg())
+    cloud_publisher.publish(realsense_cloud(points, rgb, header))
+    assert peer.wait("row/lane") and peer.wait("row/status") and peer.wait("row/obstacles")
+    assert peer.received["row/status"][-1].data == "ok"
+    borders = polygon_to_lane(peer.received["row/borders"][-1])
+    lane = polygon_to_lane(peer.received["row/lane"][-1])
+    # The default world: plant rows 1.5 m apart on both sides of a centred rover; the
+    # canopy's inner face is a little inside the trunk line.
+    assert 0.35 < borders.left.intercept < 0.75 and -0.75 < borders.right.intercept < -0.35
+    assert abs(math.degrees(borders.left.angle)) < 3 and abs(math.degrees(
+        borders.right.angle)) < 3
+    assert lane.width_at(0.0) == pytest.approx(borders.width_at(0.0) - 0.6, abs=0.02)
+    assert peer.received["row/lane"][-1].header.stamp == header.stamp
+    assert peer.received["row/lane"][-1].header.frame_id == "base_link"
+
+
+def test_row_detector_survives_bad_clouds_and_says_no_row(executor, ros_context, row_frame):
+    detector = RowDetector(context=ros_context, parameter_overrides=[
+        Parameter("camera_frame", value="camera_depth_optical_frame")])
+    executor.add_node(detector)
+    peer = Peer(executor, ros_context)
+    peer.listen(String, "row/status")
+    peer.listen(PolygonStamped, "row/lane")
+    publisher = peer.node.create_publisher(PointCloud2, "/camera/camera/depth/color/points", 10)
+    assert spin_until(executor, lambda: publisher.get_subscription_count() > 0)
+    clock = peer.node.get_clock()
+
+    def header(frame="camera_depth_optical_frame"):
+        return make_header(frame, clock.now().to_msg())
+
+    bad = PointCloud2(header=header(), height=1, width=10, point_step=12, row_step=120)
+    bad.fields = [PointField(name="x", offset=0, datatype=7, count=1)]  # no y, z
+    bad.data = array.array("B", bytes(120))
+    short = points_to_cloud(np.ones((5, 3), np.float32), header())
+    short.data = short.data[:-4]
+    wrong_frame = points_to_cloud(np.ones((5, 3), np.float32), header("somewhere_else"))
+    nan_cloud = points_to_cloud(np.full((50, 3), np.nan, np.float32), header())
+    empty = points_to_cloud(np.zeros((0, 3), np.float32), header())
+    stale = points_to_cloud(np.ones((5, 3), np.float32), header())
+    stale.header.stamp.sec -= 60
+    for message in (bad, short, wrong_frame, nan_cloud, empty, stale):
+        publisher.publish(message)
+        spin_until(executor, lambda: False, timeout=0.1)
+    assert peer.wait("row/status", 6)
+    statuses = [m.data for m in peer.received["row/status"]]
+    assert statuses.count("invalid_input") == 4 and statuses.count("empty_view") == 2
+    assert all(len(m.polygon.points) == 0 for m in peer.received["row/lane"])
+    rejected = detector.set_parameters([Parameter("voxel_size", value=-1.0)])
+    assert not rejected[0].successful and "voxel_size" in rejected[0].reason
+    # Still alive and working after all that.
+    points, rgb = row_frame
+    publisher.publish(realsense_cloud(points, rgb, header()))
+    assert spin_until(executor, lambda: peer.received["row/status"][-1].data == "ok")
+
+
+def _publish_row(peer, publishers, lane: Lane | None, borders: Lane | None, obstacles):
+    header = make_header("base_link", peer.node.get_clock().now().to_msg())
+    publishers["obstacles"].publish(points_to_cloud(obstacles, header))
+    publishers["borders"].publish(lane_to_polygon(borders, header))
+    publishers["lane"].publish(lane_to_polygon(lane, header))
+    return header
+
+
+def test_nmpc_node_bounded_command_from_lane_and_zero_when_stale(executor, ros_context):
+    controller = NmpcControllerNode(context=ros_context, parameter_overrides=[
+        Parameter("max_linear_speed", value=0.4), Parameter("lane_timeout", value=0.4)])
+    executor.add_node(controller)
+    peer = Peer(executor, ros_context)
+    peer.listen(TwistStamped, "nmpc/cmd_vel")
+    publishers = {part: peer.publisher(kind, f"row/{part}") for part, kind in (
+        ("lane", PolygonStamped), ("borders", PolygonStamped), ("obstacles", PointCloud2))}
+    assert spin_until(executor, lambda: publishers["lane"].get_subscription_count() > 0)
+    borders = Lane(Line(0.0, 0.9), Line(0.0, -0.9))
+    lane = Lane(Line(0.0, 0.6), Line(0.0, -0.6))
+    commands = peer.received["nmpc/cmd_vel"]
+    stamps = []
+    for _ in range(15):
+        stamps.append(_publish_row(peer, publishers, lane, borders,
+                                   np.zeros((0, 3), np.float32)).stamp)
+        spin_until(executor, lambda: False, timeout=1 / 15)
+    answered = [c for c in commands if c.header.stamp in stamps]
+    assert len(answered) >= 10
+    assert all(0.0 <= c.twist.linear.x <= 0.4 and abs(c.twist.angular.z) <= 0.5
+               for c in answered)
+    assert answered[-1].twist.linear.x > 0.2  # a clear lane: drive on
+    # A lane with NaN is malformed: zero, and the node keeps going.
+    bad = lane_to_polygon(lane, make_header("base_link", peer.node.get_clock().now().to_msg()))
+    bad.polygon.points[0].y = float("nan")
+    header = bad.header
+    publishers["obstacles"].publish(points_to_cloud(np.zeros((0, 3), np.float32), header))
+    publishers["borders"].publish(lane_to_polygon(borders, header))
+    publishers["lane"].publish(bad)
+    assert spin_until(executor, lambda: any(c.header.stamp == header.stamp for c in commands))
+    assert [c for c in commands if c.header.stamp == header.stamp][0].twist.linear.x == 0.0
+    # No more row estimates: zero within the timeout and a little.
+    spin_until(executor, lambda: False, timeout=0.7)
+    assert commands[-1].twist.linear.x == 0.0 and commands[-1].twist.angular.z == 0.0
+
+
+def test_fallback_node_turns_toward_the_last_trusted_row(executor, ros_context):
+    fallback = FallbackControllerNode(context=ros_context)
+    executor.add_node(fallback)
+    peer = Peer(executor, ros_context)
+    peer.listen(TwistStamped, "fallback/cmd_vel")
+    peer.listen(Bool, "fallback/aligned")
+    status = peer.publisher(String, "row/status")
+    borders = peer.publisher(PolygonStamped, "row/borders")
+    assert spin_until(executor, lambda: borders.get_subscription_count() > 0)
+    tilted = Lane(Line(math.tan(0.4), 0.8), Line(math.tan(0.4), -0.8))  # row 0.4 rad left
+    for _ in range(3):
+        status.publish(String(data="ok"))
+        spin_until(executor, lambda: False, timeout=0.05)
+        borders.publish(lane_to_polygon(tilted, make_header("base_link")))
+        spin_until(executor, lambda: False, timeout=0.05)
+    assert peer.wait("fallback/cmd_vel", 3)
+    last = peer.received["fallback/cmd_vel"][-1].twist
+    assert last.angular.z == pytest.approx(0.4, abs=0.05) and last.linear.x == 0.0
+    assert not peer.received["fallback/aligned"][-1].data

@@ -27,6 +27,10 @@
 /**/target_detector:
   ros__parameters:
     cloud_topic: sensors/camera_0/points
+/**/target_approach:
+  ros__parameters:
+    rover_length: 0.99
+    rover_width: 0.67
 /**/supervisor:
   ros__parameters:
     cmd_vel_topic: cmd_vel     # /a200_0000/cmd_vel through twist_mux (0.5 s timeout)

@@ -27,6 +27,10 @@
 /**/target_detector:
   ros__parameters:
     cloud_topic: sensors/camera_0/points
+/**/target_approach:
+  ros__parameters:
+    rover_length: 0.508
+    rover_width: 0.43
 /**/supervisor:
   ros__parameters:
     cmd_vel_topic: cmd_vel     # /j100_0000/cmd_vel through twist_mux (0.5 s timeout)

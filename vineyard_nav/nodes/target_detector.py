@@ -32,7 +32,8 @@ SPECS = (*ROBOT, *CAMERA, *QOS, *dataclass_specs(TargetDetectorConfig), *NODE)
 
 
 def detector_config(values: dict[str, Any]) -> TargetDetectorConfig:
-    return build_config(TargetDetectorConfig, values)
+    viewpoint = (float(values["camera_x"]), float(values["camera_y"]))
+    return build_config(TargetDetectorConfig, values, overrides={"viewpoint": viewpoint})
 
 
 def detections_cloud(detections: list[TargetDetection], header) -> PointCloud2:

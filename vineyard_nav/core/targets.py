@@ -1,0 +1,616 @@
+"""Target object detection (fruit boxes) from colour, for the paper's target approach task.
+
+The paper leaves the detector open ("a generic Object Detection visual algorithm could be
+adopted"); saturated red/orange crates stand out from a vineyard's greens, browns and greys by
+colour alone, so a colour threshold plus 3D size gating is enough and costs a few milliseconds.
+
+Two entry points share one back end:
+  - a coloured point cloud already in base_link (x forward, y left, z up);
+  - a colour image with an aligned depth image, segmented in 2D (HSV threshold, morphology,
+    contours) and back-projected through the pinhole intrinsics into base_link.
+The colour test runs on the whole input first, vectorised, so that only the few matching points
+reach the clustering and the per-object measurements.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import cv2
+import numpy as np
+
+from vineyard_nav.core.depth import Intrinsics
+from vineyard_nav.core.transforms import transform_points
+
+# Offsets of half of the 26-neighbourhood: each voxel pair is then linked exactly once.
+_HALF_NEIGHBOURHOOD = np.array(
+    [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+     if (dx, dy, dz) > (0, 0, 0)], dtype=np.int64)
+# Ground points under a box edge must not count as "non-box" colour inside its bounding box.
+_PURITY_GROUND_CLEARANCE = 0.05
+# Robust extents (over voxel centroids) ignore the odd flying pixel at depth discontinuities.
+_EXTENT_PERCENTILES = (0.5, 99.5)
+# Fragments smaller than this are noise, not pieces of a crate's top or side.
+_FRAGMENT_POINTS = 3
+# Fragments merge while their union is at most this multiple of the expected footprint.
+_MERGE_SLACK = 1.25
+# Points this far outside the plausible height band can only be noise or sky.
+_HEIGHT_SLACK = 0.5
+# A blob's pixels farther than this from its median depth are background seen through edges.
+_BLOB_DEPTH_BAND = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class TargetDetection:
+    """One target object in base_link.
+
+    position is the centre of the object's robust bounding box, not the mean of its points: a
+    camera sees the near faces only, and the mean would be pulled toward the rover. Where the
+    visible points are shorter than the expected size along x or y, the box is completed on
+    the side hidden from the camera. size is that box's axis-aligned extent (dx, dy, dz) in
+    base_link.
+    """
+
+    position: tuple[float, float, float]
+    size: tuple[float, float, float]
+    confidence: float
+    point_count: int
+
+    def is_finite(self) -> bool:
+        values = (*self.position, *self.size, self.confidence)
+        return all(math.isfinite(value) for value in values)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetDetectorConfig:
+    """Colour, clustering and gating parameters; defaults suit 0.5 x 0.35 x 0.3 m red crates.
+
+    Hues are in degrees on [0, 360); a range whose low end exceeds its high end wraps through
+    0, which is how red (around 350-10 degrees) is expressed. Saturation and value are in [0, 1].
+    Heights are measured from ground_height, the ground's z in base_link. expected_size is
+    (along the row ~ x, across ~ y, height): crates sit aligned with the row, and the rover
+    drives along it, which is how the hidden depth of a crate is completed. viewpoint is the
+    camera's (x, y) in base_link for the cloud path (the image path reads it from its
+    camera_to_base), used to complete objects on the side the camera cannot see.
+    """
+
+    hue_ranges: tuple[tuple[float, float], ...] = ((340.0, 40.0),)
+    minimum_saturation: float = 0.7
+    minimum_value: float = 0.3
+    maximum_range: float = 8.0
+    voxel_size: float = 0.05
+    minimum_points: int = 30
+    full_confidence_points: int = 300
+    minimum_footprint: float = 0.15
+    maximum_footprint: float = 0.9
+    maximum_height_extent: float = 0.7
+    ground_height: float = 0.0
+    maximum_bottom_height: float = 0.3
+    minimum_top_height: float = 0.1
+    maximum_top_height: float = 0.8
+    expected_size: tuple[float, float, float] = (0.5, 0.35, 0.3)
+    minimum_confidence: float = 0.2
+    morphology_kernel: int = 5
+    minimum_blob_pixels: int = 30
+    viewpoint: tuple[float, float] = (0.25, 0.0)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field, so a typo in YAML fails at start-up."""
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"{item.name} must be finite, got {value}")
+        if not self.hue_ranges:
+            raise ValueError("hue_ranges must hold at least one (low, high) range")
+        for hue_range in self.hue_ranges:
+            if len(hue_range) != 2 or not all(0.0 <= h <= 360.0 for h in hue_range):
+                raise ValueError(f"hue_ranges entries must be (low, high) in [0, 360], got "
+                                 f"{hue_range}")
+        _require_within("minimum_saturation", self.minimum_saturation, 0.0, 1.0)
+        _require_within("minimum_value", self.minimum_value, 0.0, 1.0)
+        _require_within("minimum_confidence", self.minimum_confidence, 0.0, 1.0)
+        for name in ("maximum_range", "voxel_size", "minimum_footprint", "maximum_height_extent",
+                     "maximum_top_height"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.maximum_footprint <= self.minimum_footprint:
+            raise ValueError("maximum_footprint must exceed minimum_footprint")
+        if self.maximum_top_height <= self.minimum_top_height:
+            raise ValueError("maximum_top_height must exceed minimum_top_height")
+        if self.minimum_points < 1:
+            raise ValueError(f"minimum_points must be >= 1, got {self.minimum_points}")
+        if self.full_confidence_points < self.minimum_points:
+            raise ValueError("full_confidence_points must be >= minimum_points")
+        if len(self.expected_size) != 3 or not all(s > 0 for s in self.expected_size):
+            raise ValueError(f"expected_size must be three positive extents, got "
+                             f"{self.expected_size}")
+        if self.morphology_kernel < 1 or self.morphology_kernel % 2 == 0:
+            raise ValueError(f"morphology_kernel must be an odd pixel count >= 1, got "
+                             f"{self.morphology_kernel}")
+        if len(self.viewpoint) != 2 or not all(math.isfinite(v) for v in self.viewpoint):
+            raise ValueError(f"viewpoint must be a finite (x, y), got {self.viewpoint}")
+        if self.minimum_blob_pixels < 1:
+            raise ValueError(f"minimum_blob_pixels must be >= 1, got {self.minimum_blob_pixels}")
+
+
+def _require_within(name: str, value: float, low: float, high: float) -> None:
+    if not low <= value <= high:
+        raise ValueError(f"{name} must be within [{low}, {high}], got {value}")
+
+
+def hue_lookup_table(hue_ranges: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Membership of OpenCV's full-range hue byte (0-255 for 0-360 degrees) in the ranges.
+
+    A table turns the hue test, wrap-around included, into a single indexing operation.
+    """
+    degrees = np.arange(256) * (360.0 / 256.0)
+    inside = np.zeros(256, dtype=bool)
+    for low, high in hue_ranges:
+        if low <= high:
+            inside |= (degrees >= low) & (degrees <= high)
+        else:
+            inside |= (degrees >= low) | (degrees <= high)
+    return inside
+
+
+def _byte_runs(table: np.ndarray) -> list[tuple[int, int]]:
+    """Contiguous (first, last) runs of True in a 256-entry table, for cv2.inRange."""
+    padded = np.concatenate(([False], table, [False])).astype(np.int8)
+    edges = np.diff(padded)
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return [(int(start), int(stop)) for start, stop in zip(starts, stops, strict=True)]
+
+
+class TargetDetector:
+    """Finds target objects in a coloured cloud or a colour + depth image pair."""
+
+    def __init__(self, config: TargetDetectorConfig | None = None) -> None:
+        self.config = config or TargetDetectorConfig()
+        self.config.validate()
+        saturation = math.ceil(self.config.minimum_saturation * 255.0)
+        value = math.ceil(self.config.minimum_value * 255.0)
+        self._hsv_bounds = [(np.array([low, saturation, value], np.uint8),
+                             np.array([high, 255, 255], np.uint8))
+                            for low, high in _byte_runs(hue_lookup_table(self.config.hue_ranges))]
+        size = self.config.morphology_kernel
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+    # ----------------------------------------------------------------- colour
+    def colour_mask(self, rgb: np.ndarray) -> np.ndarray:
+        """Boolean mask of target-coloured pixels for any (..., 3) uint8 RGB array."""
+        return self._colour_bytes(rgb).astype(bool)
+
+    def _colour_bytes(self, rgb: np.ndarray) -> np.ndarray:
+        """The colour test as a 0/255 uint8 mask shaped like rgb without its last axis.
+
+        OpenCV converts and thresholds a single-row image of 100k pixels in about 0.2 ms, ten
+        times faster than the same arithmetic in numpy.
+        """
+        rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+        shape = rgb.shape[:-1]
+        mask = np.zeros(shape, dtype=np.uint8).reshape(1, -1)
+        if rgb.size == 0:
+            return mask.reshape(shape)
+        hsv = cv2.cvtColor(rgb.reshape(1, -1, 3), cv2.COLOR_RGB2HSV_FULL)
+        for low, high in self._hsv_bounds:
+            mask |= cv2.inRange(hsv, low, high)
+        return mask.reshape(shape)
+
+    # ------------------------------------------------------------------ cloud
+    def detect_in_cloud(self, xyz: np.ndarray, rgb: np.ndarray) -> list[TargetDetection]:
+        """Detections from (N, 3) base_link points and their (N, 3) uint8 RGB colours."""
+        xyz = np.asarray(xyz)
+        rgb = np.asarray(rgb)
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"xyz must be (N, 3), got {xyz.shape}")
+        if rgb.shape != xyz.shape:
+            raise ValueError(f"rgb must be (N, 3) like xyz {xyz.shape}, got {rgb.shape}")
+        colour_bytes = self._colour_bytes(rgb)
+        candidates = np.asarray(xyz[np.flatnonzero(colour_bytes)], dtype=np.float64)
+        candidates = candidates[self._usable(candidates)]
+        shapes = [shape for shape in self._objects(candidates) if self._passes_gates(shape)]
+        if not shapes:
+            return []
+        nearby = _points_near(xyz, shapes)
+        nearby_points, nearby_colours = xyz[nearby], colour_bytes[nearby]
+        viewpoint = np.asarray(self.config.viewpoint, dtype=np.float64)
+        detections = []
+        for shape in shapes:
+            purity = self._cloud_purity(nearby_points, nearby_colours, shape)
+            detection = self._detection(shape, purity, viewpoint)
+            if detection is not None:
+                detections.append(detection)
+        return _by_confidence(detections)
+
+    def _cloud_purity(self, xyz: np.ndarray, colour_bytes: np.ndarray,
+                      shape: _ClusterShape) -> float:
+        """Share of all cloud points inside the object's box that have the target colour.
+
+        A crate seen from outside is a solid colour; a red-ish patch mixed with leaves (autumn
+        foliage, a ribbon on the wire) is not.
+        """
+        low, high = shape.low.copy(), shape.high
+        low[2] = max(low[2], self.config.ground_height + _PURITY_GROUND_CLEARANCE)
+        inside = _indices_within(xyz, low, high)
+        if len(inside) == 0:
+            return 1.0
+        return float(np.count_nonzero(colour_bytes[inside])) / len(inside)
+
+    # ------------------------------------------------------------------ image
+    def detect_in_image(
+        self,
+        colour: np.ndarray,
+        depth_metres: np.ndarray,
+        intrinsics: Intrinsics,
+        camera_to_base: np.ndarray,
+        encoding: str = "rgb8",
+    ) -> list[TargetDetection]:
+        """Detections from an (H, W, 3) colour image and the depth image aligned to it.
+
+        depth is in metres (NaN or 0 where invalid), in the optical frame of the colour camera
+        (z forward, x right, y down); camera_to_base is the 4x4 transform of that frame into
+        base_link.
+        """
+        rgb = self._as_rgb(colour, encoding)
+        depth = np.asarray(depth_metres, dtype=np.float32)
+        if depth.shape != rgb.shape[:2]:
+            raise ValueError(f"depth {depth.shape} and colour {rgb.shape[:2]} sizes differ")
+        matrix = np.asarray(camera_to_base, dtype=np.float64)
+        if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+            raise ValueError("camera_to_base must be a finite 4x4 matrix")
+        intrinsics.validate()
+        raw = self._colour_bytes(rgb)
+        cleaned = cv2.morphologyEx(raw, cv2.MORPH_OPEN, self._kernel)
+        cleaned = cv2.morphologyEx(cleaned, cv2.MORPH_CLOSE, self._kernel)
+        contours, _ = cv2.findContours(cleaned, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        detections = []
+        for contour in contours:
+            detection = self._blob_detection(contour, raw, depth, intrinsics, matrix)
+            if detection is not None:
+                detections.append(detection)
+        return _by_confidence(detections)
+
+    @staticmethod
+    def _as_rgb(colour: np.ndarray, encoding: str) -> np.ndarray:
+        colour = np.asarray(colour)
+        if colour.ndim != 3 or colour.shape[2] != 3 or colour.dtype != np.uint8:
+            raise ValueError(f"colour must be an (H, W, 3) uint8 image, got {colour.shape} "
+                             f"{colour.dtype}")
+        if encoding == "rgb8":
+            return colour
+        if encoding == "bgr8":
+            return colour[:, :, ::-1]
+        raise ValueError(f"unsupported colour encoding '{encoding}' (rgb8 or bgr8)")
+
+    def _blob_detection(
+        self,
+        contour: np.ndarray,
+        raw_mask: np.ndarray,
+        depth: np.ndarray,
+        intrinsics: Intrinsics,
+        camera_to_base: np.ndarray,
+    ) -> TargetDetection | None:
+        """Back-project one colour blob and measure it like a cloud cluster."""
+        left, top, width, height = cv2.boundingRect(contour)
+        blob = np.zeros((height, width), dtype=np.uint8)
+        cv2.drawContours(blob, [contour], -1, 1, thickness=cv2.FILLED, offset=(-left, -top))
+        window = (slice(top, top + height), slice(left, left + width))
+        inside = blob.astype(bool)
+        area = int(np.count_nonzero(inside))
+        if area < self.config.minimum_blob_pixels:
+            return None
+        coloured = inside & (raw_mask[window] > 0)
+        purity = float(np.count_nonzero(coloured)) / area
+        ranges = depth[window]
+        valid = coloured & np.isfinite(ranges) & (ranges > 0.0)
+        if np.count_nonzero(valid) < self.config.minimum_points:
+            return None
+        rows, columns = np.nonzero(valid)
+        z = ranges[rows, columns].astype(np.float64)
+        keep = np.abs(z - np.median(z)) <= _BLOB_DEPTH_BAND
+        rows, columns, z = rows[keep], columns[keep], z[keep]
+        optical = np.column_stack((
+            (columns + left - intrinsics.cx) * z / intrinsics.fx,
+            (rows + top - intrinsics.cy) * z / intrinsics.fy,
+            z,
+        ))
+        points = transform_points(optical, camera_to_base)
+        points = points[self._usable(points)]
+        objects = self._objects(points)
+        if not objects:
+            return None
+        shape = max(objects, key=lambda candidate: candidate.point_count)
+        if not self._passes_gates(shape):
+            return None
+        return self._detection(shape, purity, camera_to_base[:2, 3])
+
+    # ------------------------------------------------------------- clustering
+    def _objects(self, points: np.ndarray) -> list[_ClusterShape]:
+        """Clusters of target-coloured points, with the fragments of one object merged.
+
+        From a few metres, a camera 0.45 m up sees a crate's top at a grazing angle: its pixel
+        rows land 0.2-0.45 m apart, so the top and inner side come out as fragments apart from
+        the front face. Fragments merge while together they still fit in one expected object;
+        two crates side by side do not.
+        """
+        config = self.config
+        groups: list[_Group] = []
+        fragments = _clusters(points, config.voxel_size, _FRAGMENT_POINTS)
+        for fragment in sorted(fragments, key=len, reverse=True):
+            shape = _measure(fragment, config.voxel_size)
+            for group in groups:
+                low, high = np.minimum(group.low, shape.low), np.maximum(group.high, shape.high)
+                if self._fits_one_object(high - low):
+                    group.low, group.high = low, high
+                    group.parts.append(fragment)
+                    break
+            else:
+                groups.append(_Group(shape.low, shape.high, [fragment], shape))
+        objects = []
+        for group in groups:
+            count = sum(len(part) for part in group.parts)
+            if count < config.minimum_points:
+                continue
+            if len(group.parts) == 1:
+                objects.append(group.first)
+            else:
+                objects.append(_measure(np.concatenate(group.parts), config.voxel_size))
+        return objects
+
+    def _fits_one_object(self, extent: np.ndarray) -> bool:
+        expected_long, expected_short = sorted(self.config.expected_size[:2], reverse=True)
+        long_side, short_side = sorted(extent[:2], reverse=True)
+        slack = self.config.voxel_size
+        return bool(long_side <= _MERGE_SLACK * expected_long + slack
+                    and short_side <= _MERGE_SLACK * expected_short + slack)
+
+    # ------------------------------------------------------ gating and scoring
+    def _usable(self, points: np.ndarray) -> np.ndarray:
+        """Finite points within the range and the height band where a target can be."""
+        config = self.config
+        finite = np.all(np.isfinite(points), axis=1)
+        horizontal = np.hypot(points[:, 0], points[:, 1])
+        height = points[:, 2] - config.ground_height
+        ceiling = config.maximum_top_height + _HEIGHT_SLACK
+        in_band = (height >= -_HEIGHT_SLACK) & (height <= ceiling)
+        return finite & (horizontal <= config.maximum_range) & in_band
+
+    def _passes_gates(self, shape: _ClusterShape) -> bool:
+        """Size and shape gates: rejects posts, trunks, walls and things hanging on wires."""
+        config = self.config
+        bottom = shape.low[2] - config.ground_height
+        top = shape.high[2] - config.ground_height
+        return bool(
+            config.minimum_footprint <= shape.long_side <= config.maximum_footprint
+            and shape.height <= config.maximum_height_extent
+            and bottom <= config.maximum_bottom_height
+            and config.minimum_top_height <= top <= config.maximum_top_height
+        )
+
+    def _detection(self, shape: _ClusterShape, purity: float,
+                   viewpoint: np.ndarray) -> TargetDetection | None:
+        """Confidence is the geometric mean of count, purity and size scores: any one at zero
+        means "not a target", and no single strong cue can hide a missing one. The size score
+        uses what was measured; position and size use the completed object."""
+        config = self.config
+        count_score = min(1.0, shape.point_count / config.full_confidence_points)
+        expected_long, expected_short = sorted(config.expected_size[:2], reverse=True)
+        size_score = (_ratio(shape.long_side, expected_long)
+                      * _ratio(shape.short_side, expected_short)
+                      * _ratio(shape.height, config.expected_size[2])) ** (1.0 / 3.0)
+        confidence = (count_score * min(max(purity, 0.0), 1.0) * size_score) ** (1.0 / 3.0)
+        if not math.isfinite(confidence) or confidence < config.minimum_confidence:
+            return None
+        low, high = self._completed(shape, viewpoint)
+        centre, extent = 0.5 * (low + high), high - low
+        return TargetDetection(
+            position=(float(centre[0]), float(centre[1]), float(centre[2])),
+            size=(float(extent[0]), float(extent[1]), float(extent[2])),
+            confidence=float(confidence),
+            point_count=shape.point_count,
+        )
+
+
+    def _completed(self, shape: _ClusterShape, viewpoint: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds grown to the expected size on the sides hidden from the camera.
+
+        From 4 m a crate is mostly its front face: the bounding box centre would sit on that
+        face, a quarter metre short. A camera never sees the far side of an opaque box, so an
+        axis measured shorter than expected is extended away from the viewpoint (and down to
+        the ground, for the height), never toward the camera. The extension starts from the
+        near face's median, not its noisy extreme: at 5 m, depth noise is 5 cm RMS.
+        """
+        config = self.config
+        low, high = shape.low.copy(), shape.high.copy()
+        for axis in (0, 1):
+            expected = config.expected_size[axis]
+            if high[axis] - low[axis] >= expected:
+                continue
+            coordinates = shape.points[:, axis]
+            if 0.5 * (low[axis] + high[axis]) >= viewpoint[axis]:
+                near = _near_layer_median(coordinates, low[axis], config.voxel_size)
+                low[axis], high[axis] = near, near + expected
+            else:
+                near = -_near_layer_median(-coordinates, -high[axis], config.voxel_size)
+                low[axis], high[axis] = near - expected, near
+        floor = max(config.ground_height, high[2] - config.expected_size[2])
+        low[2] = min(low[2], floor)
+        return low, high
+
+
+@dataclass(slots=True)
+class _Group:
+    """Fragments merged into one object so far, with their joint bounds."""
+
+    low: np.ndarray
+    high: np.ndarray
+    parts: list[np.ndarray]
+    first: _ClusterShape
+
+
+@dataclass(frozen=True, slots=True)
+class _ClusterShape:
+    """What the gates and scores need from one cluster, measured once."""
+
+    low: np.ndarray
+    high: np.ndarray
+    long_side: float
+    short_side: float
+    point_count: int
+    points: np.ndarray
+
+    @property
+    def height(self) -> float:
+        return float(self.high[2] - self.low[2])
+
+
+def _measure(cluster: np.ndarray, voxel_size: float) -> _ClusterShape:
+    """Robust bounds and footprint of a cluster, from its voxel centroids.
+
+    An edge voxel is on average half occupied, so its centroid sits about a quarter voxel
+    inside the surface: that quarter voxel is given back on each side.
+    """
+    centroids = _voxel_centroids(cluster, voxel_size)
+    low, high = np.percentile(centroids, _EXTENT_PERCENTILES, axis=0)
+    margin = 0.25 * voxel_size
+    long_side, short_side = _footprint_extents(centroids)
+    return _ClusterShape(low - margin, high + margin, long_side + 2.0 * margin,
+                         short_side + 2.0 * margin, len(cluster), cluster)
+
+
+def _indices_within(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Indices of the points inside an axis-aligned box.
+
+    Column by column, each test only on the survivors of the previous one: the first
+    (x) band already leaves a tenth of the cloud, so this is several times faster than a
+    broadcast comparison of the whole (N, 3) array.
+    """
+    low, high = low.astype(points.dtype), high.astype(points.dtype)
+    column = points[:, 0]
+    indices = np.flatnonzero((column >= low[0]) & (column <= high[0]))
+    for axis in range(1, points.shape[1]):
+        column = points[indices, axis]
+        indices = indices[(column >= low[axis]) & (column <= high[axis])]
+    return indices
+
+
+def _points_near(xyz: np.ndarray, shapes: list[_ClusterShape]) -> np.ndarray:
+    """Indices of cloud points in the horizontal box around all shapes: one pass over the
+    whole cloud, whatever the number of candidate objects."""
+    low = np.min([shape.low[:2] for shape in shapes], axis=0)
+    high = np.max([shape.high[:2] for shape in shapes], axis=0)
+    return _indices_within(xyz[:, :2], low, high)
+
+
+def _near_layer_median(coordinates: np.ndarray, near_bound: float, voxel_size: float) -> float:
+    """Where the surface nearest the camera is along one axis: the median of the points in
+    the layer beyond the robust near bound (which noise pushes toward the camera)."""
+    layer = coordinates[coordinates <= near_bound + 2.0 * voxel_size]
+    return float(np.median(layer)) if len(layer) else near_bound
+
+
+def _ratio(measured: float, expected: float) -> float:
+    """Symmetric size match in [0, 1]: 1 when equal, 0.5 at half or double."""
+    if measured <= 0.0 or expected <= 0.0:
+        return 0.0
+    return min(measured, expected) / max(measured, expected)
+
+
+def _voxel_centroids(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """One mean point per occupied voxel.
+
+    A camera puts many more points on a crate's near face than on its top, which it sees at a
+    grazing angle from afar; equalising the density keeps the sparse far edge in the extents,
+    and averaging inside a voxel shrinks the depth noise that inflates the near edge.
+    """
+    keys, _ = _voxel_keys(points, voxel_size)
+    _, voxel_of_point = np.unique(keys, return_inverse=True)
+    voxel_of_point = voxel_of_point.reshape(-1)
+    counts = np.bincount(voxel_of_point)
+    sums = np.zeros((len(counts), 3))
+    for axis in range(3):
+        sums[:, axis] = np.bincount(voxel_of_point, weights=points[:, axis])
+    return sums / counts[:, None]
+
+
+def _footprint_extents(points: np.ndarray) -> tuple[float, float]:
+    """Long and short horizontal extents along the footprint's principal axes.
+
+    Principal axes keep a crate's size when the row (and so the crate) is at an angle to the
+    rover, where axis-aligned extents would grow by up to 40 %.
+    """
+    planar = points[:, :2] - points[:, :2].mean(axis=0)
+    covariance = planar.T @ planar / max(len(planar), 1)
+    _, vectors = np.linalg.eigh(covariance)
+    projected = planar @ vectors
+    low, high = np.percentile(projected, _EXTENT_PERCENTILES, axis=0)
+    extents = np.sort(high - low)[::-1]
+    return float(extents[0]), float(extents[1])
+
+
+def _by_confidence(detections: list[TargetDetection]) -> list[TargetDetection]:
+    return sorted(detections, key=lambda detection: -detection.confidence)
+
+
+def _clusters(points: np.ndarray, voxel_size: float, minimum_points: int) -> list[np.ndarray]:
+    """Points grouped by 26-connected occupied voxels, clusters smaller than minimum dropped."""
+    if len(points) < minimum_points:
+        return []
+    voxel_of_point, voxel_count = _voxel_components(points, voxel_size)
+    counts = np.bincount(voxel_of_point, minlength=voxel_count)
+    order = np.argsort(voxel_of_point, kind="stable")
+    boundaries = np.concatenate(([0], np.cumsum(counts)))
+    return [points[order[boundaries[label]:boundaries[label + 1]]]
+            for label in np.flatnonzero(counts >= minimum_points)]
+
+
+def _voxel_components(points: np.ndarray, voxel_size: float) -> tuple[np.ndarray, int]:
+    """Component label of each point (labels are 0..count-1) over the occupied voxel grid."""
+    keys, strides = _voxel_keys(points, voxel_size)
+    voxels, voxel_of_point = np.unique(keys, return_inverse=True)
+    sources, targets = [], []
+    for offset in _HALF_NEIGHBOURHOOD @ strides:
+        neighbour = voxels + offset
+        position = np.minimum(np.searchsorted(voxels, neighbour), len(voxels) - 1)
+        linked = voxels[position] == neighbour
+        sources.append(np.flatnonzero(linked))
+        targets.append(position[linked])
+    roots = _connected_roots(len(voxels), np.concatenate(sources), np.concatenate(targets))
+    _, labels = np.unique(roots, return_inverse=True)
+    return labels[voxel_of_point.reshape(-1)], int(labels.max()) + 1
+
+
+def _voxel_keys(points: np.ndarray, voxel_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """One int64 key per point's voxel, and the key strides of the x, y, z cell indices.
+
+    One empty layer of cells on each side means a neighbour offset never wraps to another row.
+    """
+    cells = np.floor(points / voxel_size).astype(np.int64)
+    cells -= cells.min(axis=0) - 1
+    dimensions = cells.max(axis=0) + 2
+    strides = np.array([dimensions[1] * dimensions[2], dimensions[2], 1], dtype=np.int64)
+    return cells @ strides, strides
+
+
+def _connected_roots(count: int, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Vectorised union-find: hook larger roots onto smaller ones, then jump pointers.
+
+    Every parent index is smaller than its child's, so the forest never forms a cycle; the
+    number of rounds grows with the logarithm of a component's diameter, a handful here.
+    """
+    parent = np.arange(count)
+    while True:
+        source_roots, target_roots = parent[sources], parent[targets]
+        crossing = source_roots != target_roots
+        if not np.any(crossing):
+            return parent
+        low = np.minimum(source_roots[crossing], target_roots[crossing])
+        high = np.maximum(source_roots[crossing], target_roots[crossing])
+        np.minimum.at(parent, high, low)
+        while True:
+            jumped = parent[parent]
+            if np.array_equal(jumped, parent):
+                break
+            parent = jumped

@@ -1,0 +1,75 @@
+"""One scenario wired up: world, rover and sensors, for the ROS node and offline runs.
+
+The node only has to forward commands and publish what this returns; everything that decides
+what the rover and the camera do lives here, where it can be tested without ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vineyard_nav.core.transforms import CameraMount
+from vineyard_nav.sim.camera import CameraFrame, DepthCamera, DepthCameraModel
+from vineyard_nav.sim.lidar import Lidar, LidarScan
+from vineyard_nav.sim.rover import Rover, RoverState, rover_spec
+from vineyard_nav.sim.scenario import MountSettings, Scenario
+from vineyard_nav.sim.world import VineyardWorld
+
+
+def mount_from_settings(settings: MountSettings | None, preset: CameraMount) -> CameraMount:
+    """The rover preset's mount with the scenario's camera.mount fields (degrees) applied."""
+    if settings is None:
+        return preset
+
+    def angle(value: float | None, default: float) -> float:
+        return default if value is None else math.radians(value)
+
+    return CameraMount(
+        preset.x if settings.x is None else settings.x,
+        preset.y if settings.y is None else settings.y,
+        preset.z if settings.z is None else settings.z,
+        angle(settings.roll_deg, preset.roll),
+        angle(settings.pitch_deg, preset.pitch),
+        angle(settings.yaw_deg, preset.yaw),
+    )
+
+
+@dataclass
+class Simulation:
+    """World plus rover plus camera (plus an optional lidar), all from one scenario."""
+
+    world: VineyardWorld
+    rover: Rover
+    camera: DepthCamera
+    lidar: Lidar | None
+    rng: np.random.Generator
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario, with_lidar: bool = False, sensor_seed: int | None = None
+    ) -> Simulation:
+        world = VineyardWorld.build(scenario)
+        spec = rover_spec(scenario.rover)
+        rover = Rover.in_world(world, spec)
+        mount = mount_from_settings(scenario.camera.mount, spec.camera_mount)
+        camera = DepthCamera(world, DepthCameraModel.from_settings(scenario.camera), mount)
+        lidar = Lidar(world) if with_lidar else None
+        seed = scenario.seed + 1 if sensor_seed is None else sensor_seed
+        return cls(world, rover, camera, lidar, np.random.default_rng(seed))
+
+    def step(
+        self, command_v: float | None, command_omega: float | None, dt: float, now: float,
+        command_time: float | None = None,
+    ) -> RoverState:
+        return self.rover.step(command_v, command_omega, dt, now, command_time)
+
+    def capture(self, with_images: bool = False) -> CameraFrame:
+        return self.camera.capture(self.rover.base_to_world(), self.rng, with_images)
+
+    def scan(self) -> LidarScan:
+        if self.lidar is None:
+            raise RuntimeError("built without a lidar (with_lidar=False)")
+        return self.lidar.scan(self.rover.base_to_world(), self.rng)

@@ -32,7 +32,7 @@ CAMERA = {"camera_x": 0.20, "camera_y": 0.0, "camera_z": 0.45, "camera_pitch": 0
 def row_frame():
     from vineyard_nav.sim.frames import realistic_row_frame
 
-    points, rgb, camera_to_base = realistic_row_frame(424, 240, seed=3)
+    points, rgb, _camera_to_base = realistic_row_frame(424, 240, seed=3)
     return points, rgb
 
 
@@ -161,7 +161,7 @@ def test_nmpc_node_bounded_command_from_lane_and_zero_when_stale(executor, ros_c
     publishers["borders"].publish(lane_to_polygon(borders, header))
     publishers["lane"].publish(bad)
     assert spin_until(executor, lambda: any(c.header.stamp == header.stamp for c in commands))
-    assert [c for c in commands if c.header.stamp == header.stamp][0].twist.linear.x == 0.0
+    assert next(c for c in commands if c.header.stamp == header.stamp).twist.linear.x == 0.0
     # No more row estimates: zero within the timeout and a little.
     spin_until(executor, lambda: False, timeout=0.7)
     assert commands[-1].twist.linear.x == 0.0 and commands[-1].twist.angular.z == 0.0

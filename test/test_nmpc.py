@@ -8,6 +8,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 import pytest
+
 from closed_loop import (
     ArcCorridor,
     StraightCorridor,
@@ -16,7 +17,6 @@ from closed_loop import (
     run,
     world_to_rover,
 )
-
 from vineyard_nav.core import nmpc
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin
 from vineyard_nav.core.nmpc import (

@@ -89,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(handler=_eval)
 
     replay = commands.add_parser("replay", help="replay a recorded bag")
-    replay.add_argument("bag", type=Path)
+    replay.add_argument("bag", type=Path, nargs="?", default=None,
+                        help="bag directory (or a .mcap / .db3 inside it)")
     replay.add_argument("--topic", default=None)
     replay.add_argument("--info", action="store_true", help="list the bag's topics and exit")
     replay.add_argument("--offline", action="store_true",
@@ -99,7 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--restamp", action="store_true")
     replay.add_argument("--params", type=Path, default=None)
     replay.add_argument("--output", type=Path, default=Path("output/replay"))
-    replay.add_argument("--bench", action="store_true")
+    replay.add_argument("--bench", action="store_true",
+                        help="offline frames per second at 424x240 and 848x480")
+    replay.add_argument("--wait", type=float, default=2.0,
+                        help="wait up to this long [s] for a subscriber before playing")
     replay.set_defaults(handler=_replay)
     return parser
 

@@ -1,0 +1,603 @@
+"""The paper's point-cloud pipeline: one RGB-D cloud in, two inner row borders and obstacles out.
+
+Pure numpy (no rclpy, no Open3D on the fast path) so the ROS node, the simulator, the bench
+and the tests run the same code. Order of the fast path, and why it differs from the paper:
+
+1. ground levelling (optional): a ground plane from a stride sample of the low points is
+   folded into the camera transform, so a rolled or pitched rover still crops grass away;
+2. transform and crop: the region of interest and height band are applied first, because
+   voxelising and filtering the whole frame (Open3D: 60-300 ms on this machine) costs far
+   more than cropping it first (1-2 ms), and what the crop removes never reaches a border;
+3. voxels at r_v on a dense lattice, then the paper's statistical k-NN test on the lattice's
+   neighbour counts (only the few thousand voxels that survive the crop);
+4. empty-view test (f_points), projection to a 2D grid, inner borders per x slice, robust
+   least squares lines, safety margin R and lane choice.
+
+baseline_fit follows the paper's literal order with Open3D (voxel and statistical filter of the
+whole cloud, then crop) and shares steps 4 onward; the bench compares the two.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass, field, fields, replace
+from enum import Enum
+
+import numpy as np
+
+from vineyard_nav.core.geometry import (
+    Lane,
+    LaneMode,
+    Line,
+    RowStatus,
+    apply_safety_margin,
+    lane_for_mode,
+    middle_line,
+)
+from vineyard_nav.core.occupancy import (
+    BorderCandidates,
+    BorderFit,
+    OccupancyGrid,
+    dominant_direction,
+    gather_inner_borders,
+    project_to_grid,
+    row_direction,
+)
+from vineyard_nav.core.occupancy import fit_border as _fit_border
+from vineyard_nav.core.transforms import transform_points
+from vineyard_nav.core.voxel_filter import (
+    CropBox,
+    GroundPlane,
+    GroundSearch,
+    StageTimer,
+    VoxelLattice,
+    crop_to_voxel_keys,
+    estimate_ground,
+    ground_candidates,
+    neighbour_counts,
+    neighbour_radius,
+    statistical_keep,
+    voxelise,
+)
+
+# The grid and lattice are allocated per frame; beyond this many 2D cells the region of
+# interest or resolution is a configuration mistake rather than a vineyard.
+MAX_GRID_CELLS = 4_000_000
+
+
+def _field(default, description: str):
+    return field(default=default, metadata={"description": description})
+
+
+@dataclass(frozen=True, slots=True)
+class RowFitterConfig:
+    """Parameters of the row fitter; defaults are the paper's values where it gives them."""
+
+    voxel_size: float = _field(
+        0.05, "r_v [m], voxel resolution of the down-sampling (paper 0.05): evens out the "
+        "density between near and far points and bounds the work of every later stage.")
+    z_min: float = _field(
+        0.15, "z_th,min [m], lower height threshold (paper 0.15): removes ground and short "
+        "grass. Measured from the fitted ground when ground_levelling is on, else base_link.")
+    z_max: float = _field(
+        2.0, "z_th,max [m], upper height threshold (paper 2.0): removes sky noise and the "
+        "overhead canopy of pergola vineyards, which would otherwise close the row.")
+    min_point_fraction: float = _field(
+        0.2, "f_points (paper 0.2): when fewer of the valid points than this survive the crop, "
+        "the view is empty (end of row, open field): EMPTY_VIEW.")
+    safety_margin: float = _field(
+        0.3, "R [m], margin moved inward from each lane line for the rover's body and errors "
+        "(paper 0.3 Jackal, 0.4 Husky).")
+    lane_mode: LaneMode = field(default=LaneMode.CENTRE, metadata={"description": (
+        "Drive in the whole row (centre) or in its left or right half, for robots meeting in "
+        "opposite directions (the paper's optional half-row lane).")})
+    max_line_angle_deg: float = _field(
+        60.0, "A border steeper than this to the rover's x axis [deg] means the rover faces "
+        "across the row: NEAR_PERPENDICULAR, the paper's trigger for the fallback recovery. "
+        "60 keeps realignable headings (the NMPC tracks 10-30 degree errors) and flags a row "
+        "seen at 90 degrees with a wide margin.")
+    x_min: float = _field(
+        0.0, "Near end of the region of interest ahead of base_link [m].")
+    x_max: float = _field(
+        6.0, "Far end of the region of interest [m]: the D455's useful range; farther depth "
+        "noise (0.002 z^2) exceeds the border tolerance.")
+    lateral_half_range: float = _field(
+        3.5, "|y| limit of the region of interest [m]: holds both borders of a 4 m pergola row "
+        "with the rover 1.5 m off its centre.")
+    grid_resolution: float = _field(
+        0.05, "Cell size of the 2D occupancy grid [m]. Equal to voxel_size, voxels project "
+        "exactly onto cells; coarser merges sparse canopy, finer only adds cells.")
+    noise_neighbours: int = _field(
+        20, "k of the k-NN noise filter. The fast path counts lattice neighbours in the "
+        "smallest box whose in-plane ring holds k voxels (k=20: 5x5x5); the baseline runs "
+        "Open3D's statistical filter with this k.")
+    noise_std_ratio: float = _field(
+        2.0, "Statistical k-NN test: voxels beyond mean + ratio * std of the neighbour "
+        "statistic are noise (flying pixels at depth edges, dust, rain).")
+    min_border_cells: int = _field(
+        6, "Fewest x slices (cells) a border line must rest on; sparse posts every ~1 m over "
+        "6 m still give 6-12.")
+    min_border_extent: float = _field(
+        0.5, "Shortest x extent [m] of a border's cells: shorter runs give no usable slope.")
+    border_tolerance: float = _field(
+        0.1, "Half-width [m] of the band of cells accepted on a border line: wider than the "
+        "cell quantisation and foliage roughness, narrower than an obstacle or a gap's view "
+        "of the next row, which are then rejected as outliers.")
+    obstacle_clearance: float = _field(
+        0.1, "Voxels more than this [m] inside both borders are obstacle points; closer ones "
+        "are leaves of the border itself, already constrained by the lane.")
+    nominal_row_width: float = _field(
+        1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
+        "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).")
+    remember_row_width: bool = _field(
+        True, "Synthesise a missing side from the width of the last two-sided fit (state "
+        "kept by RowFitter, cleared by reset()) instead of the nominal width.")
+    min_lane_width: float = _field(
+        0.1, "Narrowest lane [m] the safety margin may leave; narrower rows collapse onto "
+        "their middle line instead of inverting the lane.")
+    direction_step_deg: float = _field(
+        5.0, "Step [deg] of the row-direction search that seeds the border gathering; it is "
+        "refined to a quarter step, and the final slope comes from least squares.")
+    ground_levelling: bool = _field(
+        True, "Fit the ground plane and measure heights from it: a rover rolled or pitched "
+        "a few degrees otherwise lifts flat ground above z_min at the sides and far ahead.")
+    ground_search_band: float = _field(
+        0.6, "Points with |z| below this [m] may be ground: a 5 degree pitch raises flat "
+        "ground to 0.52 m at 6 m.")
+    ground_tolerance: float = _field(
+        0.05, "Inlier distance [m] of the ground plane fit (ground roughness, depth noise).")
+    ground_max_tilt_deg: float = _field(
+        10.0, "A ground plane tilted more than this [deg] is refused (no levelling): a rover "
+        "cannot drive so tilted, so it is a slope of plants or canopy, not the ground.")
+    ground_max_offset: float = _field(
+        0.3, "A ground plane further than this [m] from base_link's height is refused: it is "
+        "grass tops, a canopy underside or a bank, not the ground under the wheels.")
+    ground_min_inliers: int = _field(
+        100, "Fewest sampled low points on the ground plane for it to be trusted.")
+    ground_sample_size: int = _field(
+        1000, "Low points sampled for the ground fit: plenty for 3 parameters, and cheap.")
+    ground_hypotheses: int = _field(
+        48, "RANSAC hypotheses of the ground fit (fixed seed: the fit is repeatable); with "
+        "half the low points on the ground, 48 miss it with probability 0.2 %.")
+
+    def __post_init__(self) -> None:
+        """Accept the mode's string (a ROS parameter); validate() names a bad one."""
+        if isinstance(self.lane_mode, str) and not isinstance(self.lane_mode, LaneMode):
+            with contextlib.suppress(ValueError):
+                object.__setattr__(self, "lane_mode", LaneMode(self.lane_mode))
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first unacceptable field and why."""
+        self._validate_types()
+        for name in _POSITIVE:
+            _require(name, getattr(self, name) > 0.0, "must be > 0")
+        for name in _NON_NEGATIVE:
+            _require(name, getattr(self, name) >= 0.0, "must be >= 0")
+        for name, low in _MINIMUM_COUNTS.items():
+            _require(name, getattr(self, name) >= low, f"must be >= {low}")
+        self._validate_relations()
+
+    def _validate_types(self) -> None:
+        for item in fields(self):
+            value, expected = getattr(self, item.name), type(item.default)
+            if expected is float:
+                valid = isinstance(value, int | float) and not isinstance(value, bool)
+                _require(item.name, valid, f"must be a number, got {value!r}")
+                _require(item.name, math.isfinite(value), f"must be finite, got {value}")
+            elif expected is int:
+                valid = isinstance(value, int) and not isinstance(value, bool)
+                _require(item.name, valid, f"must be an integer, got {value!r}")
+            elif issubclass(expected, Enum):
+                choices = ", ".join(member.value for member in expected)
+                _require(item.name, isinstance(value, expected),
+                         f"must be one of {choices}, got {value!r}")
+            else:
+                _require(item.name, isinstance(value, expected),
+                         f"must be a {expected.__name__}, got {value!r}")
+
+    def _validate_relations(self) -> None:
+        _require("z_max", self.z_max > self.z_min, f"must be > z_min ({self.z_min})")
+        _require("x_max", self.x_max > self.x_min, f"must be > x_min ({self.x_min})")
+        _require("min_point_fraction", 0.0 <= self.min_point_fraction <= 1.0,
+                 "must be within [0, 1]")
+        _require("max_line_angle_deg", 0.0 < self.max_line_angle_deg < 90.0,
+                 "must be within (0, 90)")
+        _require("ground_max_tilt_deg", self.ground_max_tilt_deg < 45.0, "must be < 45")
+        _require("direction_step_deg", self.direction_step_deg <= 10.0, "must be <= 10")
+        _require("noise_neighbours", self.noise_neighbours <= 48,
+                 "must be <= 48 (a 7x7 in-plane neighbourhood)")
+        _require("grid_resolution", self.grid_resolution >= self.voxel_size - 1e-12,
+                 f"must be >= voxel_size ({self.voxel_size}), or voxels leave holes")
+        cells = ((self.x_max - self.x_min) / self.grid_resolution
+                 * 2.0 * self.lateral_half_range / self.grid_resolution)
+        _require("grid_resolution", cells <= MAX_GRID_CELLS,
+                 f"gives {cells:.0f} cells over the region of interest (limit {MAX_GRID_CELLS})")
+
+    @property
+    def crop_box(self) -> CropBox:
+        return CropBox(self.x_min, self.x_max, -self.lateral_half_range,
+                       self.lateral_half_range, self.z_min, self.z_max)
+
+    @property
+    def ground_search(self) -> GroundSearch:
+        return GroundSearch(
+            band=self.ground_search_band, inlier_tolerance=self.ground_tolerance,
+            max_tilt=math.radians(self.ground_max_tilt_deg), max_offset=self.ground_max_offset,
+            min_inliers=self.ground_min_inliers, sample_size=self.ground_sample_size,
+            hypotheses=self.ground_hypotheses)
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        return (math.ceil((self.x_max - self.x_min) / self.grid_resolution - 1e-9),
+                math.ceil(2.0 * self.lateral_half_range / self.grid_resolution - 1e-9))
+
+
+_POSITIVE = ("voxel_size", "grid_resolution", "lateral_half_range", "border_tolerance",
+             "min_border_extent", "nominal_row_width", "min_lane_width", "direction_step_deg",
+             "noise_std_ratio", "ground_search_band", "ground_tolerance")
+_NON_NEGATIVE = ("safety_margin", "obstacle_clearance", "ground_max_offset",
+                 "ground_max_tilt_deg")
+_MINIMUM_COUNTS = {"noise_neighbours": 1, "min_border_cells": 2, "ground_min_inliers": 3,
+                   "ground_sample_size": 10, "ground_hypotheses": 1}
+
+
+def _require(name: str, condition: bool, reason: str) -> None:
+    if not condition:
+        raise ValueError(f"{name} {reason}")
+
+
+@dataclass(frozen=True, slots=True)
+class RowFitResult:
+    """Everything one frame produced, in the (levelled) rover frame.
+
+    With ground levelling on, coordinates are in base_link rotated onto the fitted ground
+    (levelling_matrix maps base_link into it): x, y are the ground-plane positions the rover
+    drives over and z is height above ground. It equals base_link when the rover is level.
+    """
+
+    status: RowStatus
+    left_border: Line | None = None
+    right_border: Line | None = None
+    lane: Lane | None = None
+    obstacle_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    stage_counts: dict[str, int] = field(default_factory=dict)
+    stage_times: dict[str, float] = field(default_factory=dict)
+    grid: OccupancyGrid | None = None
+    left_border_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    right_border_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    synthesised_side: str | None = None
+    row_direction: float | None = None
+    view_fraction: float = 0.0
+    ground: GroundPlane | None = None
+    levelling_matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+    row_width: float | None = None
+
+
+class RowFitter:
+    """The fast pipeline. Keeps one piece of state: the width of the last two-sided fit.
+
+    Run its process with OMP_NUM_THREADS=1: numpy's OpenBLAS otherwise spreads the transform
+    over both cores and, on a loaded machine, takes 10x longer waiting for the busy one.
+    """
+
+    def __init__(self, config: RowFitterConfig | None = None) -> None:
+        self.config = config or RowFitterConfig()
+        self.config.validate()
+        self._box = self.config.crop_box
+        self._lattice = VoxelLattice.over(self._box, self.config.voxel_size,
+                                          neighbour_radius(self.config.noise_neighbours))
+        self.last_row_width: float | None = None
+
+    def reset(self) -> None:
+        """Forget the remembered row width (new row, new vineyard block)."""
+        self.last_row_width = None
+
+    def fit(self, points_base: np.ndarray) -> RowFitResult:
+        """Fit an (N, 3) cloud already in base_link (NaN rows are invalid points)."""
+        return self._run(points_base, np.eye(4), optical_depth=False)
+
+    def fit_camera(self, points_camera: np.ndarray, camera_to_base: np.ndarray) -> RowFitResult:
+        """Fit an (N, 3) optical-frame cloud; the transform is part of the timed pipeline.
+
+        Pixels with NaN or non-positive depth (optical z) are invalid and do not count toward
+        f_points, as realsense2_camera marks missing depth that way.
+        """
+        return self._run(points_camera, camera_to_base, optical_depth=True)
+
+    def _run(self, points: np.ndarray, matrix: np.ndarray, optical_depth: bool) -> RowFitResult:
+        timer = StageTimer()
+        problem = _input_problem(points, matrix)
+        if problem is not None:
+            return RowFitResult(RowStatus.INVALID_INPUT,
+                                stage_counts={"input": _length(points)},
+                                stage_times=timer.total())
+        points = np.asarray(points)
+        level = _levelled(points, np.asarray(matrix, dtype=np.float64), self.config)
+        timer.lap("levelling")
+        cropped = crop_to_voxel_keys(points, level.transform, self._lattice, optical_depth,
+                                     timer)
+        voxels = voxelise(cropped.keys, self._lattice)
+        timer.lap("voxel")
+        keep = statistical_keep(neighbour_counts(voxels, self._lattice),
+                                self.config.noise_std_ratio, higher_is_worse=False)
+        kept = voxels.keys[keep]
+        centres = self._lattice.centres(kept)
+        timer.lap("filter")
+        occupied = None
+        if self.config.grid_resolution == self.config.voxel_size:  # same lattice: exact
+            occupied = np.zeros(self.config.grid_shape, dtype=bool)
+            occupied[self._lattice.columns(kept)] = True
+        counts = {"input": len(points), "valid": cropped.valid,
+                  "cropped": len(cropped.keys), "voxels": len(voxels.keys),
+                  "filtered": centres.shape[1]}
+        frame = _Survivors(centres, _fraction(counts["cropped"], counts["valid"]), counts,
+                           level, occupied)
+        width = self.last_row_width if self.config.remember_row_width else None
+        result = _fit_rows(frame, self.config, timer, width)
+        if result.status is RowStatus.OK:
+            self.last_row_width = result.row_width
+        return result
+
+
+def _fraction(cropped: int, valid: int) -> float:
+    """f_points' statistic: raw points left by the crop over valid input points."""
+    return cropped / valid if valid else 0.0
+
+
+def _length(points) -> int:
+    try:
+        return len(points)
+    except TypeError:
+        return 0
+
+
+def _input_problem(points, matrix) -> str | None:
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3 or not np.issubdtype(points.dtype, np.number):
+        return f"points must be an (N, 3) numeric array, got shape {points.shape}"
+    matrix = np.asarray(matrix, dtype=np.float64)
+    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+        return "camera_to_base must be a finite 4x4 matrix"
+    return None
+
+
+@dataclass(frozen=True, slots=True)
+class _Levelling:
+    """The ground plane found (or None), its levelling, and the transform it is folded into."""
+
+    ground: GroundPlane | None
+    levelling: np.ndarray
+    transform: np.ndarray
+
+
+def _levelled(points: np.ndarray, matrix: np.ndarray, config: RowFitterConfig) -> _Levelling:
+    ground = None
+    if config.ground_levelling and len(points):
+        search = config.ground_search
+        candidates = ground_candidates(points, matrix, config.crop_box, search)
+        ground = estimate_ground(candidates, search)
+    if ground is None:
+        return _Levelling(None, np.eye(4), matrix)
+    levelling = ground.levelling_matrix()
+    return _Levelling(ground, levelling, levelling @ matrix)
+
+
+# Shared 2D stages ----------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class _Survivors:
+    """What the 3D stages of either pipeline hand to the shared 2D stages."""
+
+    centres: np.ndarray
+    view_fraction: float
+    counts: dict[str, int]
+    level: _Levelling
+    occupied: np.ndarray | None = None
+
+    def result(self, status: RowStatus, **values) -> RowFitResult:
+        """A result with this frame's bookkeeping; without borders every voxel is an obstacle."""
+        values.setdefault("obstacle_points", self.centres.T.copy())
+        return RowFitResult(status, stage_counts=self.counts, view_fraction=self.view_fraction,
+                            ground=self.level.ground, levelling_matrix=self.level.levelling,
+                            **values)
+
+
+@dataclass(frozen=True, slots=True)
+class _Sides:
+    left: BorderFit | None
+    right: BorderFit | None
+    gathered: BorderCandidates
+    candidates: tuple[int, int]
+
+    @property
+    def fitted(self) -> int:
+        return (self.left is not None) + (self.right is not None)
+
+
+def _fit_rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
+              remembered_width: float | None) -> RowFitResult:
+    """Empty-view test, grid, borders, lines, status and lane: shared by both pipelines."""
+    result = _rows(frame, config, timer, remembered_width)
+    timer.lap("lines")
+    return replace(result, stage_times=timer.total())
+
+
+def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
+          remembered_width: float | None) -> RowFitResult:
+    origin = (config.x_min, -config.lateral_half_range)
+    occupied = frame.occupied
+    if occupied is None:
+        occupied = project_to_grid(frame.centres, origin, config.grid_resolution,
+                                   config.grid_shape)
+    grid = OccupancyGrid(occupied, np.zeros_like(occupied), origin, config.grid_resolution)
+    cells = grid.occupied_cells()
+    frame.counts["occupied_cells"] = len(cells)
+    if frame.view_fraction < config.min_point_fraction or frame.counts["valid"] == 0:
+        timer.lap("grid")
+        return frame.result(RowStatus.EMPTY_VIEW, grid=grid)
+    if len(cells) < config.min_border_cells:
+        timer.lap("grid")
+        return frame.result(RowStatus.NO_ROW, grid=grid)
+    bin_width = 2.0 * config.grid_resolution
+    direction = row_direction(cells, math.radians(config.max_line_angle_deg),
+                              config.direction_step_deg, bin_width)
+    timer.lap("grid")
+    width = remembered_width or config.nominal_row_width
+    sides = _gather_and_fit(occupied, origin, config, direction, width)
+    timer.lap("borders")
+    frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
+    grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
+    if not sides.fitted:
+        direction = dominant_direction(cells, config.direction_step_deg, bin_width)
+    return _classify(frame, sides, direction, width, config, grid)
+
+
+def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
+                    config: RowFitterConfig, direction: float, width: float) -> _Sides:
+    """Two passes: from a centre line through the rover along the row direction, then from
+    the middle of what the first pass fitted (skipped when it would find the same cells)."""
+    sides = _fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0))
+    centre = _centre_from(sides, width)
+    if centre is not None and not sides.gathered.same_for(centre):
+        second = _fit_sides(occupied, origin, config, centre)
+        if second.fitted >= sides.fitted:
+            sides = second
+    return _consistent(sides, config)
+
+
+def _fit_sides(occupied: np.ndarray, origin: tuple[float, float], config: RowFitterConfig,
+               centre: Line) -> _Sides:
+    gathered = gather_inner_borders(occupied, origin, config.grid_resolution, centre)
+    left, right = gathered.left, gathered.right
+
+    def fit(cells: np.ndarray) -> BorderFit | None:
+        return _fit_border(cells, centre.slope, config.border_tolerance,
+                           config.min_border_cells, config.min_border_extent)
+
+    return _Sides(fit(left), fit(right), gathered, (len(left), len(right)))
+
+
+def _centre_from(sides: _Sides, width: float) -> Line | None:
+    """A better lane-centre estimate for a second gathering pass, from the first pass."""
+    if sides.left is not None and sides.right is not None:
+        return middle_line(sides.left.line, sides.right.line)
+    if sides.left is not None:
+        return sides.left.line.shifted(-0.5 * width)
+    if sides.right is not None:
+        return sides.right.line.shifted(0.5 * width)
+    return None
+
+
+def _consistent(sides: _Sides, config: RowFitterConfig) -> _Sides:
+    """Drop the weaker side when the two lines cross or swap inside the region of interest."""
+    if sides.left is None or sides.right is None:
+        return sides
+    ends = np.array([config.x_min, config.x_max])
+    if np.all(sides.left.line.y_at(ends) > sides.right.line.y_at(ends)):
+        return sides
+    if len(sides.left.cells) >= len(sides.right.cells):
+        return _Sides(sides.left, None, sides.gathered, sides.candidates)
+    return _Sides(None, sides.right, sides.gathered, sides.candidates)
+
+
+def _classify(frame: _Survivors, sides: _Sides, direction: float, width: float,
+              config: RowFitterConfig, grid: OccupancyGrid) -> RowFitResult:
+    """Status, synthesised side, lane after the margin, and obstacle points of one frame.
+
+    direction is the sharpest direction of the occupied cells: within range when a side
+    fitted, over all angles otherwise (a wall across the view is NEAR_PERPENDICULAR).
+    """
+    left = sides.left.line if sides.left is not None else None
+    right = sides.right.line if sides.right is not None else None
+    empty = np.zeros((0, 2))
+    cells = {"left_border_cells": sides.left.cells if sides.left is not None else empty,
+             "right_border_cells": sides.right.cells if sides.right is not None else empty}
+    frame.counts["left_border_cells"] = len(cells["left_border_cells"])
+    frame.counts["right_border_cells"] = len(cells["right_border_cells"])
+    max_angle = math.radians(config.max_line_angle_deg)
+    fitted = [line for line in (left, right) if line is not None]
+    if any(abs(line.angle) > max_angle for line in fitted) or (
+            not fitted and abs(direction) > max_angle):
+        return frame.result(RowStatus.NEAR_PERPENDICULAR, left_border=left, right_border=right,
+                            grid=grid, row_direction=direction, **cells)
+    if not fitted:
+        return frame.result(RowStatus.NO_ROW, grid=grid, row_direction=direction, **cells)
+    synthesised = None
+    if left is None:
+        left, synthesised = right.shifted(width), "left"
+    elif right is None:
+        right, synthesised = left.shifted(-width), "right"
+    lane = apply_safety_margin(lane_for_mode(left, right, config.lane_mode),
+                               config.safety_margin, config.min_lane_width)
+    obstacles = _inside_corridor(frame.centres, left, right, config.obstacle_clearance)
+    frame.counts["obstacle_points"] = len(obstacles)
+    x_middle = 0.5 * (config.x_min + config.x_max)
+    return frame.result(
+        RowStatus.OK if synthesised is None else RowStatus.ONE_SIDE_MISSING,
+        left_border=left, right_border=right, lane=lane, obstacle_points=obstacles, grid=grid,
+        synthesised_side=synthesised, row_direction=middle_line(left, right).angle,
+        row_width=_perpendicular_width(left, right, x_middle), **cells)
+
+
+def _perpendicular_width(left: Line, right: Line, x: float) -> float:
+    return float((left.y_at(x) - right.y_at(x)) * math.cos(middle_line(left, right).angle))
+
+
+def _inside_corridor(centres: np.ndarray, left: Line, right: Line,
+                     clearance: float) -> np.ndarray:
+    """Voxels strictly between the borders by more than the clearance: boxes, posts, people."""
+    x, y = centres[0], centres[1]
+    inside = (left.signed_distance(x, y) < -clearance) & (right.signed_distance(x, y) > clearance)
+    return centres[:, inside].T.copy()
+
+
+# The paper's literal order, for comparison ---------------------------------------------------
+def baseline_fit(points_base: np.ndarray, config: RowFitterConfig | None = None) -> RowFitResult:
+    """The paper's order with Open3D: voxels and statistical filter of the whole cloud, crop.
+
+    Stateless (a missing side always uses nominal_row_width). Slow: for the bench and tests.
+    """
+    return _baseline(points_base, np.eye(4), config or RowFitterConfig(), optical_depth=False)
+
+
+def baseline_fit_camera(points_camera: np.ndarray, camera_to_base: np.ndarray,
+                        config: RowFitterConfig | None = None) -> RowFitResult:
+    """baseline_fit of an optical-frame cloud, transformed in float64 by transform_points."""
+    return _baseline(points_camera, camera_to_base, config or RowFitterConfig(),
+                     optical_depth=True)
+
+
+def _baseline(points: np.ndarray, matrix: np.ndarray, config: RowFitterConfig,
+              optical_depth: bool) -> RowFitResult:
+    import open3d as o3d
+
+    config.validate()
+    timer = StageTimer()
+    if _input_problem(points, matrix) is not None:
+        return RowFitResult(RowStatus.INVALID_INPUT, stage_counts={"input": _length(points)},
+                            stage_times=timer.total())
+    points = np.asarray(points)
+    level = _levelled(points, np.asarray(matrix, dtype=np.float64), config)
+    timer.lap("levelling")
+    valid = np.all(np.isfinite(points), axis=1)
+    if optical_depth:
+        valid &= points[:, 2] > 0.0
+    base = transform_points(points[valid], level.transform)
+    timer.lap("transform")
+    box = config.crop_box
+    raw_inside = int(np.count_nonzero(box.contains(base.T)))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(base)))
+    cloud = cloud.voxel_down_sample(config.voxel_size)
+    voxels = len(cloud.points)
+    timer.lap("voxel")
+    if voxels > config.noise_neighbours:
+        cloud, _ = cloud.remove_statistical_outlier(config.noise_neighbours,
+                                                    config.noise_std_ratio)
+    filtered = np.asarray(cloud.points).T
+    timer.lap("filter")
+    centres = filtered[:, box.contains(filtered)] if filtered.size else np.zeros((3, 0))
+    timer.lap("crop")
+    counts = {"input": len(points), "valid": int(np.count_nonzero(valid)),
+              "cropped": raw_inside, "voxels": voxels, "filtered": centres.shape[1]}
+    frame = _Survivors(centres, _fraction(raw_inside, counts["valid"]), counts, level)
+    return _fit_rows(frame, config, timer, None)

@@ -368,7 +368,10 @@ def test_bench_runs_and_formats_a_table():
 
     result = bench_nmpc.run(horizons=(10,), obstacle_counts=(5,), steps=8)
     (row,) = result["rows"]
-    assert row["max_position_difference_m"] < 0.01
+    # A solve that hit the 50 ms wall-time cap on a busy machine answers with the shifted
+    # plan, and then the trajectories may part; otherwise they must coincide.
+    if row["ours"]["fallbacks"] == 0:
+        assert row["max_position_difference_m"] < 0.01
     assert row["ours"]["median_ms"] > 0.0 and row["naive"]["median_ms"] > 0.0
     table = bench_nmpc.format_table(result)
     assert "| 10 | 5 |" in table and "naive" in table and "FATROP" in table

@@ -109,7 +109,7 @@ class NmpcConfig:
     # optimum where travel and lane centring balance); above ~20 it cuts curves.
     travel_weight: float = 10.0
     linear_change_weight: float = 1.0
-    angular_change_weight: float = 1.0
+    angular_change_weight: float = 10.0
     # Exact (L1) penalty on the keep-in slack: larger than any multiplier, so it stays zero
     # whenever the hard constraint would be feasible.
     keep_in_row_penalty: float = 200.0

@@ -13,13 +13,22 @@ import math
 import time
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
+from vineyard_nav.core.geometry import Lane
+from vineyard_nav.core.lane_tracking import (
+    LaneTracker,
+    LaneTrackerConfig,
+    MotionHistory,
+    lane_in_frame,
+)
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult, VelocityLimits
+from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
@@ -30,9 +39,22 @@ from vineyard_nav.ros.row_inputs import RowFrame, RowFrameAssembler
 NODE = (
     ParameterSpec("lane_timeout", 0.5,
                   "A row estimate older than this [s] gives a zero command.", 0.05, 5.0),
+    ParameterSpec("compensate_delay", True,
+                  "Move each lane from its camera frame's time to now with the applied "
+                  "commands, so the plan starts where the rover is, not where it was."),
 )
+TRACKER = dataclass_specs(LaneTrackerConfig, prefix="lane_tracking_")
 SPECS = (*ROBOT, *dataclass_specs(NmpcConfig, skip={"limits", "safety_margin", "warm_up"}),
-         *NODE)
+         *TRACKER, *NODE)
+
+
+def tracker_config(values: dict[str, Any]) -> LaneTrackerConfig:
+    return build_config(LaneTrackerConfig, values, prefix="lane_tracking_")
+
+
+def _validate(values: dict[str, Any]) -> None:
+    nmpc_config(values)
+    tracker_config(values)
 
 
 def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
@@ -45,7 +67,7 @@ def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
 class NmpcControllerNode(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("nmpc_controller", **node_options)
-        self.parameters = ParameterSet(self, SPECS, nmpc_config)
+        self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(self._configure)
         self.command_publisher = self.create_publisher(TwistStamped, "nmpc/cmd_vel",
                                                        command_qos())
@@ -64,6 +86,7 @@ class NmpcControllerNode(Node):
         self.last_frame_time = float("-inf")
         self.stale_reported = False
         self.solve_times = RollingTimes()
+        self.frame_delays = RollingTimes()
         self.counts = {"steps": 0, "failures": 0, "fallbacks": 0, "zero_no_row": 0}
         self.last_result: NmpcResult | None = None
         self._configure(self.parameters.values)
@@ -77,11 +100,42 @@ class NmpcControllerNode(Node):
     def _configure(self, values: dict[str, Any]) -> None:
         # Built once per configuration (the warm-up solve happens here, not in the loop).
         self.controller = NmpcController(nmpc_config(values))
+        self.lane_tracker = LaneTracker(tracker_config(values))
+        self.border_tracker = LaneTracker(tracker_config(values))
+        self.motion = MotionHistory()
+        self.tracked_time: float | None = None
 
     def _on_applied(self, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
         if math.isfinite(linear) and math.isfinite(angular):
             self.applied = (linear, angular)
+            self.motion.add(self._ros_now(), linear, angular)
+
+    def _ros_now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _current_row(self, frame: RowFrame) -> tuple[Lane, Lane | None, np.ndarray]:
+        """The frame's lane, borders and obstacles moved to now; lines blended with the
+        tracked estimate."""
+        now = self._ros_now()
+        lane, borders, obstacles = frame.lane, frame.borders, frame.obstacles
+        if self.parameters.values["compensate_delay"]:
+            stamp = frame.stamp[0] + frame.stamp[1] * 1e-9
+            delay = self.motion.motion(stamp, now) if 0.0 < now - stamp < 1.0 else (0, 0, 0)
+            lane = lane_in_frame(lane, delay)
+            borders = lane_in_frame(borders, delay) if borders is not None else None
+            if len(obstacles):
+                obstacles = to_frame(obstacles, delay)
+        if self.tracked_time is not None:
+            moved = self.motion.motion(self.tracked_time, now)
+            elapsed = now - self.tracked_time
+            self.lane_tracker.predict(moved, elapsed)
+            self.border_tracker.predict(moved, elapsed)
+        self.tracked_time = now
+        lane = self.lane_tracker.update(lane)
+        if borders is not None:
+            borders = self.border_tracker.update(borders)
+        return lane, borders, obstacles
 
     def _on_row_part(self, part: str, message) -> None:
         frame = self.assembler.add(part, message)
@@ -97,13 +151,17 @@ class NmpcControllerNode(Node):
                                           throttle_duration_sec=2.0)
             self.counts["zero_no_row"] += 1
             self.controller.reset()
+            self.lane_tracker.reset()
+            self.border_tracker.reset()
+            self.tracked_time = None
             self.last_step = None
             self._publish_command(0.0, 0.0, frame.stamp)
             return
         now = time.monotonic()
         elapsed = None if self.last_step is None else min(max(now - self.last_step, 0.0), 0.5)
         self.last_step = now
-        result = self.controller.step(frame.lane, frame.borders, frame.obstacles,
+        lane, borders, obstacles = self._current_row(frame)
+        result = self.controller.step(lane, borders, obstacles,
                                       previous_command=self.applied, elapsed=elapsed)
         self.last_result = result
         self.counts["steps"] += 1
@@ -117,6 +175,7 @@ class NmpcControllerNode(Node):
                 throttle_duration_sec=2.0)
         linear, angular = result.command
         self._publish_command(linear, angular, frame.stamp)
+        self.frame_delays.add((self._ros_now() - frame.stamp[0] - frame.stamp[1] * 1e-9) * 1e3)
         if self.path_publisher.get_subscription_count():
             self._publish_path(result, frame.stamp)
 
@@ -151,12 +210,15 @@ class NmpcControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         median, p95 = self.solve_times.summary()
+        delay_median, delay_p95 = self.frame_delays.summary()
         result = self.last_result
         healthy = result is not None and result.success
         self.diagnostics_publisher.publish(diagnostic_array(
             self.get_clock().now().to_msg(), "vineyard_nav: nmpc_controller", "nmpc",
             "ok" if healthy else "warn", result.status if result else "waiting for a lane", {
                 **self.counts, "solve_median_ms": median, "solve_p95_ms": p95,
+                "frame_to_command_median_ms": delay_median,
+                "frame_to_command_p95_ms": delay_p95,
                 "last_iterations": result.iterations if result else 0,
             }))
 

@@ -14,19 +14,23 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.targets import TargetDetection, TargetDetector, TargetDetectorConfig
 from vineyard_nav.core.transforms import camera_to_base_matrix, is_optical_frame, transform_points
 from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.messages import columns_to_cloud, make_header
-from vineyard_nav.ros.node_tools import QOS, command_qos, run_node, sensor_qos
+from vineyard_nav.ros.node_tools import QOS, command_qos, latched_qos, run_node, sensor_qos
 from vineyard_nav.ros.parameters import ParameterSet
 
 NODE = (
     ParameterSpec("cloud_topic", "/camera/camera/depth/color/points",
                   "Coloured PointCloud2 input (needs an rgb field)."),
     ParameterSpec("process_every", 1, "Run the detector on every n-th frame.", 1, 30),
+    ParameterSpec("always_detect", False,
+                  "Detect in every mission; by default only while the supervisor's mission "
+                  "includes approaching targets, to leave the CPU to the row follower."),
 )
 SPECS = (*ROBOT, *CAMERA, *QOS, *dataclass_specs(TargetDetectorConfig), *NODE)
 
@@ -54,7 +58,9 @@ class TargetDetectorNode(Node):
         self.point_publisher = self.create_publisher(PointStamped, "targets/point",
                                                      command_qos())
         self.frames = 0
+        self.mission = ""
         self._configure(values)
+        self.create_subscription(String, "supervisor/mission", self._on_mission, latched_qos())
         self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud,
                                  sensor_qos(values["qos_reliability"], values["qos_depth"]))
 
@@ -64,7 +70,18 @@ class TargetDetectorNode(Node):
         self.transforms = {optical: camera_to_base_matrix(*mount, optical=optical)
                            for optical in (True, False)}
 
+    def _on_mission(self, message: String) -> None:
+        if message.data != self.mission:
+            self.get_logger().info(f"mission {message.data}: detection "
+                                   f"{'on' if self._active(message.data) else 'paused'}")
+        self.mission = message.data
+
+    def _active(self, mission: str) -> bool:
+        return self.parameters.values["always_detect"] or mission == "traverse_and_approach"
+
     def _on_cloud(self, message: PointCloud2) -> None:
+        if not self._active(self.mission):
+            return
         self.frames += 1
         if self.frames % self.parameters.values["process_every"]:
             return

@@ -110,10 +110,12 @@ class Recover(py_trees.behaviour.Behaviour):
                 config.recovery_confirm_frames):
             context.recovering = True
             self.feedback_message = f"row {context.row_status.value}"
-        if context.recovering and context.fallback_aligned and (
-                context.row_status is RowStatus.OK or context.row_status is
-                RowStatus.ONE_SIDE_MISSING) and context.status_streak >= (
-                config.resume_confirm_frames):
+        row_back = context.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING) and (
+            context.status_streak >= config.resume_confirm_frames)
+        # Aligned again after real travel with still no row ahead: the row end, not a
+        # misalignment; let the exit branch coast out instead of waiting here forever.
+        at_row_end = context.travelled >= config.end_of_row_min_travel
+        if context.recovering and context.fallback_aligned and (row_back or at_row_end):
             context.recovering = False
         if not context.recovering:
             return Status.FAILURE

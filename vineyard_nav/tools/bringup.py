@@ -77,7 +77,8 @@ class NodeGraph:
         output = None
         if self.log_directory is not None:
             self.log_directory.mkdir(parents=True, exist_ok=True)
-            output = open(self.log_directory / f"{node.name}.log", "ab")  # noqa: SIM115
+            mode = "ab" if node.restarts else "wb"  # a fresh log per run, restarts appended
+            output = open(self.log_directory / f"{node.name}.log", mode)  # noqa: SIM115
         node.process = subprocess.Popen(
             node.command, stdout=output, stderr=subprocess.STDOUT if output else None,
             env={**(self.environment or os.environ), "PYTHONUNBUFFERED": "1"},

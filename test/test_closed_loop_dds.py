@@ -1,0 +1,44 @@
+"""Closed loop through real DDS: the simulator here, every navigation node its own process.
+
+A short straight row keeps this inside CI's budget; `vineyard-nav eval` runs the full suite.
+"""
+
+import numpy as np
+import pytest
+
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
+
+SHORT_ROW = {"name": "short_straight", "seed": 4, "rover": "jackal", "lane_mode": "centre",
+             "row": {"shape": "straight", "length": 8.0, "spacing": 1.5},
+             "plants": {"spacing": 1.1, "jitter": 0.08, "canopy_density": 0.8},
+             "start": {"along": 0.5, "offset": 0.15, "heading_deg": 5.0}}
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    output = tmp_path_factory.mktemp("closed_loop")
+    return run_closed_loop(ClosedLoopOptions(scenario=Scenario.from_dict(SHORT_ROW), seed=4,
+                                             timeout=120.0, output=output))
+
+
+def test_rover_completes_the_row_without_collision(short_run):
+    metrics = short_run.metrics
+    assert short_run.outcome == "goal_reached", short_run.events
+    assert metrics["success"] and not metrics["collided"]
+    assert metrics["min_clearance"] > 0.05
+    assert metrics["mae"] < 0.08  # from a 0.15 m start offset; the eval suite reports more
+    assert metrics["v_avg"] > 0.25
+
+
+def test_every_command_the_robot_got_was_finite_and_within_limits(short_run):
+    commands = short_run.commands
+    assert len(commands) > 100
+    assert np.isfinite(commands[:, :2]).all()
+    assert (commands[:, 0] >= 0.0).all() and (commands[:, 0] <= 0.4 + 1e-9).all()
+    assert (np.abs(commands[:, 1]) <= 0.5 + 1e-9).all()
+
+
+def test_run_leaves_a_plot_and_metrics(short_run):
+    assert short_run.plot is not None and short_run.plot.stat().st_size > 10_000
+    assert (short_run.plot.parent / "metrics.json").is_file()

@@ -1,0 +1,157 @@
+"""Ego-motion: carry row geometry from the frame it was seen in to the rover's frame now.
+
+A camera frame is 30-100 ms old when its lane reaches the controller, and the rover has
+moved and turned since; and single fits jitter by a few centimetres and degrees. Both are
+handled here without localisation, from the commands the wheels actually received:
+`MotionHistory` integrates them between two instants, `LaneTracker` moves the previous
+estimate into the current frame and blends it with the new fit (an alpha filter on the
+line coefficients, which is what a Kalman filter with constant gains reduces to).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from vineyard_nav.core.geometry import Lane, Line
+from vineyard_nav.core.unicycle import integrate_pose, to_frame
+
+Pose = tuple[float, float, float]
+
+
+def line_in_frame(line: Line, pose: Pose) -> Line:
+    """The same line seen from a rover at `pose` (x, y, theta in the line's frame)."""
+    theta = pose[2]
+    angle = math.atan(line.slope) - theta
+    if abs(angle) >= 0.5 * math.pi - 1e-3:
+        angle = math.copysign(0.5 * math.pi - 1e-3, angle)
+    point = to_frame(np.array([[0.0, line.intercept]]), pose)[0]
+    slope = math.tan(angle)
+    return Line(slope, float(point[1] - slope * point[0]))
+
+
+def lane_in_frame(lane: Lane, pose: Pose) -> Lane:
+    return Lane(line_in_frame(lane.left, pose), line_in_frame(lane.right, pose))
+
+
+class MotionHistory:
+    """Commands with the time they took effect; integrates the motion between two times."""
+
+    def __init__(self, horizon: float = 2.0) -> None:
+        self._times: deque[float] = deque()
+        self._commands: deque[tuple[float, float]] = deque()
+        self._horizon = horizon
+
+    def add(self, time: float, linear: float, angular: float) -> None:
+        if not (math.isfinite(time) and math.isfinite(linear) and math.isfinite(angular)):
+            return
+        if self._times and time < self._times[-1]:
+            self.clear()
+        self._times.append(time)
+        self._commands.append((linear, angular))
+        while len(self._times) > 2 and self._times[1] < time - self._horizon:
+            self._times.popleft()
+            self._commands.popleft()
+
+    def clear(self) -> None:
+        self._times.clear()
+        self._commands.clear()
+
+    def motion(self, start: float, end: float) -> Pose:
+        """Pose at `end` in the rover frame at `start` (zero motion before the first command)."""
+        pose: Pose = (0.0, 0.0, 0.0)
+        if end <= start or not self._times:
+            return pose
+        times = list(self._times)
+        index = max(bisect_right(times, start) - 1, 0)
+        cursor = start
+        while cursor < end and index < len(times):
+            if times[index] > cursor:
+                cursor = min(times[index], end)  # nothing known before the first command
+                continue
+            until = times[index + 1] if index + 1 < len(times) else end
+            until = min(until, end)
+            linear, angular = self._commands[index]
+            pose = _compose(pose, integrate_pose((0.0, 0.0, 0.0), linear, angular,
+                                                 until - cursor))
+            cursor = until
+            index += 1
+        return pose
+
+
+def _compose(first: Pose, second: Pose) -> Pose:
+    x, y, theta = first
+    cosine, sine = math.cos(theta), math.sin(theta)
+    return (x + cosine * second[0] - sine * second[1],
+            y + sine * second[0] + cosine * second[1], theta + second[2])
+
+
+@dataclass(frozen=True, slots=True)
+class LaneTrackerConfig:
+    # Weight of a new fit against the motion-compensated estimate (1 = no smoothing).
+    gain: float = 0.2
+    # A fit this far (m at the rover) from the estimate is an outlier; this many in a row
+    # mean the estimate is wrong instead, and it restarts from the fit.
+    outlier_distance: float = 0.2
+    outlier_limit: int = 3
+    # Forget the estimate when no fit has come for this long [s].
+    timeout: float = 1.0
+
+    def validate(self) -> None:
+        if not 0.0 < self.gain <= 1.0:
+            raise ValueError(f"gain must be in (0, 1], got {self.gain}")
+        if self.outlier_distance <= 0.0 or self.outlier_limit < 1 or self.timeout <= 0.0:
+            raise ValueError("outlier_distance, outlier_limit and timeout must be positive")
+
+
+class LaneTracker:
+    """Smoothed lane lines in the current rover frame."""
+
+    def __init__(self, config: LaneTrackerConfig | None = None) -> None:
+        self.config = config or LaneTrackerConfig()
+        self.config.validate()
+        self.reset()
+
+    def reset(self) -> None:
+        self.estimate: Lane | None = None
+        self._outliers = 0
+        self._age = 0.0
+
+    def predict(self, motion: Pose, elapsed: float) -> None:
+        """The rover moved by `motion` (in the old frame) over `elapsed` seconds."""
+        if self.estimate is None:
+            return
+        self._age += elapsed
+        if self._age > self.config.timeout:
+            self.reset()
+            return
+        self.estimate = lane_in_frame(self.estimate, motion)
+
+    def update(self, measured: Lane) -> Lane:
+        """Blend a new fit (already in the current frame) and return the estimate."""
+        if self.estimate is None or not measured.is_finite():
+            self.estimate = measured if measured.is_finite() else self.estimate
+            self._outliers, self._age = 0, 0.0
+            return self.estimate
+        distance = max(abs(measured.left.intercept - self.estimate.left.intercept),
+                       abs(measured.right.intercept - self.estimate.right.intercept))
+        if distance > self.config.outlier_distance:
+            self._outliers += 1
+            if self._outliers >= self.config.outlier_limit:
+                self.estimate, self._outliers = measured, 0
+            self._age = 0.0
+            return self.estimate
+        self._outliers, self._age = 0, 0.0
+        gain = self.config.gain
+        self.estimate = Lane(_blend(self.estimate.left, measured.left, gain),
+                             _blend(self.estimate.right, measured.right, gain))
+        return self.estimate
+
+
+def _blend(previous: Line, measured: Line, gain: float) -> Line:
+    angle = (1 - gain) * math.atan(previous.slope) + gain * math.atan(measured.slope)
+    return Line(math.tan(angle), (1 - gain) * previous.intercept + gain * measured.intercept)

@@ -27,7 +27,11 @@ from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.row_fitting import RowFitResult, RowFitter, RowFitterConfig
-from vineyard_nav.core.transforms import camera_to_base_matrix, is_optical_frame
+from vineyard_nav.core.transforms import (
+    camera_to_base_matrix,
+    is_optical_frame,
+    transform_points,
+)
 from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.markers import row_markers
@@ -174,9 +178,12 @@ class RowDetector(Node):
         start = time.perf_counter()
         if header.frame_id == base_frame:
             result = self.fitter.fit(points)
+        elif is_optical_frame(header.frame_id):
+            # The fast path crops on the optical depth axis before transforming.
+            result = self.fitter.fit_camera(points, self.transforms[True])
         else:
-            matrix = self.transforms[is_optical_frame(header.frame_id)]
-            result = self.fitter.fit_camera(points, matrix)
+            # A body-frame sensor (a lidar sees behind and below itself): transform first.
+            result = self.fitter.fit(transform_points(points, self.transforms[False]))
         self.total_times.add((time.perf_counter() - start) * 1e3)
         self.frames += 1
         self.last_result = result

@@ -109,7 +109,9 @@ class NmpcControllerNode(Node):
         linear, angular = message.twist.linear.x, message.twist.angular.z
         if math.isfinite(linear) and math.isfinite(angular):
             self.applied = (linear, angular)
-            self.motion.add(self._ros_now(), linear, angular)
+            # The send time, not our receive time: this node may have been busy solving.
+            sent = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            self.motion.add(sent if sent > 0.0 else self._ros_now(), linear, angular)
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -75,6 +75,7 @@ class TargetApproachNode(Node):
         self.lane: Lane | None = None
         self.mission = ""
         self.last_state = ""
+        self.ticks = 0
         self._configure(self.parameters.values)
         self.create_timer(0.05, self._on_timer)
 
@@ -116,8 +117,11 @@ class TargetApproachNode(Node):
 
     def _on_timer(self) -> None:
         detections, self.pending = self.pending, []
+        self.ticks += 1
         if self.mission != APPROACH_MISSION:
             detections = []  # never start (or mark visited) a target the mission ignores
+            if self.approach.state.value == "idle" and self.ticks % 4:
+                return  # nothing to do: report at 5 Hz and leave the CPU to the row follower
         output = self.approach.update(time.monotonic(), detections, self.applied,
                                       lane=self.lane)
         linear, angular = output.command

@@ -97,7 +97,7 @@ class SimulatorNode(Node):
         self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10)
         self.create_timer(1.0 / values["physics_rate"], self._on_physics)
         self.create_timer(1.0 / values["camera_rate"], self._on_camera)
-        self.create_timer(0.01, self._flush_delayed)
+        self.create_timer(0.02, self._flush_delayed)
         self.get_logger().info(
             f"simulating '{self.scenario.name}' (seed {self.scenario.seed}, "
             f"{self.scenario.rover}, {self.simulation.camera.model.width}x"

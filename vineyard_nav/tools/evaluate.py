@@ -40,7 +40,8 @@ def run_faults(output: Path, scenario: str = "straight_1p5") -> list[dict[str, A
             bar.set_postfix_str(case.name)
             result = run_closed_loop(ClosedLoopOptions(
                 scenario=scenario, seed=0, output=output / case.name.replace(" ", "_"),
-                faults=list(case.schedule), node_parameters=case.node_parameters))
+                faults=list(case.schedule), node_parameters=case.node_parameters,
+                timeout=case.timeout))
             rows.append(judge(case, result.samples, result.commands, result.events,
                               result.outcome))
     return rows

@@ -25,7 +25,8 @@ class FaultCase:
     schedule: list[tuple[float, dict[str, Any]]]
     expects_stop: bool
     node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
-    settle: float = 0.0  # how long after the fault the stop check looks
+    timeout: float = 150.0  # wall-clock limit of the run
+    must_finish: bool = True  # the row must still be completed despite the fault
 
 
 FAULT_CASES = (
@@ -41,7 +42,8 @@ FAULT_CASES = (
               [(FAULT_START, {"fault_latency": 0.2})], expects_stop=False),
     FaultCase("NMPC at its time cap", "shifted plan, then stop; never unsafe",
               [], expects_stop=False,
-              node_parameters={"/**/nmpc_controller": {"max_wall_time": 0.001}}),
+              node_parameters={"/**/nmpc_controller": {"max_wall_time": 0.001}},
+              timeout=45.0, must_finish=False),
     FaultCase("NMPC node killed", "stop within 0.5 s, resume after respawn",
               [(FAULT_START, {"kill": "nmpc_controller"})], expects_stop=True),
     FaultCase("supervisor killed", "robot stops (command timeout), resume after respawn",
@@ -73,8 +75,10 @@ def judge(case: FaultCase, samples: np.ndarray, commands: np.ndarray, events, ou
         stopped_in_time = (stop_command <= STOP_LIMIT) or (
             case.name == "supervisor killed" and standstill <= 1.5)
         passed = stopped_in_time and not collided and resumed
+    elif case.must_finish:
+        passed = not collided and outcome == "goal_reached"
     else:
-        passed = not collided and outcome in ("goal_reached",)
+        passed = not collided
     return {"fault": case.name, "expected": case.expected,
             "stop_command_s": stop_command, "standstill_s": standstill,
             "command_gap_s": commands_gap, "collision": collided, "resumed": resumed,

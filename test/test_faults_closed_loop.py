@@ -1,0 +1,21 @@
+"""The short fault cases of `vineyard-nav eval faults`, closed loop through real DDS."""
+
+from test_closed_loop_dds import SHORT_ROW
+
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.faults import FaultCase, judge
+
+BLACKOUT = FaultCase("camera blackout", "stop within 0.5 s, resume when data returns",
+                     [(3.0, {"fault_blackout": True}), (5.0, {"fault_blackout": False})],
+                     expects_stop=True)
+
+
+def test_camera_blackout_stops_the_rover_within_half_a_second_and_it_resumes(tmp_path):
+    result = run_closed_loop(ClosedLoopOptions(
+        scenario=Scenario.from_dict(SHORT_ROW), seed=4, timeout=120.0, output=tmp_path,
+        faults=list(BLACKOUT.schedule)))
+    verdict = judge(BLACKOUT, result.samples, result.commands, result.events, result.outcome)
+    assert verdict["stop_command_s"] <= 0.5, verdict
+    assert not verdict["collision"] and verdict["resumed"], verdict
+    assert result.outcome == "goal_reached", result.events

@@ -38,7 +38,14 @@ def plot_run(path: Path, world, log: RunLog, title: str,
         top.scatter([log.x[-1]], [log.y[-1]], s=160, c="red", marker="x", label="collision",
                     zorder=5)
     top.scatter([log.goal[0]], [log.goal[1]], s=120, c="black", marker="*", label="goal")
-    top.set_aspect("equal", adjustable="datalim")
+    # Frame the row and the run, not the whole ground mesh the row lines extend over.
+    extent = np.concatenate([plants, np.column_stack([log.x, log.y]),
+                             np.array([log.goal])]) if len(plants) else np.column_stack(
+        [log.x, log.y])
+    low, high = extent.min(axis=0) - 1.0, extent.max(axis=0) + 1.0
+    top.set_xlim(low[0], high[0])
+    top.set_ylim(low[1], high[1])
+    top.set_aspect("equal", adjustable="box")
     top.set_xlabel("x [m]")
     top.set_ylabel("y [m]")
     handles, labels = top.get_legend_handles_labels()

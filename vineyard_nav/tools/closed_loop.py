@@ -99,6 +99,7 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
 
     from vineyard_nav.sim.node import SimulatorNode
     from vineyard_nav.tools.monitor import GraphMonitor
@@ -116,9 +117,11 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     simulator = monitor = None
     try:
         sim_yaml = config_file("sim")
-        simulator = SimulatorNode(scenario=scenario, context=context, cli_args=[
-            "--ros-args", "--params-file", str(sim_yaml), "-p",
-            f"camera_rate:={options.camera_rate}"])
+        # parameter_overrides beat the file's node-specific entries; "-p" would not.
+        simulator = SimulatorNode(
+            scenario=scenario, context=context,
+            cli_args=["--ros-args", "--params-file", str(sim_yaml)],
+            parameter_overrides=[Parameter("camera_rate", value=float(options.camera_rate))])
         parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
         for node, values in options.node_parameters.items():
             parameters.setdefault(node, {}).update(values)

@@ -43,7 +43,7 @@ class Command:
 
 @dataclass(frozen=True, slots=True)
 class SupervisorConfig:
-    input_timeout: float = 0.35  # no row estimate for this long [s] -> stop
+    input_timeout: float = 0.3  # no row estimate for this long [s] -> stop (4.5 frames at 15 Hz)
     command_timeout: float = 0.3  # a controller command older than this is not forwarded [s]
     recovery_confirm_frames: int = 3  # near-perpendicular / lost frames before the fallback
     resume_confirm_frames: int = 3  # good frames (and aligned) before handing back to NMPC

@@ -70,7 +70,7 @@ class RowSettings:
 
     def __post_init__(self) -> None:
         _require(self.shape in ROW_SHAPES, f"row.shape must be one of {ROW_SHAPES}")
-        _require(2.0 <= self.length <= 200.0, "row.length must be within [2, 200] m")
+        _require(2.0 <= self.length <= 1000.0, "row.length must be within [2, 1000] m")
         _require(0.8 <= self.spacing <= 8.0, "row.spacing must be within [0.8, 8] m")
         _require(1 <= self.rows_per_side <= 5, "row.rows_per_side must be within [1, 5]")
         outermost = (self.rows_per_side - 0.5) * self.spacing

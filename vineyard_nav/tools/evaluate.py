@@ -51,6 +51,13 @@ def main(arguments: argparse.Namespace) -> int:
     started = time.monotonic()
     output: Path = arguments.output
     output.mkdir(parents=True, exist_ok=True)
+    if arguments.suite == "faults" and arguments.soak > 0:
+        from vineyard_nav.tools.soak import format_soak, run_soak
+
+        samples = run_soak(arguments.soak, output / "soak")
+        print(format_soak(samples))
+        (output / "soak.json").write_text(json.dumps(samples, indent=2, default=float))
+        return 0
     if arguments.suite == "faults":
         from vineyard_nav.tools.faults import format_faults
 

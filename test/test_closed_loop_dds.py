@@ -6,6 +6,7 @@ A short straight row keeps this inside CI's budget; `vineyard-nav eval` runs the
 import numpy as np
 import pytest
 
+from conftest import next_domain_id
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
 
@@ -19,18 +20,19 @@ SHORT_ROW = {"name": "short_straight", "seed": 4, "rover": "jackal", "lane_mode"
 def short_run(tmp_path_factory):
     output = tmp_path_factory.mktemp("closed_loop")
     return run_closed_loop(ClosedLoopOptions(scenario=Scenario.from_dict(SHORT_ROW), seed=4,
-                                             timeout=120.0, output=output))
+                                             timeout=120.0, output=output,
+                                             domain_id=next_domain_id()))
 
 
 def test_rover_completes_the_row_without_collision(short_run):
     metrics = short_run.metrics
-    assert short_run.outcome == "goal_reached", short_run.events
-    assert metrics["success"] and not metrics["collided"]
-    assert metrics["min_clearance"] > 0.05
+    assert short_run.outcome == "goal_reached", (short_run.events, metrics)
+    assert metrics["success"] and not metrics["collided"], metrics
+    assert metrics["min_clearance"] > 0.05, metrics
     # A loose bound: this checks the loop is stable on a shared 2-core CI machine; the
     # accuracy figures come from `vineyard-nav eval`, not from this test.
-    assert metrics["mae"] < 0.15
-    assert metrics["v_avg"] > 0.25
+    assert metrics["mae"] < 0.15, metrics
+    assert metrics["v_avg"] > 0.25, metrics
 
 
 def test_every_command_the_robot_got_was_finite_and_within_limits(short_run):

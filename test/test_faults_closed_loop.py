@@ -2,6 +2,7 @@
 
 from test_closed_loop_dds import SHORT_ROW
 
+from conftest import next_domain_id
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
 from vineyard_nav.tools.faults import FaultCase, judge
@@ -14,7 +15,7 @@ BLACKOUT = FaultCase("camera blackout", "stop within 0.5 s, resume when data ret
 def test_camera_blackout_stops_the_rover_within_half_a_second_and_it_resumes(tmp_path):
     result = run_closed_loop(ClosedLoopOptions(
         scenario=Scenario.from_dict(SHORT_ROW), seed=4, timeout=120.0, output=tmp_path,
-        faults=list(BLACKOUT.schedule)))
+        faults=list(BLACKOUT.schedule), domain_id=next_domain_id()))
     verdict = judge(BLACKOUT, result.samples, result.commands, result.events, result.outcome)
     assert verdict["stop_command_s"] <= 0.5, verdict
     assert not verdict["collision"] and verdict["resumed"], verdict

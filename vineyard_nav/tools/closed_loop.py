@@ -45,6 +45,7 @@ class ClosedLoopOptions:
     on_progress: Callable[[float], None] | None = None  # fraction of the row done
     # Called about once a second with (elapsed, graph, simulator, monitor): soak sampling.
     on_tick: Callable[..., None] | None = None
+    domain_id: int | None = None  # default: $ROS_DOMAIN_ID, else a random one
 
 
 @dataclass
@@ -107,7 +108,7 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     scenario = resolve_scenario(options.scenario, options.seed)
     output = options.output or Path("output") / "runs" / f"{scenario.name}_{options.seed}"
     output.mkdir(parents=True, exist_ok=True)
-    domain = free_domain_id()
+    domain = options.domain_id if options.domain_id is not None else free_domain_id()
     environment = {**os.environ, "ROS_DOMAIN_ID": str(domain),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
     context = Context()

@@ -91,6 +91,14 @@ CAMERA = (
 )
 
 
+def camera_mount(values: Mapping[str, Any]):
+    """The CAMERA parameters as a CameraMount (metres, radians)."""
+    from vineyard_nav.core.transforms import CameraMount
+
+    return CameraMount(*(float(values[f"camera_{axis}"])
+                         for axis in ("x", "y", "z", "roll", "pitch", "yaw")))
+
+
 def spec_names(specs: Iterable[ParameterSpec]) -> set[str]:
     return {spec.name for spec in specs}
 

@@ -839,15 +839,18 @@ class NmpcController:
 
     # ------------------------------------------------------------------ answers
 
-    def _answer(self, plan: _Plan, status: str, iterations: int) -> NmpcResult:
+    def _answer(self, plan: _Plan, status: str, iterations: int,
+                fallback: FallbackKind = FallbackKind.NONE) -> NmpcResult:
+        """The plan's first control; a fallback answer is never a success."""
         linear, angular = (float(value) for value in plan.controls[0])
         return NmpcResult(
             command=(linear, angular),
             trajectory=self._trajectory(plan.states),
             status=status,
-            success=True,
+            success=fallback is FallbackKind.NONE,
             iterations=iterations,
             solve_time=0.0,
+            fallback=fallback,
         )
 
     def _fall_back(self, status, iterations, points, radii=None) -> NmpcResult:
@@ -863,16 +866,7 @@ class NmpcController:
         if not usable:
             self._plan = None
             return self._stop(status, iterations)
-        linear, angular = (float(value) for value in plan.controls[0])
-        return NmpcResult(
-            command=(linear, angular),
-            trajectory=self._trajectory(plan.states),
-            status=status,
-            success=False,
-            iterations=iterations,
-            solve_time=0.0,
-            fallback=FallbackKind.SHIFTED_PLAN,
-        )
+        return self._answer(plan, status, iterations, FallbackKind.SHIFTED_PLAN)
 
     def _stop(self, status: str, iterations: int) -> NmpcResult:
         trajectory = np.zeros((self.config.horizon + 1, 3))

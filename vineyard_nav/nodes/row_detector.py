@@ -28,11 +28,17 @@ from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metr
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.row_fitting import RowFitResult, RowFitter, RowFitterConfig
 from vineyard_nav.core.transforms import (
-    camera_to_base_matrix,
     is_optical_frame,
     transform_points,
 )
-from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.parameters import (
+    CAMERA,
+    ROBOT,
+    ParameterSpec,
+    build_config,
+    camera_mount,
+    dataclass_specs,
+)
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.markers import row_markers
 from vineyard_nav.ros.messages import lane_to_polygon, make_header, points_to_cloud
@@ -104,12 +110,9 @@ class RowDetector(Node):
 
     def _configure(self, values: dict[str, Any]) -> None:
         self.fitter = RowFitter(fitter_config(values))
-        self.mount = [values[f"camera_{axis}"] for axis in ("x", "y", "z", "roll", "pitch",
-                                                             "yaw")]
+        mount = camera_mount(values)
         self.transforms: dict[bool, np.ndarray] = {
-            optical: camera_to_base_matrix(*self.mount, optical=optical)
-            for optical in (True, False)
-        }
+            optical: mount.matrix(optical=optical) for optical in (True, False)}
 
     # Inputs -------------------------------------------------------------------------------
     def _on_cloud(self, message: PointCloud2) -> None:

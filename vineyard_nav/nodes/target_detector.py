@@ -18,8 +18,15 @@ from std_msgs.msg import String
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.targets import TargetDetection, TargetDetector, TargetDetectorConfig
-from vineyard_nav.core.transforms import camera_to_base_matrix, is_optical_frame, transform_points
-from vineyard_nav.parameters import CAMERA, ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.core.transforms import is_optical_frame, transform_points
+from vineyard_nav.parameters import (
+    CAMERA,
+    ROBOT,
+    ParameterSpec,
+    build_config,
+    camera_mount,
+    dataclass_specs,
+)
 from vineyard_nav.ros.messages import columns_to_cloud, make_header
 from vineyard_nav.ros.node_tools import QOS, command_qos, latched_qos, run_node, sensor_qos
 from vineyard_nav.ros.parameters import ParameterSet
@@ -66,9 +73,8 @@ class TargetDetectorNode(Node):
 
     def _configure(self, values: dict[str, Any]) -> None:
         self.detector = TargetDetector(detector_config(values))
-        mount = [values[f"camera_{axis}"] for axis in ("x", "y", "z", "roll", "pitch", "yaw")]
-        self.transforms = {optical: camera_to_base_matrix(*mount, optical=optical)
-                           for optical in (True, False)}
+        mount = camera_mount(values)
+        self.transforms = {optical: mount.matrix(optical=optical) for optical in (True, False)}
 
     def _on_mission(self, message: String) -> None:
         if message.data != self.mission:

@@ -100,12 +100,22 @@ class LaneTrackerConfig:
     outlier_limit: int = 3
     # Forget the estimate when no fit has come for this long [s].
     timeout: float = 1.0
+    # A fit resting on this much row [m] gets the full gain, a shorter one less, with the
+    # cube of the length: a least-squares slope's variance grows as 1 / L^3 for points spread
+    # evenly over L, so at the end of a row the last plant or two barely move the lines.
+    full_evidence_length: float = 3.0
+    # An outlier fit counts toward restarting the track only on this share of that length.
+    restart_evidence_fraction: float = 0.5
 
     def validate(self) -> None:
         if not 0.0 < self.gain <= 1.0:
             raise ValueError(f"gain must be in (0, 1], got {self.gain}")
         if self.outlier_distance <= 0.0 or self.outlier_limit < 1 or self.timeout <= 0.0:
             raise ValueError("outlier_distance, outlier_limit and timeout must be positive")
+        if self.full_evidence_length <= 0.0:
+            raise ValueError("full_evidence_length must be positive")
+        if not 0.0 <= self.restart_evidence_fraction <= 1.0:
+            raise ValueError("restart_evidence_fraction must be in [0, 1]")
 
 
 class LaneTracker:
@@ -131,22 +141,31 @@ class LaneTracker:
             return
         self.estimate = lane_in_frame(self.estimate, motion)
 
-    def update(self, measured: Lane) -> Lane:
-        """Blend a new fit (already in the current frame) and return the estimate."""
+    def update(self, measured: Lane, seen_length: float | None = None) -> Lane:
+        """Blend a new fit (already in the current frame) and return the estimate.
+
+        seen_length: the stretch of row the fit rests on [m]; None means a full view.
+        """
         if self.estimate is None or not measured.is_finite():
             self.estimate = measured if measured.is_finite() else self.estimate
             self._outliers, self._age = 0, 0.0
             return self.estimate
+        fraction = 1.0 if seen_length is None else min(
+            max(seen_length / self.config.full_evidence_length, 0.0), 1.0)
         distance = max(abs(measured.left.intercept - self.estimate.left.intercept),
                        abs(measured.right.intercept - self.estimate.right.intercept))
         if distance > self.config.outlier_distance:
-            self._outliers += 1
-            if self._outliers >= self.config.outlier_limit:
-                self.estimate, self._outliers = measured, 0
+            # Only fits on enough row may overturn the track: at a row end the fits on the
+            # last plant swing by a metre from frame to frame, while the track, moved by
+            # dead reckoning, still points along the row.
+            if fraction >= self.config.restart_evidence_fraction:
+                self._outliers += 1
+                if self._outliers >= self.config.outlier_limit:
+                    self.estimate, self._outliers = measured, 0
             self._age = 0.0
             return self.estimate
         self._outliers, self._age = 0, 0.0
-        gain = self.config.gain
+        gain = self.config.gain * max(fraction**3, 0.01)
         self.estimate = Lane(_blend(self.estimate.left, measured.left, gain),
                              _blend(self.estimate.right, measured.right, gain))
         return self.estimate

@@ -273,6 +273,19 @@ class RowFitResult:
     levelling_matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
     row_width: float | None = None
 
+    @property
+    def seen_extent(self) -> tuple[float, float] | None:
+        """Nearest and farthest x of the border cells: the stretch of row the lines rest on.
+
+        Near the end of a row only the last few plants are left in view; lines fitted to
+        them are short-based and swing, and a consumer should trust them less.
+        """
+        cells = [c for c in (self.left_border_cells, self.right_border_cells) if len(c)]
+        if not cells:
+            return None
+        xs = np.concatenate([c[:, 0] for c in cells])
+        return float(xs.min()), float(xs.max())
+
 
 class RowFitter:
     """The fast pipeline. Keeps one piece of state: the width of the last two-sided fit.

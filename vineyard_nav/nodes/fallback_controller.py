@@ -19,7 +19,12 @@ from std_msgs.msg import Bool, String
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
-from vineyard_nav.ros.messages import make_header, make_twist_stamped, polygon_to_lane
+from vineyard_nav.ros.messages import (
+    make_header,
+    make_twist_stamped,
+    polygon_extent,
+    polygon_to_lane,
+)
 from vineyard_nav.ros.node_tools import command_qos, run_node
 from vineyard_nav.ros.parameters import ParameterSet
 
@@ -27,6 +32,10 @@ NODE = (
     ParameterSpec("direction_timeout", 30.0,
                   "Forget the trusted row direction after this long without a good fit [s].",
                   1.0, 600.0),
+    ParameterSpec("min_row_evidence", 1.5,
+                  "Trust a row direction only from lines fitted on this much row [m]: at a "
+                  "row end the fit on the last plant swings and would fake a misalignment.",
+                  0.0, 10.0),
 )
 SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *NODE)
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
@@ -75,7 +84,9 @@ class FallbackControllerNode(Node):
         except ValueError as error:
             self.get_logger().warning(f"bad borders polygon: {error}", throttle_duration_sec=5.0)
             return
-        if borders is not None:
+        extent = polygon_extent(message)
+        evidence = extent[1] - extent[0] if extent is not None else float("inf")
+        if borders is not None and evidence >= self.parameters.values["min_row_evidence"]:
             self.controller.set_row_line(borders.middle)
             self.last_trusted = time.monotonic()
         self._publish()

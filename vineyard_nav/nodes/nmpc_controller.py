@@ -13,22 +13,15 @@ import math
 import time
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
-from vineyard_nav.core.geometry import Lane
-from vineyard_nav.core.lane_tracking import (
-    LaneTracker,
-    LaneTrackerConfig,
-    MotionHistory,
-    lane_in_frame,
-)
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult, VelocityLimits
-from vineyard_nav.core.unicycle import to_frame
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
+from vineyard_nav.core.nmpc import NmpcConfig, NmpcResult, VelocityLimits
+from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
@@ -81,8 +74,6 @@ class NmpcControllerNode(Node):
                                      command_qos())
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
-        self.applied: tuple[float, float] = (0.0, 0.0)
-        self.last_step = None
         self.last_frame_time = float("-inf")
         self.stale_reported = False
         self.solve_times = RollingTimes()
@@ -99,45 +90,19 @@ class NmpcControllerNode(Node):
 
     def _configure(self, values: dict[str, Any]) -> None:
         # Built once per configuration (the warm-up solve happens here, not in the loop).
-        self.controller = NmpcController(nmpc_config(values))
-        self.lane_tracker = LaneTracker(tracker_config(values))
-        self.border_tracker = LaneTracker(tracker_config(values))
-        self.motion = MotionHistory()
-        self.tracked_time: float | None = None
+        self.follower = RowFollower(nmpc_config(values), tracker_config(values),
+                                    compensate_delay=values["compensate_delay"])
+        self.controller = self.follower.controller
 
     def _on_applied(self, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
         if math.isfinite(linear) and math.isfinite(angular):
-            self.applied = (linear, angular)
             # The send time, not our receive time: this node may have been busy solving.
             sent = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-            self.motion.add(sent if sent > 0.0 else self._ros_now(), linear, angular)
+            self.follower.note_applied(sent if sent > 0.0 else self._ros_now(), linear, angular)
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _current_row(self, frame: RowFrame) -> tuple[Lane, Lane | None, np.ndarray]:
-        """The frame's lane, borders and obstacles moved to now; lines blended with the
-        tracked estimate."""
-        now = self._ros_now()
-        lane, borders, obstacles = frame.lane, frame.borders, frame.obstacles
-        if self.parameters.values["compensate_delay"]:
-            stamp = frame.stamp[0] + frame.stamp[1] * 1e-9
-            delay = self.motion.motion(stamp, now) if 0.0 < now - stamp < 1.0 else (0, 0, 0)
-            lane = lane_in_frame(lane, delay)
-            borders = lane_in_frame(borders, delay) if borders is not None else None
-            if len(obstacles):
-                obstacles = to_frame(obstacles, delay)
-        if self.tracked_time is not None:
-            moved = self.motion.motion(self.tracked_time, now)
-            elapsed = now - self.tracked_time
-            self.lane_tracker.predict(moved, elapsed)
-            self.border_tracker.predict(moved, elapsed)
-        self.tracked_time = now
-        lane = self.lane_tracker.update(lane)
-        if borders is not None:
-            borders = self.border_tracker.update(borders)
-        return lane, borders, obstacles
 
     def _on_row_part(self, part: str, message) -> None:
         frame = self.assembler.add(part, message)
@@ -152,19 +117,13 @@ class NmpcControllerNode(Node):
                 self.get_logger().warning(f"unusable row frame: {frame.problem}",
                                           throttle_duration_sec=2.0)
             self.counts["zero_no_row"] += 1
-            self.controller.reset()
-            self.lane_tracker.reset()
-            self.border_tracker.reset()
-            self.tracked_time = None
-            self.last_step = None
+            self.follower.reset(keep_tracks=True)
             self._publish_command(0.0, 0.0, frame.stamp)
             return
-        now = time.monotonic()
-        elapsed = None if self.last_step is None else min(max(now - self.last_step, 0.0), 0.5)
-        self.last_step = now
-        lane, borders, obstacles = self._current_row(frame)
-        result = self.controller.step(lane, borders, obstacles,
-                                      previous_command=self.applied, elapsed=elapsed)
+        stamp = frame.stamp[0] + frame.stamp[1] * 1e-9
+        result = self.follower.step(
+            RowFrameInput(frame.lane, frame.borders, frame.obstacles, stamp, frame.seen_length),
+            self._ros_now())
         self.last_result = result
         self.counts["steps"] += 1
         self.solve_times.add(result.solve_time * 1e3)
@@ -205,8 +164,7 @@ class NmpcControllerNode(Node):
         if not self.stale_reported and math.isfinite(age):
             self.get_logger().warning(f"row estimate stale ({age:.2f} s): zero command")
             self.stale_reported = True
-        self.controller.reset()
-        self.last_step = None
+        self.follower.reset()
         now = self.get_clock().now().to_msg()
         self._publish_command(0.0, 0.0, (now.sec, now.nanosec))
 

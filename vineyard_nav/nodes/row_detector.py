@@ -206,8 +206,13 @@ class RowDetector(Node):
                      else np.zeros((0, 3), np.float32))
         self.status_publisher.publish(String(data=status.value))
         self.obstacles_publisher.publish(points_to_cloud(obstacles, header))
-        self.borders_publisher.publish(lane_to_polygon(borders, header))
-        self.lane_publisher.publish(lane_to_polygon(lane, header))
+        # The corridor spans the stretch of row actually seen, so a controller can tell a
+        # fit on 4 m of plants from one on the last plant of the row.
+        extent = result.seen_extent if result is not None else None
+        span = {} if extent is None or extent[1] - extent[0] < 0.1 else {
+            "x_near": extent[0], "x_far": extent[1]}
+        self.borders_publisher.publish(lane_to_polygon(borders, header, **span))
+        self.lane_publisher.publish(lane_to_polygon(lane, header, **span))
         if self.markers_publisher.get_subscription_count():
             self.markers_publisher.publish(row_markers(header, borders, lane, obstacles))
 

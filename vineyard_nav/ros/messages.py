@@ -88,6 +88,15 @@ def lane_to_polygon(lane: Lane | None, header: Header, x_near: float = LANE_X_NE
     return message
 
 
+def polygon_extent(message: PolygonStamped) -> tuple[float, float] | None:
+    """The x span of a corridor polygon: the stretch of row its lines were fitted on."""
+    points = message.polygon.points
+    if len(points) != 4:
+        return None
+    xs = [p.x for p in points]
+    return (min(xs), max(xs)) if all(math.isfinite(x) for x in xs) else None
+
+
 def polygon_to_lane(message: PolygonStamped) -> Lane | None:
     """Inverse of lane_to_polygon; None for an empty polygon. ValueError when malformed."""
     points = message.polygon.points

@@ -15,7 +15,7 @@ from sensor_msgs.msg import PointCloud2
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.geometry import Lane
-from vineyard_nav.ros.messages import polygon_to_lane
+from vineyard_nav.ros.messages import polygon_extent, polygon_to_lane
 
 _PARTS = ("lane", "borders", "obstacles")
 
@@ -27,6 +27,7 @@ class RowFrame:
     borders: Lane | None
     obstacles: np.ndarray  # (M, 2) in base_link
     problem: str | None  # why the frame cannot be used, or None
+    seen_length: float | None = None  # x span of the lane polygon [m]
 
 
 class RowFrameAssembler:
@@ -58,4 +59,6 @@ def _decode(stamp: tuple[int, int], entry: dict[str, object]) -> RowFrame:
         obstacles = np.asarray(xyz[:, :2], dtype=float)
     except ValueError as error:
         return RowFrame(stamp, None, None, np.zeros((0, 2)), str(error))
-    return RowFrame(stamp, lane, borders, obstacles, None)
+    extent = polygon_extent(entry["lane"])
+    seen = extent[1] - extent[0] if extent is not None else None
+    return RowFrame(stamp, lane, borders, obstacles, None, seen)

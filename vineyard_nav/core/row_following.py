@@ -1,0 +1,107 @@
+"""The NMPC controller's whole decision, apart from ROS: a row frame in, a command out.
+
+A camera frame describes the row where the rover was when the frame was taken. Before the
+NMPC plans from it, the lane, borders and obstacles are moved to where the rover is now
+(dead reckoning on the commands really applied since), and the lines are blended with the
+tracked estimate so one noisy fit does not jerk the plan. The node and the lock-step
+evaluation both call this, so what is tuned offline is what runs on the rover.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vineyard_nav.core.geometry import Lane
+from vineyard_nav.core.lane_tracking import (
+    LaneTracker,
+    LaneTrackerConfig,
+    MotionHistory,
+    lane_in_frame,
+)
+from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult
+from vineyard_nav.core.unicycle import to_frame
+
+# A frame older than this is not moved by dead reckoning: the history would be a guess.
+MAX_COMPENSATED_DELAY = 1.0
+
+
+@dataclass(frozen=True)
+class RowFrameInput:
+    """One joined row frame in base_link at `stamp` (seconds, the camera's clock)."""
+
+    lane: Lane
+    borders: Lane | None
+    obstacles: np.ndarray  # (M, 2) or (M, 3) points; only x, y are used
+    stamp: float
+    seen_length: float | None = None  # stretch of row the lines rest on [m]
+
+
+class RowFollower:
+    """Delay compensation + lane tracking + NMPC, with the state they share."""
+
+    def __init__(self, nmpc: NmpcConfig, tracker: LaneTrackerConfig | None = None,
+                 compensate_delay: bool = True) -> None:
+        self.controller = NmpcController(nmpc)
+        self.compensate_delay = compensate_delay
+        self.lane_tracker = LaneTracker(tracker)
+        self.border_tracker = LaneTracker(tracker)
+        self.motion = MotionHistory()
+        self.applied: tuple[float, float] = (0.0, 0.0)
+        self.tracked_time: float | None = None
+        self.last_step: float | None = None
+
+    @property
+    def config(self) -> NmpcConfig:
+        return self.controller.config
+
+    def note_applied(self, time: float, linear: float, angular: float) -> None:
+        """A command the robot was really sent at `time` (the supervisor's stamp)."""
+        self.applied = (linear, angular)
+        self.motion.add(time, linear, angular)
+
+    def reset(self, keep_tracks: bool = False) -> None:
+        """Forget the plan, and the tracked lines unless keep_tracks.
+
+        A frame without a row (the statuses flicker at a row end) keeps the tracks: they
+        time out on their own, and restarting from the next short-based fit is what swings
+        the rover. Stale input forgets everything.
+        """
+        self.controller.reset()
+        self.last_step = None
+        if not keep_tracks:
+            self.lane_tracker.reset()
+            self.border_tracker.reset()
+            self.tracked_time = None
+
+    def step(self, frame: RowFrameInput, now: float) -> NmpcResult:
+        """Plan from `frame` at time `now` (same clock as the stamps)."""
+        elapsed = None if self.last_step is None else min(max(now - self.last_step, 0.0), 0.5)
+        self.last_step = now
+        lane, borders, obstacles = self._current_row(frame, now)
+        return self.controller.step(lane, borders, obstacles,
+                                    previous_command=self.applied, elapsed=elapsed)
+
+    def _current_row(self, frame: RowFrameInput, now: float
+                     ) -> tuple[Lane, Lane | None, np.ndarray]:
+        lane, borders = frame.lane, frame.borders
+        obstacles = np.asarray(frame.obstacles, dtype=float)
+        obstacles = obstacles[:, :2] if obstacles.ndim == 2 else np.zeros((0, 2))
+        if self.compensate_delay:
+            delay = (self.motion.motion(frame.stamp, now)
+                     if 0.0 < now - frame.stamp < MAX_COMPENSATED_DELAY else (0.0, 0.0, 0.0))
+            lane = lane_in_frame(lane, delay)
+            borders = lane_in_frame(borders, delay) if borders is not None else None
+            if len(obstacles):
+                obstacles = to_frame(obstacles, delay)
+        if self.tracked_time is not None:
+            moved = self.motion.motion(self.tracked_time, now)
+            elapsed = now - self.tracked_time
+            self.lane_tracker.predict(moved, elapsed)
+            self.border_tracker.predict(moved, elapsed)
+        self.tracked_time = now
+        lane = self.lane_tracker.update(lane, frame.seen_length)
+        if borders is not None:
+            borders = self.border_tracker.update(borders, frame.seen_length)
+        return lane, borders, obstacles

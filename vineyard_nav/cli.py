@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--scenarios", nargs="*", default=None)
     evaluate.add_argument("--output", type=Path, default=Path("output/eval"))
     evaluate.add_argument("--soak", type=float, default=0.0, metavar="MINUTES")
+    evaluate.add_argument("--lockstep", action="store_true",
+                          help="run the suite in simulated time through the same core, "
+                               "without DDS (deterministic; what the algorithms alone do)")
     evaluate.set_defaults(handler=_eval)
 
     replay = commands.add_parser("replay", help="replay a recorded bag")

@@ -109,7 +109,9 @@ class NmpcConfig:
     # optimum where travel and lane centring balance); above ~20 it cuts curves.
     travel_weight: float = 10.0
     linear_change_weight: float = 1.0
-    angular_change_weight: float = 10.0
+    # 40 rather than 10: in the lock-step suite (vineyard-nav eval --lockstep) it cut
+    # omega_std from 0.035 to 0.024 rad/s straight and 0.043 to 0.034 curved, MAE no worse.
+    angular_change_weight: float = 40.0
     # Exact (L1) penalty on the keep-in slack: larger than any multiplier, so it stays zero
     # whenever the hard constraint would be feasible.
     keep_in_row_penalty: float = 200.0

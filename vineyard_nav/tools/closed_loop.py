@@ -213,39 +213,43 @@ def _apply_fault(simulator, graph, values: dict[str, Any]) -> None:
 
 
 def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopResult:
-    world = simulator.world
-    samples = simulator.simulation.rover.log_array()
+    rover = simulator.simulation.rover
+    log = ground_truth_log(simulator.world, rover, simulator.outcome, simulator.goal_time)
+    samples = rover.log_array()
+    log.extras = _extras(simulator, diagnostics, log)
+    metrics = run_metrics(log)
+    commands = np.array(simulator.command_log, dtype=float).reshape(-1, 3)
+    return ClosedLoopResult(scenario, metrics, log, simulator.outcome, diagnostics, samples,
+                            commands, simulator.world, events)
+
+
+def ground_truth_log(world, rover, outcome: str, goal_time: float | None) -> RunLog:
+    """The run as the paper's evaluation sees it: from the first motion to the goal."""
+    samples = rover.log_array()
     mode = world.lane_mode
     moving = np.flatnonzero(np.abs(samples["v"]) > 0.02)
     first = int(moving[0]) if len(moving) else 0
-    goal_time = simulator.goal_time
     last = len(samples) - 1
     if goal_time is not None:
         last = int(np.searchsorted(samples["time"], goal_time, side="right") - 1)
     window = samples[first:last + 1] if last >= first else samples[:1]
     x, y, yaw = window["x"], window["y"], window["yaw"]
-    spec = simulator.simulation.rover.spec
+    spec = rover.spec
     clearance_field = ClearanceField(world.collision)
     stride = max(len(window) // 1500, 1)
     clearance = np.array([
         clearance_field.clearance(px, py, pyaw, spec.length / 2, spec.width / 2)
         for px, py, pyaw in zip(x[::stride], y[::stride], yaw[::stride], strict=True)])
     clearance = np.interp(np.arange(len(window)), np.arange(len(window))[::stride], clearance)
-    collided = simulator.outcome == "collision"
-    hit = ", ".join(sorted(simulator.simulation.rover.collided_with))
     goal = world.goal(mode)
-    log = RunLog(
+    return RunLog(
         time=window["time"], x=x, y=y, yaw=yaw, linear=window["v"], angular=window["omega"],
         paper_offset=np.asarray(world.paper_lateral_offset(x, y, mode), float),
         perpendicular_offset=np.asarray(world.lateral_offset(x, y, mode), float),
         heading_error=np.asarray(world.heading_error(x, y, yaw), float),
         progress=np.asarray(world.progress(x, y), float), clearance=clearance,
         goal=(float(goal[0]), float(goal[1])), reached_goal=goal_time is not None,
-        collided=collided, collision_with=hit, extras=_extras(simulator, diagnostics, window))
-    metrics = run_metrics(log)
-    commands = np.array(simulator.command_log, dtype=float).reshape(-1, 3)
-    return ClosedLoopResult(scenario, metrics, log, simulator.outcome, diagnostics, samples,
-                            commands, world, events)
+        collided=outcome == "collision", collision_with=", ".join(sorted(rover.collided_with)))
 
 
 def _number(diagnostics, node: str, key: str) -> float:
@@ -255,8 +259,8 @@ def _number(diagnostics, node: str, key: str) -> float:
         return math.nan
 
 
-def _extras(simulator, diagnostics, window) -> dict[str, float]:
-    duration = float(window["time"][-1] - window["time"][0]) if len(window) > 1 else math.nan
+def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
+    duration = float(log.time[-1] - log.time[0]) if len(log.time) > 1 else math.nan
     elapsed = simulator.elapsed()
     return {
         "command_rate": simulator.commands_received / elapsed if elapsed > 0 else math.nan,

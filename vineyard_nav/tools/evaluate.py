@@ -17,14 +17,21 @@ SUITE = ("straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_righ
          "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start")
 
 
-def run_suite(scenarios, seeds: int, output: Path) -> dict[str, list[dict[str, Any]]]:
+def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
+              ) -> dict[str, list[dict[str, Any]]]:
+    """Each scenario over seeds through the live node graph, or in simulated lock-step."""
     rows: dict[str, list[dict[str, Any]]] = {}
     runs = [(name, seed) for name in scenarios for seed in range(seeds)]
     with tqdm(runs, desc="eval", unit="run") as bar:
         for name, seed in bar:
             bar.set_postfix_str(f"{name} seed {seed}")
-            result = run_closed_loop(ClosedLoopOptions(
-                scenario=name, seed=seed, output=output / f"{name}_{seed}"))
+            if lockstep:
+                from vineyard_nav.tools.lockstep import LockstepOptions, run_lockstep
+
+                result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
+            else:
+                result = run_closed_loop(ClosedLoopOptions(
+                    scenario=name, seed=seed, output=output / f"{name}_{seed}"))
             rows.setdefault(name, []).append(result.metrics)
             tqdm.write(f"{name} seed {seed}: {result.outcome}, MAE "
                        f"{result.metrics['mae']:.3f} m, v_avg {result.metrics['v_avg']:.3f}")
@@ -67,7 +74,11 @@ def main(arguments: argparse.Namespace) -> int:
         print(f"wrote {output / 'faults.json'} in {time.monotonic() - started:.0f} s")
         return 0 if all(row["pass"] for row in rows) else 1
     scenarios = arguments.scenarios or SUITE
-    rows = run_suite(scenarios, arguments.seeds, output)
+    lockstep = getattr(arguments, "lockstep", False)
+    rows = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep)
+    if lockstep:
+        print("lock-step in simulated time: no DDS, no wall clock, "
+              "capture-to-command latency 0.05 s")
     print(format_table(rows))
     (output / "suite.json").write_text(json.dumps(rows, indent=2, default=float))
     print(f"wrote {output / 'suite.json'} and a plot per run in {output} "

@@ -1,0 +1,36 @@
+"""The whole core chained as the nodes chain it, in simulated time (deterministic, no DDS)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from vineyard_nav.paths import scenario_file
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.tools.lockstep import LockstepOptions, describe, run_lockstep
+
+
+def short(name: str, length: float = 8.0) -> Scenario:
+    scenario = Scenario.from_yaml(scenario_file(name))
+    return replace(scenario, row=replace(scenario.row, length=length))
+
+
+@pytest.mark.parametrize("name", ["straight_1p5", "misaligned_start"])
+def test_lockstep_row_is_traversed_centred_and_smooth(name):
+    result = run_lockstep(LockstepOptions(scenario=short(name), time_limit=60.0))
+    metrics = result.metrics
+    assert result.outcome == "goal_reached", describe(result)
+    assert not metrics["collided"]
+    assert metrics["mae"] < 0.05, describe(result)
+    assert metrics["min_clearance"] > 0.1, describe(result)
+    if name == "straight_1p5":
+        assert metrics["omega_std"] < 0.05, describe(result)
+        assert metrics["v_avg"] > 0.3, describe(result)
+
+
+def test_lockstep_is_deterministic():
+    options = LockstepOptions(scenario=short("straight_1p5", 4.0), time_limit=8.0)
+    first, second = run_lockstep(options), run_lockstep(options)
+    assert first.metrics["mae"] == second.metrics["mae"]
+    assert first.metrics["omega_std"] == second.metrics["omega_std"]

@@ -1,0 +1,192 @@
+"""Closed loop in simulated time: the same core as the nodes, with no DDS and no wall clock.
+
+The live loop's figures mix two things: what the algorithms do and what a busy two-core
+machine does to them (late frames, slow solves). This loop keeps only the first. Each camera
+frame is rendered, fitted, planned on and applied `latency` seconds later in simulated
+time, through the supervisor's behaviour tree and the fallback, exactly as the nodes chain
+them; the result is deterministic for a seed, so controller changes can be compared run
+against run, and the live loop's extra error is what the machine adds.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from vineyard_nav.core.fallback import FallbackConfig, FallbackController
+from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
+from vineyard_nav.core.metrics import run_metrics
+from vineyard_nav.core.nmpc import NmpcConfig, VelocityLimits
+from vineyard_nav.core.row_fitting import RowFitResult, RowFitter, RowFitterConfig
+from vineyard_nav.core.row_following import RowFollower, RowFrameInput
+from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.sim.simulation import Simulation
+from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.tree import Supervisor
+from vineyard_nav.tools.closed_loop import ground_truth_log, resolve_scenario
+
+TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
+
+
+@dataclass
+class LockstepOptions:
+    scenario: str | Scenario = "straight_1p5"
+    seed: int = 0
+    camera_rate: float = 15.0
+    latency: float = 0.05  # capture to command [s] (the live loop's p95 target)
+    physics_rate: float = 50.0
+    publish_rate: float = 20.0  # the supervisor's repeat rate
+    time_limit: float = 150.0  # simulated seconds
+    settle_after_goal: float = 6.0
+    nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
+    tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+
+
+@dataclass
+class LockstepResult:
+    scenario: Scenario
+    outcome: str
+    metrics: dict[str, Any]
+    nmpc_fallbacks: int
+    log: Any
+    world: Any
+
+
+class _Stack:
+    """Row fitter, row follower, fallback and supervisor wired as the node graph wires them."""
+
+    def __init__(self, simulation: Simulation, scenario: Scenario, options: LockstepOptions):
+        margin = 0.4 if scenario.rover == "husky" else 0.3
+        lane_mode = LaneMode(str(scenario.lane_mode))
+        limits = VelocityLimits(0.0, 0.4, 0.5)
+        self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode))
+        self.camera_to_base = simulation.camera.mount.matrix(optical=True)
+        # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
+        self.follower = RowFollower(
+            NmpcConfig(**{"limits": limits, "safety_margin": margin, "max_wall_time": 10.0,
+                          **options.nmpc}),
+            LaneTrackerConfig(**options.tracker))
+        self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
+        self.context = SupervisorContext(config=SupervisorConfig())
+        self.context.start()
+        self.supervisor = Supervisor(self.context)
+        self.fallbacks = 0
+
+    def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
+        """What the row detector, NMPC and fallback nodes do with one fitted frame."""
+        status = result.status
+        self.context.note_row_status(status, now)
+        borders = (Lane(result.left_border, result.right_border)
+                   if result.left_border and result.right_border else None)
+        extent = result.seen_extent
+        seen = extent[1] - extent[0] if extent is not None else None
+        if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
+            self.fallback.set_row_line(borders.middle)
+        fallback = self.fallback.step(0.0)
+        self.context.note_command(Source.FALLBACK, *fallback.command, now)
+        self.context.fallback_aligned = bool(fallback.aligned)
+        if not status.has_lane:
+            self.follower.reset(keep_tracks=True)
+            self.context.note_command(Source.NMPC, 0.0, 0.0, now)
+            return
+        answer = self.follower.step(
+            RowFrameInput(result.lane, borders, result.obstacle_points, stamp, seen), now)
+        self.fallbacks += int(answer.used_fallback)
+        self.context.note_command(Source.NMPC, *answer.command, now)
+
+    def command(self, now: float) -> tuple[float, float]:
+        """The supervisor's forward: the active source's fresh command, else zero."""
+        decision, _ = self.supervisor.tick(now)
+        if decision.source is Source.COAST:
+            return self.context.config.exit_speed, 0.0
+        if decision.source is Source.NONE:
+            return 0.0, 0.0
+        command = self.context.fresh_command(decision.source)
+        if command is None:
+            return 0.0, 0.0
+        return min(max(command.linear, 0.0), 0.4), min(max(command.angular, -0.5), 0.5)
+
+    def drive(self, linear: float, angular: float, dt: float) -> None:
+        """Dead reckoning of the fallback and the supervisor's odometer, per physics step."""
+        self.fallback.advance(angular, dt)
+        self.context.travelled += max(linear, 0.0) * dt
+
+
+def run_lockstep(options: LockstepOptions) -> LockstepResult:
+    scenario = resolve_scenario(options.scenario, options.seed)
+    simulation = Simulation.from_scenario(scenario)
+    world = simulation.world
+    stack = _Stack(simulation, scenario, options)
+    goal_progress = float(world.progress(*world.goal(world.lane_mode)))
+    dt = 1.0 / options.physics_rate
+    frame_period, publish_period = 1.0 / options.camera_rate, 1.0 / options.publish_rate
+    pending: deque[tuple[float, float, RowFitResult]] = deque()
+    next_frame = next_publish = 0.0
+    command = (0.0, 0.0)
+    outcome, goal_time, finished_at = "running", None, None
+    now = 0.0
+    while now < options.time_limit:
+        if now >= next_frame - 1e-9:
+            next_frame += frame_period
+            frame = simulation.capture()
+            pending.append((now + options.latency, now,
+                            stack.fitter.fit_camera(frame.points, stack.camera_to_base)))
+        fresh = False
+        while pending and pending[0][0] <= now + 1e-9:
+            _, stamp, result = pending.popleft()
+            stack.on_frame(result, stamp, now)
+            fresh = True
+        if fresh or now >= next_publish - 1e-9:
+            next_publish = now + publish_period
+            command = stack.command(now)
+            stack.follower.note_applied(now, *command)
+        state = simulation.step(command[0], command[1], dt, now)
+        stack.drive(*command, dt)
+        now += dt
+        if state.collision:
+            outcome = "collision"
+            break
+        if outcome == "running" and world.progress(state.x, state.y) >= goal_progress:
+            outcome, goal_time, finished_at = "goal_reached", state.time, now
+        if finished_at is not None and (stack.context.mission_complete or
+                                        now - finished_at > options.settle_after_goal):
+            break
+    log = ground_truth_log(world, simulation.rover, outcome, goal_time)
+    metrics = run_metrics(log)
+    return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def describe(result: LockstepResult) -> str:
+    m = result.metrics
+    return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
+            f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
+            f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "
+            f"min clearance {m['min_clearance']:.2f} m, NMPC fallbacks {result.nmpc_fallbacks}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="vineyard-nav eval lockstep", description=__doc__)
+    parser.add_argument("--scenarios", nargs="*", default=["straight_1p5", "curved_1p5"])
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--latency", type=float, default=0.05)
+    parser.add_argument("--camera-rate", type=float, default=15.0)
+    parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",
+                        help="NmpcConfig overrides, e.g. angular_change_weight=20")
+    arguments = parser.parse_args(argv)
+    overrides = {name: float(value) for name, value in (item.split("=") for item in
+                                                        arguments.set)}
+    for name in arguments.scenarios:
+        for seed in range(arguments.seeds):
+            result = run_lockstep(replace(LockstepOptions(), scenario=name, seed=seed,
+                                          latency=arguments.latency,
+                                          camera_rate=arguments.camera_rate, nmpc=overrides))
+            print(describe(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -59,6 +59,7 @@ class TargetDetectorNode(Node):
         super().__init__("target_detector", **node_options)
         self.parameters = ParameterSet(self, SPECS, detector_config)
         self.parameters.on_change(self._configure)
+        self.parameters.on_change(lambda _: self._update_subscription())
         values = self.parameters.values
         self.detections_publisher = self.create_publisher(PointCloud2, "targets/detections",
                                                           command_qos())
@@ -66,10 +67,23 @@ class TargetDetectorNode(Node):
                                                      command_qos())
         self.frames = 0
         self.mission = ""
+        # Subscribed only while detecting: a paused detector that still took every cloud
+        # would deserialise megabytes per frame for nothing, on the CPU the row fitter needs.
+        self.cloud_subscription = None
         self._configure(values)
         self.create_subscription(String, "supervisor/mission", self._on_mission, latched_qos())
-        self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud,
-                                 sensor_qos(values["qos_reliability"], values["qos_depth"]))
+        self._update_subscription()
+
+    def _update_subscription(self) -> None:
+        active = self._active(self.mission)
+        if active and self.cloud_subscription is None:
+            values = self.parameters.values
+            self.cloud_subscription = self.create_subscription(
+                PointCloud2, values["cloud_topic"], self._on_cloud,
+                sensor_qos(values["qos_reliability"], values["qos_depth"]))
+        elif not active and self.cloud_subscription is not None:
+            self.destroy_subscription(self.cloud_subscription)
+            self.cloud_subscription = None
 
     def _configure(self, values: dict[str, Any]) -> None:
         self.detector = TargetDetector(detector_config(values))
@@ -81,6 +95,7 @@ class TargetDetectorNode(Node):
             self.get_logger().info(f"mission {message.data}: detection "
                                    f"{'on' if self._active(message.data) else 'paused'}")
         self.mission = message.data
+        self._update_subscription()
 
     def _active(self, mission: str) -> bool:
         return self.parameters.values["always_detect"] or mission == "traverse_and_approach"

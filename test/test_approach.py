@@ -1,5 +1,6 @@
 """Target approach in a kinematic closed loop: a unicycle with first-order actuator lag, a
-camera that only sees what is inside its 87 degree field of view, and noisy detections."""
+camera that only sees what is inside its 87 degree field of view, and noisy detections; in a
+narrow vine row, the row corridor as the row detector reports it and the approach's NMPC."""
 
 from __future__ import annotations
 
@@ -15,10 +16,14 @@ from hypothesis import strategies as st
 from vineyard_nav.core.approach import (
     ApproachOutput,
     ApproachState,
+    RowCorridor,
+    StopPose,
     TargetApproach,
     TargetApproachConfig,
+    stop_stand_off,
 )
 from vineyard_nav.core.geometry import Lane, Line
+from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
 from vineyard_nav.core.targets import TargetDetection
 
 DT = 0.05  # 20 Hz control
@@ -129,11 +134,58 @@ def lane_seen(rover: Rover, left: float = 1.0, right: float = -1.0) -> Lane:
 
 
 @dataclass
+class Row:
+    """A 1.5 m vine row along world x as the target_box scenario has it: the solid canopy
+    wall 0.55 m from the centre line, the fitted borders at 0.5 m, shoots leaning in to 0.4 m
+    (obstacle points), and optionally posts in the lane (obstacle points on a circle)."""
+
+    canopy: float = 0.55
+    border: float = 0.5
+    posts: tuple[tuple[float, float, float], ...] = ()  # x, y, radius
+    length: float = 20.0
+    seed: int = 0
+    shoots: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        rng = np.random.default_rng(self.seed)
+        along = np.arange(0.0, self.length, 0.15)
+        self.shoots = np.vstack([np.column_stack((along, side * rng.uniform(0.4, 0.5, len(along))))
+                                 for side in (1.0, -1.0)])
+
+    def post_points(self) -> np.ndarray:
+        angles = np.linspace(0.0, 2.0 * math.pi, 12, endpoint=False)
+        return np.array([(x + r * math.cos(a), y + r * math.sin(a))
+                         for x, y, r in self.posts for a in angles]).reshape(-1, 2)
+
+    def seen(self, rover: Rover, boxes: list[Box]) -> RowCorridor:
+        """Borders and the obstacle points in the camera's view, in the rover frame."""
+        faces = [np.column_stack((np.linspace(b.x - 0.5 * b.length, b.x + 0.5 * b.length, 6),
+                                  np.full(6, b.y - math.copysign(0.5 * b.width, b.y))))
+                 for b in boxes]
+        world = np.vstack([self.shoots, self.post_points(), *faces])
+        points = np.array([rover.to_local(x, y) for x, y in world])
+        visible = [in_view(rover, x, y) for x, y in world]
+        return RowCorridor(lane_seen(rover, self.border, -self.border), points[visible])
+
+    def plant_clearance(self, rover: Rover) -> float:
+        """Gap between the footprint and the nearer canopy wall."""
+        return float(np.min(self.canopy - np.abs(rover.footprint()[:, 1])))
+
+    def post_clearance(self, rover: Rover) -> float:
+        outline = rover.footprint()
+        gaps = [np.min(np.hypot(outline[:, 0] - x, outline[:, 1] - y)) - r
+                for x, y, r in self.posts]
+        return float(min(gaps, default=math.inf))
+
+
+@dataclass
 class Run:
     outputs: list[ApproachOutput] = field(default_factory=list)
     poses: list[tuple[float, float, float]] = field(default_factory=list)
     clearances: list[float] = field(default_factory=list)
     hold_pose: tuple[float, float, float] | None = None
+    plant_clearances: list[float] = field(default_factory=list)
+    post_clearances: list[float] = field(default_factory=list)
 
     def states(self) -> list[ApproachState]:
         return [output.state for output in self.outputs]
@@ -144,20 +196,32 @@ class Run:
 
 def closed_loop(approach: TargetApproach, rover: Rover, boxes: list[Box], seconds: float,
                 seed: int = 0, with_lane: bool = False, until_done: bool = True,
-                idle_speed: float = ROW_SPEED, start_time: float = 0.0) -> Run:
-    """Row-follower stand-in while idle (straight at idle_speed), approach commands otherwise."""
+                idle_speed: float = ROW_SPEED, start_time: float = 0.0,
+                row: Row | None = None) -> Run:
+    """Row-follower stand-in while idle (straight at idle_speed), approach commands otherwise.
+
+    With a row, every camera frame also gives the approach the row corridor it sees, and the
+    run records the footprint's clearance to the canopy and to the posts while approaching.
+    """
     rng = np.random.default_rng(seed)
     command = (idle_speed, 0.0)
     run = Run()
     for step in range(int(seconds / DT)):
         now = start_time + step * DT
         rover.step(command, DT)
-        detections = detect(rover, boxes, rng) if step % CAMERA_EVERY == 0 else []
+        frame = step % CAMERA_EVERY == 0
+        detections = detect(rover, boxes, rng) if frame else []
         lane = lane_seen(rover) if with_lane else None
-        output = approach.update(now, detections, command, DT, lane=lane)
+        corridor = row.seen(rover, boxes) if row is not None and frame else None
+        if row is not None:
+            lane = lane_seen(rover, row.border, -row.border)
+        output = approach.update(now, detections, command, DT, lane=lane, corridor=corridor)
         run.outputs.append(output)
         run.poses.append((rover.x, rover.y, rover.heading))
         run.clearances.extend(box.clearance(rover) for box in boxes)
+        if row is not None and output.active:
+            run.plant_clearances.append(row.plant_clearance(rover))
+            run.post_clearances.append(row.post_clearance(rover))
         if output.state is ApproachState.HOLDING and run.hold_pose is None:
             run.hold_pose = (rover.x, rover.y, rover.heading)
         command = output.command if output.active else (idle_speed, 0.0)
@@ -271,6 +335,173 @@ def test_along_row_offset_and_explicit_side():
     rover = Rover(y=0.0)
     closed_loop(TargetApproach(config), rover, [box], seconds=40.0)
     assert math.hypot(rover.x - (box.x + 0.3), rover.y - (box.y - 0.8)) <= 0.10
+
+
+# ---------------------------------------------------------------------- in the row corridor
+# R of a Jackal, and the approach's own NMPC as the node builds it (a generous wall-time cap, so
+# a busy moment of a shared CI machine cannot turn an optimum into the shifted plan).
+MARGIN = 0.3
+ROW_CONFIG = TargetApproachConfig(safety_margin=MARGIN, maximum_angular_speed=0.5)
+
+
+@pytest.fixture(scope="module")
+def shared_planner() -> NmpcController:
+    return NmpcController(NmpcConfig(limits=VelocityLimits(0.0, 0.4, 0.5),
+                                     safety_margin=MARGIN, max_wall_time=1.0))
+
+
+@pytest.fixture
+def planner(shared_planner: NmpcController) -> NmpcController:
+    shared_planner.reset()
+    return shared_planner
+
+
+def stop_pose(box: Box, output: ApproachOutput) -> tuple[float, float]:
+    """Where the approach said it would stop, in the world: beside the box, in the lane."""
+    side = -1.0 if box.y > 0.0 else 1.0
+    return box.x, box.y + side * output.stand_off
+
+
+@pytest.mark.parametrize(("box_y", "start_y", "lag", "seed"), [
+    (0.485, 0.0, 0.2, 11),
+    (-0.485, 0.0, 0.15, 12),
+    (0.485, 0.15, 0.2, 13),  # starts on the box's side of the lane
+    (-0.485, 0.12, 0.25, 14),  # starts on the far side, toward the canopy it must not touch
+])
+def test_box_at_the_vine_foot_is_approached_off_the_plants_to_within_ten_centimetres(
+        planner, box_y, start_y, lag, seed):
+    """The target_box geometry: the nominal 0.7 m stand-off would put the footprint 0.12 m
+    from the far canopy; the stop pose is centred instead, and the NMPC drives there."""
+    approach = TargetApproach(ROW_CONFIG, planner)
+    rover, box, row = Rover(y=start_y, lag=lag), Box(6.0, box_y), Row(seed=seed)
+    run = closed_loop(approach, rover, [box], seconds=60.0, seed=seed, row=row)
+    assert run.states()[-1] is ApproachState.DONE
+    holding = next(o for o in run.outputs if o.state is ApproachState.HOLDING)
+    assert holding.stop_pose == StopPose.INFEASIBLE
+    assert holding.stand_off < ROW_CONFIG.stand_off
+    goal = stop_pose(box, holding)
+    assert math.hypot(rover.x - goal[0], rover.y - goal[1]) <= 0.10, (rover, goal)
+    assert abs(rover.heading) < math.radians(5.0)
+    # Never within 0.1 m of either canopy wall or the box while approaching and holding.
+    assert min(run.plant_clearances) >= 0.1
+    assert min(run.clearances) >= ROW_CONFIG.minimum_target_gap
+    assert all(within_limits(o.command, ROW_CONFIG) for o in run.outputs)
+
+
+def test_without_the_corridor_the_nominal_stop_pose_is_kept(planner):
+    """No row view: the planner does not drive and the stand-off is the configured one."""
+    approach = TargetApproach(ROW_CONFIG, planner)
+    box = Box(3.0, -0.75)
+    run = closed_loop(approach, Rover(y=0.0), [box], seconds=40.0)
+    holding = next(o for o in run.outputs if o.state is ApproachState.HOLDING)
+    assert holding.stop_pose == StopPose.NOMINAL
+    assert holding.stand_off == pytest.approx(ROW_CONFIG.stand_off)
+
+
+def test_a_post_in_the_path_stops_the_approach_short_of_it_and_hands_back(planner):
+    """The post leaves the camera's view 0.65 m ahead; the approach keeps it in mind, stops
+    rather than touch it, and gives the target up after blocked_timeout."""
+    approach = TargetApproach(ROW_CONFIG, planner)
+    box, row = Box(6.0, 0.485), Row(posts=((4.0, -0.15, 0.05),), seed=15)
+    run = closed_loop(approach, Rover(y=0.0), [box], seconds=40.0, row=row, until_done=False)
+    events = [o.event for o in run.outputs if o.event]
+    assert events[:2] == ["started", "blocked"], events
+    assert min(run.post_clearances) > 0.0
+    blocked = next(i for i, o in enumerate(run.outputs) if o.event == "blocked")
+    assert run.outputs[blocked].command == (0.0, 0.0)
+    assert approach.visited  # not approached again when the row follower drives past
+
+
+def test_stop_stand_off_keeps_clamps_or_centres():
+    half_box, half_rover = 0.175, 0.215
+    # A 2.5 m row: the nominal stand-off keeps both margins.
+    assert stop_stand_off(0.7, half_box, half_rover, 0.3, 1.7, 0.1) == (0.7, StopPose.NOMINAL)
+    # A far border close enough to cut into the nominal pose: clamped to keep the margin.
+    stand_off, kind = stop_stand_off(0.7, half_box, half_rover, 0.3, 1.21, 0.1)
+    assert kind is StopPose.CLAMPED and stand_off == pytest.approx(1.21 - half_rover - 0.3)
+    # A wide box: pushed out beyond the nominal stand-off.
+    stand_off, kind = stop_stand_off(0.7, 0.3, half_rover, 0.3, 2.0, 0.1)
+    assert kind is StopPose.CLAMPED and stand_off == pytest.approx(0.3 + half_rover + 0.3)
+    # The vine-foot box in a 1.5 m row: equal gaps to the box and the far border.
+    stand_off, kind = stop_stand_off(0.7, half_box, half_rover, 0.3, 1.0, 0.1)
+    assert kind is StopPose.INFEASIBLE
+    assert stand_off - half_box - half_rover == pytest.approx(1.0 - stand_off - half_rover)
+    # A lane that hardly fits the rover: never closer than the minimum gap to the target.
+    stand_off, kind = stop_stand_off(0.7, half_box, half_rover, 0.3, 0.5, 0.1)
+    assert kind is StopPose.INFEASIBLE and stand_off == pytest.approx(half_box + half_rover + 0.1)
+    # No border seen: only widened to clear the target.
+    assert stop_stand_off(0.3, half_box, half_rover, 0.2, None, 0.1)[1] is StopPose.CLAMPED
+
+
+class StuckPlanner:
+    """A planner that never moves the rover (an infeasible plan in every step)."""
+
+    def step(self, *args, **kwargs):
+        return dataclasses.make_dataclass("Result", ["command"])((0.0, 0.0))
+
+    def reset(self) -> None:
+        pass
+
+
+class BrokenPlanner:
+    """A planner that answers garbage or raises."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def step(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls % 3 == 0:
+            raise RuntimeError("solver crashed")
+        value = (math.nan, math.inf) if self.calls % 3 == 1 else (5.0, -9.0)
+        return dataclasses.make_dataclass("Result", ["command"])(value)
+
+    def reset(self) -> None:
+        pass
+
+
+def test_a_planner_that_holds_the_rover_still_is_given_up_on():
+    config = dataclasses.replace(ROW_CONFIG, blocked_timeout=2.0)
+    approach = TargetApproach(config, StuckPlanner())
+    run = closed_loop(approach, Rover(y=0.0), [Box(6.0, 0.485)], seconds=20.0, row=Row(),
+                      until_done=False)
+    blocked = [index for index, o in enumerate(run.outputs) if o.event == "blocked"]
+    started = next(index for index, o in enumerate(run.outputs) if o.event == "started")
+    assert blocked and (blocked[0] - started) * DT == pytest.approx(2.0, abs=0.5)
+    assert approach.visited and run.outputs[blocked[0]].state is ApproachState.IDLE
+
+
+def test_planner_garbage_and_malformed_corridors_still_give_commands_within_limits():
+    approach = TargetApproach(ROW_CONFIG, BrokenPlanner())
+    ahead = TargetDetection((3.0, 0.48, 0.15), (0.5, 0.35, 0.3), 0.9, 300)
+    nan = math.nan
+    corridors = [
+        RowCorridor(Lane(Line(0.0, 0.5), Line(0.0, -0.5)), np.array([[1.0, nan], [2.0, 0.3]])),
+        RowCorridor(Lane(Line(nan, 0.5), Line(0.0, -0.5))),
+        RowCorridor(None, np.zeros((0, 2))),
+        RowCorridor(Lane(Line(0.0, 0.5), Line(0.0, -0.5)), np.array([1.0, 2.0, 3.0])),
+        None,
+    ]
+    for step in range(60):
+        output = approach.update(step * DT, [ahead], (0.2, 0.0), DT,
+                                 corridor=corridors[step % len(corridors)])
+        assert within_limits(output.command, ROW_CONFIG)
+        ahead = dataclasses.replace(ahead, position=(ahead.position[0] - 0.005, 0.48, 0.15))
+    assert output.state is ApproachState.APPROACHING
+
+
+def test_a_size_less_detection_does_not_shrink_the_target():
+    """targets/point carries no size: it must not pull the box (and the stop pose) in."""
+    approach = TargetApproach(ROW_CONFIG)
+    boxed = TargetDetection((3.0, 0.6, 0.15), (0.5, 0.35, 0.3), 0.9, 300)
+    point = TargetDetection((3.0, 0.6, 0.15), (0.0, 0.0, 0.0), 1.0, 0)
+    corridor = RowCorridor(Lane(Line(0.0, 0.75), Line(0.0, -0.5)))
+    first = approach.update(0.0, [boxed], (0.0, 0.0), DT, corridor=corridor)
+    started = approach.update(DT, [boxed], (0.0, 0.0), DT)
+    assert first.state is ApproachState.IDLE and started.state is ApproachState.APPROACHING
+    for step in range(2, 12):
+        output = approach.update(step * DT, [point], (0.0, 0.0), DT)
+    assert output.stand_off == pytest.approx(started.stand_off)
 
 
 # ------------------------------------------------------------------------ memory and aborts
@@ -426,6 +657,10 @@ def test_cancel_and_reset():
     ("creep_speed", 1.0),
     ("minimum_target_x", 5.0),
     ("detection_noise", float("nan")),
+    ("stand_off_gain", 0.0),
+    ("command_delay", -0.1),
+    ("pursuit_distance", 0.0),
+    ("blocked_timeout", 0.0),
 ])
 def test_config_validation_names_the_bad_field(field_name, value):
     config = dataclasses.replace(TargetApproachConfig(), **{field_name: value})

@@ -2,7 +2,9 @@
 
 Subscribes targets/detections (PointCloud2 from target_detector) and targets/point (any
 detector's PointStamped), supervisor/command (the applied command, for dead reckoning once
-the target leaves the camera's view), row/lane (to align the stop heading with the row) and
+the target leaves the camera's view), row/lane, row/borders and row/obstacles (joined by
+stamp: the lane aligns the stop heading with the row, the borders and obstacle points place
+the stop pose in the row and constrain this node's own NMPC, which drives the approach) and
 supervisor/mission. Publishes approach/cmd_vel (TwistStamped), approach/state
 (idle, approaching, holding, done) and approach/goal (PointStamped) at 20 Hz.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -19,24 +22,48 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from vineyard_nav.core.approach import TargetApproach, TargetApproachConfig
+from vineyard_nav.core.approach import (
+    ApproachOutput,
+    RowCorridor,
+    StopPose,
+    TargetApproach,
+    TargetApproachConfig,
+)
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
+from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
+from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
 from vineyard_nav.core.targets import TargetDetection
+from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
-from vineyard_nav.ros.messages import make_header, make_twist_stamped, polygon_to_lane
-from vineyard_nav.ros.node_tools import command_qos, latched_qos, run_node
+from vineyard_nav.ros.messages import make_header, make_twist_stamped
+from vineyard_nav.ros.node_tools import command_qos, latched_qos, run_node, stamp_seconds
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.ros.row_inputs import RowFrame, RowFrameAssembler
 
 LIMITS = {"maximum_linear_speed": "max_linear_speed",
           "maximum_angular_speed": "max_angular_speed", "safety_margin": "safety_margin"}
 SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)))
 APPROACH_MISSION = "traverse_and_approach"
+# A detector that publishes targets/detections also publishes its best one on targets/point;
+# while the detections are live [s], the point is the same target again and is ignored.
+POINT_SUPERSEDED_FOR = 1.0
+# Camera frames older than this [s] are dropped: the command history does not reach back.
+MAXIMUM_INPUT_AGE = 1.0
 
 
 def approach_config(values: dict[str, Any]) -> TargetApproachConfig:
     return build_config(TargetApproachConfig, values, overrides={
         field: float(values[name]) for field, name in LIMITS.items()})
+
+
+def approach_planner(values: dict[str, Any]) -> NmpcController:
+    """The row follower's NMPC with the robot's limits and R: its own instance, so its warm
+    start is never the row follower's."""
+    limits = VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+                            float(values["max_angular_speed"]))
+    return NmpcController(NmpcConfig(limits=limits,
+                                     safety_margin=float(values["safety_margin"])))
 
 
 def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
@@ -68,11 +95,21 @@ class TargetApproachNode(Node):
         self.create_subscription(PointStamped, "targets/point", self._on_point, command_qos())
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
-        self.create_subscription(PolygonStamped, "row/lane", self._on_lane, command_qos())
+        self.assembler = RowFrameAssembler()
+        for part, kind in (("lane", PolygonStamped), ("borders", PolygonStamped),
+                           ("obstacles", PointCloud2)):
+            self.create_subscription(kind, f"row/{part}",
+                                     lambda m, part=part: self._on_row_part(part, m),
+                                     command_qos())
         self.create_subscription(String, "supervisor/mission", self._on_mission, latched_qos())
-        self.pending: list[TargetDetection] = []
+        # Inputs wait here with their camera stamps until the timer moves them to its now.
+        self.pending: list[tuple[float, TargetDetection]] = []
+        self.last_detections_time = -math.inf
         self.applied = (0.0, 0.0)
-        self.lane: Lane | None = None
+        self.motion = MotionHistory()
+        self.row_frame: RowFrame | None = None
+        self.new_row_frame = False
+        self.logged_stop_poses: set[tuple[int | None, str]] = set()
         self.mission = ""
         self.last_state = ""
         self.ticks = 0
@@ -80,16 +117,20 @@ class TargetApproachNode(Node):
         self.create_timer(0.05, self._on_timer)
 
     def _configure(self, values: dict[str, Any]) -> None:
-        self.approach = TargetApproach(approach_config(values))
+        self.approach = TargetApproach(approach_config(values), approach_planner(values))
 
     def _on_detections(self, message: PointCloud2) -> None:
+        self.last_detections_time = time.monotonic()
+        stamp = stamp_seconds(message.header.stamp)
         try:
-            self.pending.extend(detections_from_cloud(message))
+            self.pending.extend((stamp, d) for d in detections_from_cloud(message))
         except (ValueError, KeyError) as error:
             self.get_logger().warning(f"bad detections cloud: {error}",
                                       throttle_duration_sec=5.0)
 
     def _on_point(self, message: PointStamped) -> None:
+        if time.monotonic() - self.last_detections_time < POINT_SUPERSEDED_FOR:
+            return  # the same frame's best detection, without its size: counted once only
         if message.header.frame_id not in ("", self.parameters.values["base_frame"]):
             self.get_logger().warning(f"target point in frame '{message.header.frame_id}', "
                                       "expected base_link", throttle_duration_sec=5.0)
@@ -97,18 +138,69 @@ class TargetApproachNode(Node):
         point = message.point
         detection = TargetDetection((point.x, point.y, point.z), (0.0, 0.0, 0.0), 1.0, 0)
         if detection.is_finite():
-            self.pending.append(detection)
+            self.pending.append((stamp_seconds(message.header.stamp), detection))
 
     def _on_applied(self, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
         if math.isfinite(linear) and math.isfinite(angular):
             self.applied = (linear, angular)
+            sent = stamp_seconds(message.header.stamp)
+            self.motion.add(sent if sent > 0.0 else self._ros_now(), linear, angular)
 
-    def _on_lane(self, message: PolygonStamped) -> None:
-        try:
-            self.lane = polygon_to_lane(message)
-        except ValueError:
-            self.lane = None
+    def _ros_now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_row_part(self, part: str, message: PolygonStamped | PointCloud2) -> None:
+        frame = self.assembler.add(part, message)
+        if frame is not None:
+            self._on_row_frame(frame)
+
+    def _on_row_frame(self, frame: RowFrame) -> None:
+        usable = frame.problem is None and frame.lane is not None
+        self.row_frame = frame if usable else None
+        self.new_row_frame = usable
+
+    def _since(self, stamp: float, now: float) -> tuple[float, float, float] | None:
+        """The rover's motion from a camera stamp to now, from the commands it was sent;
+        None for a stamp too old (or from the future) to be moved.
+
+        A frame is 100-300 ms old when it is used here; at 0.4 m/s, taking its target as
+        where it is now put the stop pose 0.1-0.2 m beyond the target. The wheels follow a
+        command command_delay after it was sent, so the motion is that of the commands sent
+        that much earlier.
+        """
+        if not 0.0 <= now - stamp < MAXIMUM_INPUT_AGE:
+            return None
+        delay = self.approach.config.command_delay
+        return self.motion.motion(stamp - delay, now - delay)
+
+    def _row_now(self, now: float) -> tuple[Lane | None, RowCorridor | None]:
+        """The last row frame's lane (every tick) and corridor (once), moved to now."""
+        frame = self.row_frame
+        motion = None if frame is None else self._since(
+            frame.stamp[0] + frame.stamp[1] * 1e-9, now)
+        if frame is None or frame.lane is None or motion is None:
+            return None, None
+        lane = lane_in_frame(frame.lane, motion)
+        if not self.new_row_frame:
+            return lane, None
+        self.new_row_frame = False
+        borders = lane_in_frame(frame.borders, motion) if frame.borders is not None else None
+        obstacles = to_frame(frame.obstacles, motion) if len(frame.obstacles) else (
+            frame.obstacles)
+        return lane, RowCorridor(borders, obstacles)
+
+    def _detections_now(self, pending: list[tuple[float, TargetDetection]], now: float
+                        ) -> list[TargetDetection]:
+        moved = []
+        for stamp, detection in pending:
+            motion = self._since(stamp, now)
+            if motion is None:
+                continue
+            x, y, z = detection.position
+            (x, y), = to_frame(np.array([[x, y]]), motion)
+            moved.append(replace(detection, position=(float(x), float(y), z)))
+        return moved
 
     def _on_mission(self, message: String) -> None:
         if message.data != self.mission and message.data != APPROACH_MISSION:
@@ -116,14 +208,16 @@ class TargetApproachNode(Node):
         self.mission = message.data
 
     def _on_timer(self) -> None:
-        detections, self.pending = self.pending, []
+        pending, self.pending = self.pending, []
         self.ticks += 1
         if self.mission != APPROACH_MISSION:
-            detections = []  # never start (or mark visited) a target the mission ignores
+            pending = []  # never start (or mark visited) a target the mission ignores
             if self.approach.state.value == "idle" and self.ticks % 4:
                 return  # nothing to do: report at 5 Hz and leave the CPU to the row follower
-        output = self.approach.update(time.monotonic(), detections, self.applied,
-                                      lane=self.lane)
+        now = self._ros_now()
+        lane, corridor = self._row_now(now)
+        output = self.approach.update(time.monotonic(), self._detections_now(pending, now),
+                                      self.applied, lane=lane, corridor=corridor)
         linear, angular = output.command
         if not (math.isfinite(linear) and math.isfinite(angular)):
             linear, angular = 0.0, 0.0
@@ -134,12 +228,32 @@ class TargetApproachNode(Node):
         self.state_publisher.publish(String(data=state))
         if state != self.last_state:
             event = f" ({output.event})" if output.event else ""
-            self.get_logger().info(f"approach {self.last_state or 'start'} -> {state}{event}")
+            stop = f" at stand-off {output.stand_off:.3f} m" if state == "holding" else ""
+            self.get_logger().info(
+                f"approach {self.last_state or 'start'} -> {state}{event}{stop}")
             self.last_state = state
+        self._log_stop_pose(output)
         if output.goal is not None and np.all(np.isfinite(output.goal)):
             goal = PointStamped(header=header)
             goal.point.x, goal.point.y = float(output.goal[0]), float(output.goal[1])
             self.goal_publisher.publish(goal)
+
+    def _log_stop_pose(self, output: ApproachOutput) -> None:
+        """Once per target and kind: where the stop pose went when it left the nominal."""
+        key = (output.target_id, output.stop_pose)
+        if output.stop_pose in ("", StopPose.NOMINAL) or key in self.logged_stop_poses:
+            return
+        self.logged_stop_poses.add(key)
+        nominal = self.approach.config.stand_off
+        if output.stop_pose == StopPose.CLAMPED:
+            self.get_logger().info(
+                f"stop pose clamped into the lane: stand-off {output.stand_off:.2f} m instead "
+                f"of {nominal:.2f} m keeps the safety margin to the target and the row")
+        elif output.stop_pose == StopPose.INFEASIBLE:
+            self.get_logger().warning(
+                f"stop pose infeasible: the lane is too narrow for the safety margin on both "
+                f"sides; stand-off {output.stand_off:.2f} m (nominal {nominal:.2f} m) leaves "
+                f"equal gaps to the target and the far row border")
 
 
 def main(args: list[str] | None = None) -> None:

@@ -243,7 +243,6 @@ class FailingSolver:
 @pytest.mark.parametrize(
     "failure",
     [
-        {"status": "Maximum_WallTime_Exceeded"},
         {"status": "Infeasible_Problem_Detected"},
         {"status": "nan"},
         {"error": RuntimeError("solver crashed")},
@@ -279,13 +278,55 @@ def test_shifted_plan_is_not_used_into_a_new_obstacle(controller, monkeypatch):
     assert result.command == (0.0, 0.0)
 
 
-def test_real_iteration_cap_without_a_plan_stops():
-    capped = NmpcController(NmpcConfig(max_iterations=1, warm_up=False))
+def test_capped_solve_uses_its_iterate_when_the_rollout_is_safe(controller, monkeypatch):
+    """A wall-time cap on a busy machine: the iterate drives on instead of a stop."""
     lane, borders = straight_lane()
-    result = capped.step(lane, borders, np.array([[1.0, 0.1]]))
-    assert result.status == "Maximum_Iterations_Exceeded"
+    for _ in range(5):
+        controller.step(lane, borders, elapsed=0.1)
+    for name in ("_warm_solver", "_cold_solver"):
+        monkeypatch.setattr(controller, name, FailingSolver(getattr(controller, name)))
+    for _ in range(CONFIG.fallback_plan_steps + 3):  # never runs out, unlike a shifted plan
+        result = controller.step(lane, borders, elapsed=0.1)
+        assert result.fallback is FallbackKind.CAPPED_ITERATE and not result.success
+        assert result.command[0] > 0.1
+        assert LIMITS.clip(*result.command) == result.command
+
+
+def test_capped_iterate_into_an_obstacle_is_refused(controller, monkeypatch):
+    """An iterate whose rollout comes within R of a point is not used: the shifted plan is
+    checked the same way, so the answer is a stop."""
+    lane, borders = straight_lane()
+    for _ in range(5):
+        controller.step(lane, borders, elapsed=0.1)
+
+    class Straight(FailingSolver):
+        def __call__(self, **arguments):  # an iterate that drives straight at full speed
+            output = self.solver(**arguments)
+            x = np.array(output["x"]).reshape(-1)
+            x[controller._control_index[:, 0]] = LIMITS.linear_max
+            x[controller._control_index[:, 1]] = 0.0
+            output["x"] = ca.DM(x)
+            return output
+
+    for name in ("_warm_solver", "_cold_solver"):
+        monkeypatch.setattr(controller, name, Straight(getattr(controller, name)))
+    result = controller.step(lane, borders, np.array([[1.0, 0.0]]), elapsed=0.1)
     assert result.fallback is FallbackKind.STOP
     assert result.command == (0.0, 0.0)
+
+
+def test_real_iteration_cap_answers_safely():
+    """One IPOPT iteration from a cold start: a capped iterate whose rollout keeps R from the
+    point, or a stop; never an unchecked plan."""
+    capped = NmpcController(NmpcConfig(max_iterations=1, warm_up=False))
+    lane, borders = straight_lane()
+    point = np.array([[1.0, 0.1]])
+    result = capped.step(lane, borders, point)
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert result.fallback in (FallbackKind.CAPPED_ITERATE, FallbackKind.STOP)
+    if result.fallback is FallbackKind.CAPPED_ITERATE:
+        distances = np.hypot(*(result.trajectory[1:, :2] - point[0]).T)
+        assert distances.min() >= capped.config.safety_margin - 1e-3
 
 
 def evaluate(function, theta: float, slope: float = 0.0, y: float = 0.0) -> float:

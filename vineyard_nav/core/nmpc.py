@@ -53,8 +53,14 @@ class FallbackKind(StrEnum):
     """Which answer `step` gave instead of a fresh optimum, if any."""
 
     NONE = "none"
+    CAPPED_ITERATE = "capped_iterate"
     SHIFTED_PLAN = "shifted_plan"
     STOP = "stop"
+
+
+# IPOPT stopped early; its last iterate may still be a usable plan (checked by rollout).
+CAPPED_STATUSES = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded",
+                   "Maximum_Iterations_Exceeded")
 
 
 @dataclass(frozen=True, slots=True)
@@ -616,9 +622,51 @@ class NmpcController:
             if success and self._violates(solution, points, radii):
                 success, status = False, OBSTACLE_VIOLATION
         if not success:
+            capped = self._capped_iterate(solution, status, points, radii, row_borders)
+            if capped is not None:
+                self._plan = capped
+                return self._answer(capped, status, iterations, FallbackKind.CAPPED_ITERATE)
             return self._fall_back(status, iterations, points, radii)
         self._plan = self._previous_solution = solution
         return self._answer(solution, status, iterations)
+
+    def _capped_iterate(self, plan: _Plan, status: str, points, radii,
+                        row_borders: Lane | None) -> _Plan | None:
+        """The iterate IPOPT stopped at, if its controls really drive a safe trajectory.
+
+        On a busy machine the wall-time cap cuts warm solves that are one or two iterations
+        from the optimum; stopping the rover then (or replaying an older plan) is worse
+        than using that iterate. Its controls are within the bounds (interior point), but
+        its states need not satisfy the dynamics yet: roll the controls out through the
+        model and accept only if the rollout keeps R from every point and inside the row.
+        """
+        if status not in CAPPED_STATUSES or not np.all(np.isfinite(plan.controls)):
+            return None
+        dt = self.config.time_step
+        pose = (0.0, 0.0, 0.0)
+        states = [ORIGIN_STATE]
+        for linear, angular in plan.controls:
+            pose = integrate_pose(pose, float(linear), float(angular), dt)
+            states.append((pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)))
+        rolled = replace(plan, states=np.array(states, dtype=float))
+        if self._violates(rolled, points, radii):
+            return None
+        if row_borders is not None and not self._inside_row(rolled.states, row_borders):
+            return None
+        return rolled
+
+    def _inside_row(self, states: np.ndarray, borders: Lane) -> bool:
+        """Every predicted position at least R inside both raw row borders (or not worse
+        than where the rover already is, so a rover brushing a border can leave it)."""
+        margin = self.config.safety_margin
+        x, y = states[:, 0], states[:, 1]
+        left = (borders.left.slope * x + borders.left.intercept - y) / math.hypot(
+            1.0, borders.left.slope)
+        right = (y - borders.right.slope * x - borders.right.intercept) / math.hypot(
+            1.0, borders.right.slope)
+        need_left = min(margin, float(left[0])) - OBSTACLE_TOLERANCE
+        need_right = min(margin, float(right[0])) - OBSTACLE_TOLERANCE
+        return bool(np.all(left[1:] >= need_left) and np.all(right[1:] >= need_right))
 
     def _line_parameters(self, lane: Lane, row_borders: Lane | None) -> list[np.ndarray]:
         borders = row_borders or PARKED_BORDERS

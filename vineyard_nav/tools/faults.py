@@ -40,7 +40,7 @@ FAULT_CASES = (
               [(FAULT_START, {"fault_drop_fraction": 0.3})], expects_stop=False),
     FaultCase("200 ms added latency", "keep a safe course, no collision",
               [(FAULT_START, {"fault_latency": 0.2})], expects_stop=False),
-    FaultCase("NMPC at its time cap", "shifted plan, then stop; never unsafe",
+    FaultCase("NMPC at its time cap", "checked capped iterate, else shifted plan or stop",
               [], expects_stop=False,
               node_parameters={"/**/nmpc_controller": {"max_wall_time": 0.001}},
               timeout=45.0, must_finish=False),

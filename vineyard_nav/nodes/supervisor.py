@@ -132,6 +132,8 @@ class SupervisorNode(Node):
                                       throttle_duration_sec=2.0)
             return
         self.state.note_command(source, linear, angular, self._now())
+        if source is not Source.NMPC and source is not self.state.decision.source:
+            return  # a standby controller's heartbeat: the timer's tick hands over to it
         decision, _ = self._tick()
         if decision.source is source:
             age = self.get_clock().now().nanoseconds * 1e-9 - stamp_seconds(message.header.stamp)

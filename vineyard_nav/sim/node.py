@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
@@ -96,7 +97,11 @@ class SimulatorNode(Node):
         kind = TwistStamped if values["cmd_vel_stamped"] else Twist
         self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10)
         self.create_timer(1.0 / values["physics_rate"], self._on_physics)
-        self.create_timer(1.0 / values["camera_rate"], self._on_camera)
+        # Rendering takes 20-40 ms of CPU a frame; in its own callback group a
+        # multi-threaded executor keeps taking commands and stepping the rover meanwhile,
+        # as a real rover's wheels do while its camera exposes.
+        self.create_timer(1.0 / values["camera_rate"], self._on_camera,
+                          callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(0.02, self._flush_delayed)
         self.get_logger().info(
             f"simulating '{self.scenario.name}' (seed {self.scenario.seed}, "

@@ -99,7 +99,7 @@ def free_domain_id() -> int:
 def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
 
     from vineyard_nav.sim.node import SimulatorNode
@@ -113,7 +113,8 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    executor = SingleThreadedExecutor(context=context)
+    # Two threads: the simulator renders in one while the other delivers commands.
+    executor = MultiThreadedExecutor(num_threads=2, context=context)
     graph = None
     simulator = monitor = None
     try:

@@ -18,6 +18,8 @@ from hypothesis import strategies as st
 from synthetic_rows import Box, Vineyard, sky_only, true_borders, vineyard_cloud
 from vineyard_nav.core.geometry import LaneMode, Line, RowStatus, middle_line
 from vineyard_nav.core.row_fitting import (
+    ObstacleMemory,
+    ObstacleMemoryConfig,
     RowFitResult,
     RowFitter,
     RowFitterConfig,
@@ -36,6 +38,8 @@ from vineyard_nav.core.voxel_filter import (
 OFFSET_TOLERANCE = 0.05
 ANGLE_TOLERANCE = math.radians(2.0)
 MOUNT = CameraMount()
+# The simulator's Husky: camera on the front rail at 0.6 m, pitched down 6 degrees.
+HUSKY_MOUNT = CameraMount(x=0.35, z=0.6, pitch=math.radians(6.0))
 
 
 @lru_cache(maxsize=64)
@@ -76,6 +80,53 @@ def assert_borders(result: RowFitResult, scene: Vineyard) -> None:
         "wide_row"])
 def test_borders_match_the_known_rows(scene):
     assert_borders(fit(scene), scene)
+
+
+# 2.5 m and 4 m between plant lines (canopy 0.4 m thick): the paper's real straight vineyard
+# and its pergola, both driven by a Husky; the defaults were set on 1.5 m rows.
+WIDE_ROWS = [
+    Vineyard(half_width=1.05, depth_noise=True),
+    Vineyard(half_width=1.05, row_angle_deg=10.0, rover_offset=0.6, depth_noise=True),
+    Vineyard(half_width=1.05, row_angle_deg=-10.0, rover_offset=-0.6, depth_noise=True),
+    Vineyard(half_width=1.8, depth_noise=True),
+    Vineyard(half_width=1.8, row_angle_deg=-10.0, rover_offset=0.6, depth_noise=True),
+    Vineyard(half_width=1.8, row_angle_deg=10.0, rover_offset=-0.6, depth_noise=True),
+    Vineyard(half_width=1.8, rover_offset=1.5, depth_noise=True),
+    Vineyard(half_width=1.8, pergola=True, canopy_bottom=0.8, canopy_top=2.3,
+             canopy_density=0.9, post_spacing=5.0, depth_noise=True),
+    Vineyard(half_width=1.8, pergola=True, canopy_bottom=0.8, canopy_top=2.3,
+             canopy_density=0.9, post_spacing=5.0, row_angle_deg=8.0, rover_offset=0.8),
+]
+WIDE_IDS = ["2p5", "2p5_angled_offset_left", "2p5_angled_offset_right", "4m",
+            "4m_angled_offset_left", "4m_angled_offset_right", "4m_offset_1p5", "4m_pergola",
+            "4m_pergola_angled_offset"]
+
+
+@pytest.mark.parametrize("mount", [MOUNT, HUSKY_MOUNT], ids=["jackal", "husky"])
+@pytest.mark.parametrize("scene", WIDE_ROWS, ids=WIDE_IDS)
+def test_wide_rows_fit_within_5_cm_and_2_degrees(scene, mount):
+    assert scene.row_spacing in (pytest.approx(2.5), pytest.approx(4.0))
+    points = vineyard_cloud(scene, seed=4, frame="camera", mount=mount)
+    fitter = RowFitter(RowFitterConfig(safety_margin=0.4))
+    result = fitter.fit_camera(points, mount.matrix())
+    assert_borders(result, scene)
+    assert len(result.obstacle_points) == 0
+    # The lane is the whole row less the margins, and the width is remembered as measured.
+    width = 2.0 * scene.half_width
+    assert fitter.last_row_width == pytest.approx(width, abs=0.1)
+    lane_width = result.lane.left.y_at(2.0) - result.lane.right.y_at(2.0)
+    assert lane_width == pytest.approx((width - 0.8) / math.cos(math.radians(
+        scene.row_angle_deg)), abs=0.1)
+
+
+def test_wide_row_with_one_side_missing_keeps_its_measured_width():
+    two_sided = Vineyard(half_width=1.8)
+    one_sided = dataclasses.replace(two_sided, right_row=False, next_rows=False)
+    fitter = RowFitter()
+    assert fitter.fit(cloud(two_sided)).status is RowStatus.OK
+    result = fitter.fit(cloud(one_sided))
+    assert result.status is RowStatus.ONE_SIDE_MISSING and result.synthesised_side == "right"
+    assert_line_near(result.right_border, true_borders(one_sided)[1], "remembered right border")
 
 
 def test_border_cells_lie_on_their_lines_and_inside_the_grid():
@@ -216,6 +267,47 @@ def test_obstacle_on_the_centre_line_still_fits():
     result = fit(scene)
     assert_borders(result, scene)
     assert len(result.obstacle_points) >= 10
+
+
+def _block(x: tuple[float, float], y: tuple[float, float], z: tuple[float, float],
+           step: float = 0.01) -> np.ndarray:
+    """A solid block of points, as a shoot or a box face fills its voxels."""
+    axes = [np.arange(low, high + 1e-9, step) for low, high in (x, y, z)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3).astype(
+        np.float32)
+
+
+def _near(points: np.ndarray, x: tuple[float, float], y: tuple[float, float]) -> int:
+    return int(np.count_nonzero((points[:, 0] >= x[0] - 0.05) & (points[:, 0] <= x[1] + 0.05)
+                                & (points[:, 1] >= y[0] - 0.05) & (points[:, 1] <= y[1] + 0.05)))
+
+
+# Left border at y = 0.91: a shoot 0.18 m into the row at canopy height, the same block low
+# down (something standing beside the canopy), and one deep in the row at canopy height.
+SHOOT_X, SHOOT_Y = (2.0, 2.3), (0.73, 0.89)
+DEEP_Y = (0.45, 0.6)
+
+
+def test_shoots_hanging_from_a_border_are_not_obstacles():
+    scene = Vineyard()
+    shoot = _block(SHOOT_X, SHOOT_Y, (0.9, 1.2))
+    result = RowFitter().fit(np.concatenate([cloud(scene), shoot]))
+    assert_borders(result, scene)
+    assert _near(result.obstacle_points, SHOOT_X, SHOOT_Y) == 0
+    # Without the foliage test (obstacle_clearance alone, as before) it is an obstacle.
+    everything = RowFitter(RowFitterConfig(foliage_band=0.0)).fit(
+        np.concatenate([cloud(scene), shoot]))
+    assert _near(everything.obstacle_points, SHOOT_X, SHOOT_Y) >= 10
+
+
+@pytest.mark.parametrize("y, z", [(SHOOT_Y, (0.15, 0.45)), (DEEP_Y, (0.9, 1.2))],
+                         ids=["standing_beside_the_border", "hanging_deep_in_the_row"])
+def test_what_stands_beside_a_border_or_hangs_deep_in_the_row_is_an_obstacle(y, z):
+    scene = Vineyard()
+    block = _block(SHOOT_X, y, z)
+    result = RowFitter().fit(np.concatenate([cloud(scene), block]))
+    assert_borders(result, scene)
+    assert _near(result.obstacle_points, SHOOT_X, y) >= 10
 
 
 def test_flying_pixels_are_filtered_out():
@@ -438,6 +530,108 @@ def test_counts_and_times_cover_every_stage():
     assert counts["voxels"] >= counts["filtered"] > 0
 
 
+# Obstacle memory ---------------------------------------------------------------------------
+def _box_points(x: float, y: float) -> np.ndarray:
+    """Voxel-like points of a 0.3 m box at (x, y), 0.15-0.4 m high."""
+    return _block((x - 0.15, x + 0.15), (y - 0.15, y + 0.15), (0.175, 0.375), step=0.05)
+
+
+def _camera_sees(points: np.ndarray, mount: CameraMount = MOUNT) -> np.ndarray:
+    """The D455's own coverage: 87 x 58 degrees, nothing nearer than 0.4 m."""
+    optical = (points - mount.matrix()[:3, 3]) @ mount.matrix()[:3, :3]
+    depth = optical[:, 2]
+    return ((depth >= 0.4) & (np.abs(optical[:, 0]) <= math.tan(math.radians(43.5)) * depth)
+            & (np.abs(optical[:, 1]) <= math.tan(math.radians(29.0)) * depth))
+
+
+def _drive(memory: ObstacleMemory, truth: np.ndarray, steps: int, step: float):
+    """Drive straight on `step` metres per frame; each frame holds what the camera sees."""
+    outputs = []
+    for _ in range(steps):
+        truth = truth - np.array([step, 0.0, 0.0])
+        outputs.append(memory.update(truth[_camera_sees(truth)], (step, 0.0, 0.0)))
+    return truth, outputs
+
+
+def _covers(output: np.ndarray, truth: np.ndarray) -> bool:
+    """Every true point has a reported point within a millimetre."""
+    if not len(truth):
+        return True
+    if not len(output):
+        return False
+    gaps = np.linalg.norm(truth[:, None, :] - output[None, :, :], axis=2).min(axis=1)
+    return bool(np.all(gaps < 1e-3))
+
+
+def test_memory_keeps_an_obstacle_the_camera_lost_up_close():
+    memory = ObstacleMemory(MOUNT.matrix())
+    box = _box_points(1.4, 0.3)
+    assert _camera_sees(box).all()
+    memory.update(box, (0.0, 0.0, 0.0))
+    # Approach until the box is inside the minimum range: no frame holds any of it then.
+    truth, outputs = _drive(memory, box, 9, 0.1)
+    assert not _camera_sees(truth).any()
+    assert all(_covers(out, truth + np.array([0.1 * (8 - k), 0.0, 0.0]))
+               for k, out in enumerate(outputs))
+    # Beside the rover the box stays; once 0.6 m behind base_link it is passed and dropped.
+    truth, outputs = _drive(memory, truth, 5, 0.1)
+    assert abs(truth[:, 0].mean()) < 1e-6 and _covers(outputs[-1], truth)
+    truth, outputs = _drive(memory, truth, 9, 0.1)
+    assert len(outputs[-1]) == 0 and len(memory.points) == 0
+
+
+def test_memory_follows_a_turn():
+    memory = ObstacleMemory(MOUNT.matrix())
+    post = _block((-0.02, 0.02), (0.48, 0.52), (0.2, 0.6), step=0.04)  # beside, to the left
+    memory.update(post, (0.0, 0.0, 0.0))
+    turned = memory.update(np.zeros((0, 3)), (0.0, 0.0, math.pi / 2))  # a quarter turn left
+    # Now straight ahead, 0.5 m away: still too close for the camera, still remembered.
+    np.testing.assert_allclose(turned[:, 0], post[:, 1], atol=1e-6)
+    np.testing.assert_allclose(turned[:, 1], -post[:, 0], atol=1e-6)
+    np.testing.assert_allclose(turned[:, 2], post[:, 2], atol=1e-6)
+
+
+def test_memory_forgets_what_is_seen_gone_or_far_or_unknown():
+    box = _box_points(1.4, 0.3)
+    memory = ObstacleMemory(MOUNT.matrix())
+    memory.update(box, (0.0, 0.0, 0.0))
+    truth, outputs = _drive(memory, box, 8, 0.1)
+    assert _covers(outputs[-1], truth)
+    # Backing off, the camera would see the box again: frames without it mean it has gone.
+    assert len(memory.update(np.zeros((0, 3)), (-0.8, 0.0, 0.0))) == 0
+    # Without motion information nothing is guessed.
+    memory.update(box, (0.0, 0.0, 0.0))
+    _drive(memory, box, 8, 0.1)
+    assert len(memory.update(np.zeros((0, 3)), None)) == 0
+    # What is far ahead will be seen again on the way in and is not remembered.
+    memory.update(_box_points(3.0, 0.0), (0.0, 0.0, 0.0))
+    assert len(memory.points) == 0
+
+
+def test_memory_drifts_out_and_can_be_switched_off():
+    box = _box_points(1.4, 0.3)
+    post = _block((0.28, 0.32), (0.58, 0.62), (0.2, 0.6), step=0.04)  # beside the camera
+    memory = ObstacleMemory(MOUNT.matrix(), ObstacleMemoryConfig(max_travel=0.5))
+    memory.update(post, (0.0, 0.0, 0.0))
+    assert not _camera_sees(post).any()
+    outputs = _drive(memory, post, 3, 0.2)[1]
+    assert len(outputs[1]) == len(post) and len(outputs[2]) == 0  # 0.6 m dead-reckoned
+    # A frame without a row moves the memory but adds nothing to it.
+    memory = ObstacleMemory(MOUNT.matrix())
+    memory.update(box, (0.0, 0.0, 0.0), remember=False)
+    assert len(memory.points) == 0
+    off = ObstacleMemory(MOUNT.matrix(), ObstacleMemoryConfig(enabled=False))
+    off.update(box, (0.0, 0.0, 0.0))
+    assert len(_drive(off, box, 9, 0.1)[1][-1]) == 0
+
+
+@pytest.mark.parametrize("field, value", [("min_range", 0.0), ("horizontal_fov_deg", 180.0),
+                                          ("max_travel", float("nan")), ("enabled", 1)])
+def test_bad_memory_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        ObstacleMemory(MOUNT.matrix(), ObstacleMemoryConfig(**{field: value}))
+
+
 # Configuration ---------------------------------------------------------------------------
 def test_paper_defaults():
     config = RowFitterConfig()
@@ -454,6 +648,7 @@ def test_paper_defaults():
     ("min_border_cells", 1), ("grid_resolution", 0.0001), ("ground_max_tilt_deg", 60.0),
     ("noise_std_ratio", 0.0), ("ground_levelling", "yes"), ("z_min", "0.15"),
     ("grid_resolution", 0.02), ("ground_hypotheses", True), ("obstacle_clearance", -1.0),
+    ("foliage_band", -0.1), ("foliage_height", float("inf")),
 ])
 def test_bad_config_names_the_field(field, value):
     config = dataclasses.replace(RowFitterConfig(), **{field: value})

@@ -127,6 +127,17 @@ class RowFitterConfig:
     obstacle_clearance: float = _field(
         0.1, "Voxels more than this [m] inside both borders are obstacle points; closer ones "
         "are leaves of the border itself, already constrained by the lane.")
+    foliage_band: float = _field(
+        0.25, "Shoots hang into the row from the canopy: voxels less than this [m] inside a "
+        "border and higher than foliage_height are taken for them, not for obstacles. "
+        "Canopy shoots reach up to 0.25 m in (the simulator's: 0.19-0.25 m); with "
+        "obstacle_clearance alone (0.1 m) they were reported as points along both borders. "
+        "0 (or anything <= obstacle_clearance) turns the test off.")
+    foliage_height: float = _field(
+        0.5, "Height above ground [m] under which nothing in the foliage band is taken for "
+        "shoots (the bottom of the canopy; the simulator's default is 0.5 m): what stands on "
+        "the ground beside a border (a box, a post, legs) reaches below it and stays an "
+        "obstacle.")
     nominal_row_width: float = _field(
         1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
         "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).")
@@ -236,8 +247,8 @@ class RowFitterConfig:
 _POSITIVE = ("voxel_size", "grid_resolution", "lateral_half_range", "border_tolerance",
              "min_border_extent", "nominal_row_width", "min_lane_width", "direction_step_deg",
              "noise_std_ratio", "ground_search_band", "ground_tolerance")
-_NON_NEGATIVE = ("safety_margin", "obstacle_clearance", "ground_max_offset",
-                 "ground_max_tilt_deg")
+_NON_NEGATIVE = ("safety_margin", "obstacle_clearance", "foliage_band", "foliage_height",
+                 "ground_max_offset", "ground_max_tilt_deg")
 _MINIMUM_COUNTS = {"noise_neighbours": 1, "min_border_cells": 2, "ground_min_inliers": 3,
                    "ground_sample_size": 10, "ground_hypotheses": 1}
 
@@ -542,7 +553,7 @@ def _classify(frame: _Survivors, sides: _Sides, direction: float, width: float,
         right, synthesised = left.shifted(-width), "right"
     lane = apply_safety_margin(lane_for_mode(left, right, config.lane_mode),
                                config.safety_margin, config.min_lane_width)
-    obstacles = _inside_corridor(frame.centres, left, right, config.obstacle_clearance)
+    obstacles = _inside_corridor(frame.centres, left, right, config)
     frame.counts["obstacle_points"] = len(obstacles)
     x_middle = 0.5 * (config.x_min + config.x_max)
     return frame.result(
@@ -557,11 +568,140 @@ def _perpendicular_width(left: Line, right: Line, x: float) -> float:
 
 
 def _inside_corridor(centres: np.ndarray, left: Line, right: Line,
-                     clearance: float) -> np.ndarray:
-    """Voxels strictly between the borders by more than the clearance: boxes, posts, people."""
-    x, y = centres[0], centres[1]
-    inside = (left.signed_distance(x, y) < -clearance) & (right.signed_distance(x, y) > clearance)
+                     config: RowFitterConfig) -> np.ndarray:
+    """Voxels strictly between the borders by more than the clearance: boxes, posts, people.
+
+    Within the foliage band of a border only what reaches below foliage_height counts: a
+    shoot hangs from the canopy with the ground visible under it, while anything standing
+    beside the border has voxels down near z_min.
+    """
+    x, y, z = centres[0], centres[1], centres[2]
+    depth = np.minimum(-left.signed_distance(x, y), right.signed_distance(x, y))
+    inside = (depth > config.obstacle_clearance) & (
+        (depth > config.foliage_band) | (z < config.foliage_height))
     return centres[:, inside].T.copy()
+
+
+# Obstacles the camera no longer sees --------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class ObstacleMemoryConfig:
+    """What ObstacleMemory keeps, and the camera frustum that decides what it cannot see."""
+
+    enabled: bool = _field(
+        True, "Keep obstacle points that left the camera's view because the rover came too "
+        "close (inside the minimum range, or beside the rover out of the field of view), "
+        "moved with the commands actually sent, until the rover has passed them.")
+    horizontal_fov_deg: float = _field(
+        87.0, "Horizontal field of view of the depth camera [deg] (D455: 87).")
+    vertical_fov_deg: float = _field(
+        58.0, "Vertical field of view of the depth camera [deg] (D455: 58).")
+    min_range: float = _field(
+        0.4, "Minimum depth [m] the camera measures (the simulated D455: 0.4; check the "
+        "real camera's min-Z at the resolution used); nearer surfaces give no points at "
+        "all, so an obstacle close ahead simply vanishes.")
+    remember_within: float = _field(
+        1.5, "Obstacle points nearer than this ahead of base_link [m] are remembered; "
+        "farther ones will be seen again on the way in.")
+    forget_behind: float = _field(
+        0.6, "A remembered point this far behind base_link [m] has been passed and is dropped "
+        "(beyond the tail of a Husky plus a margin).")
+    lateral_reach: float = _field(
+        1.5, "A remembered point further than this to either side [m] is dropped.")
+    max_travel: float = _field(
+        3.0, "A remembered point is dropped after the rover has moved this far [m] since it "
+        "was last seen: the motion is integrated from commands and drifts.")
+    command_timeout: float = _field(
+        1.0, "Without a command for this long [s] the rover's motion is unknown and the "
+        "memory is cleared rather than guessed.")
+
+    def validate(self) -> None:
+        for name in ("min_range", "remember_within", "forget_behind", "lateral_reach",
+                     "max_travel", "command_timeout"):
+            value = getattr(self, name)
+            _require(name, isinstance(value, int | float) and math.isfinite(value) and value > 0,
+                     "must be a finite number > 0")
+        for name in ("horizontal_fov_deg", "vertical_fov_deg"):
+            value = getattr(self, name)
+            _require(name, isinstance(value, int | float) and 0.0 < value < 180.0,
+                     "must be within (0, 180)")
+        _require("enabled", isinstance(self.enabled, bool), "must be a bool")
+
+
+class ObstacleMemory:
+    """Obstacle points of earlier frames that the camera cannot see any more.
+
+    A D455 measures nothing nearer than about 0.4 m, and a rover parked at the safety margin
+    from a box has the box inside that range: without memory the obstacle vanishes from
+    row/obstacles and the planner drives on into it. Each frame the remembered points are
+    moved by the rover's motion since the previous frame (from the commands sent; no
+    localisation), those the camera should see again are dropped (the new frame is the
+    truth there), and the frame's near obstacle points are remembered.
+
+    Points are (K, 3) in the rover frame of the latest frame; heights are kept as seen.
+    """
+
+    MAX_POINTS = 4000
+
+    def __init__(self, camera_to_base_optical: np.ndarray,
+                 config: ObstacleMemoryConfig | None = None) -> None:
+        self.config = config or ObstacleMemoryConfig()
+        self.config.validate()
+        self._base_to_optical = np.linalg.inv(np.asarray(camera_to_base_optical, float))
+        self._tan_h = math.tan(math.radians(0.5 * self.config.horizontal_fov_deg - 2.0))
+        self._tan_v = math.tan(math.radians(0.5 * self.config.vertical_fov_deg - 2.0))
+        self.points = np.zeros((0, 3))
+        self._travel = np.zeros(0)
+
+    def reset(self) -> None:
+        self.points = np.zeros((0, 3))
+        self._travel = np.zeros(0)
+
+    def visible(self, points: np.ndarray) -> np.ndarray:
+        """Which (K, 3) rover-frame points lie well inside the camera's view (2 deg and 5 cm
+        in from its edges), where a frame without them means they are gone."""
+        points = np.asarray(points, float).reshape(-1, 3)
+        optical = points @ self._base_to_optical[:3, :3].T + self._base_to_optical[:3, 3]
+        depth = optical[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inside = ((np.abs(optical[:, 0]) <= self._tan_h * depth)
+                      & (np.abs(optical[:, 1]) <= self._tan_v * depth))
+        return (depth >= self.config.min_range + 0.05) & inside
+
+    def update(self, observed: np.ndarray, motion: tuple[float, float, float] | None,
+               remember: bool = True) -> np.ndarray:
+        """The frame's obstacle points plus the remembered ones it cannot see.
+
+        motion: the rover's pose now in its frame at the previous update (x, y, yaw), or
+        None when unknown (the memory is cleared). remember=False moves the memory without
+        adding this frame's points (a frame without a row, whose voxels are not obstacles).
+        """
+        observed = np.asarray(observed, float).reshape(-1, 3)
+        if not self.config.enabled or motion is None:
+            self.reset()
+            return observed
+        config = self.config
+        moved = _into_pose(self.points, motion)
+        travel = self._travel + math.hypot(motion[0], motion[1])
+        keep = ((moved[:, 0] >= -config.forget_behind)
+                & (np.abs(moved[:, 1]) <= config.lateral_reach)
+                & (travel <= config.max_travel) & ~self.visible(moved))
+        kept, travel = moved[keep], travel[keep]
+        fresh = observed[observed[:, 0] <= config.remember_within] if remember else observed[:0]
+        points = np.concatenate([fresh, kept])
+        travels = np.concatenate([np.zeros(len(fresh)), travel])
+        if len(points) > self.MAX_POINTS:  # nearest first: those matter to the next plan
+            order = np.argsort(np.hypot(points[:, 0], points[:, 1]))[: self.MAX_POINTS]
+            points, travels = points[order], travels[order]
+        self.points, self._travel = points, travels
+        return np.concatenate([observed, kept])
+
+
+def _into_pose(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """(K, 3) points of a frame expressed in the frame of a pose given in it."""
+    x, y, theta = pose
+    cosine, sine = math.cos(theta), math.sin(theta)
+    dx, dy = points[:, 0] - x, points[:, 1] - y
+    return np.column_stack([cosine * dx + sine * dy, -sine * dx + cosine * dy, points[:, 2]])
 
 
 # The paper's literal order, for comparison ---------------------------------------------------

@@ -3,7 +3,8 @@
 Publishes, all stamped with the source frame's stamp in base_link:
   row/lane       geometry_msgs/PolygonStamped  lane after safety margin and lane choice
   row/borders    geometry_msgs/PolygonStamped  fitted inner row borders (also when perpendicular)
-  row/obstacles  sensor_msgs/PointCloud2       points inside the row that are not a border
+  row/obstacles  sensor_msgs/PointCloud2       points inside the row that are not a border,
+                                               plus those remembered in the camera's blind zone
   row/status     std_msgs/String               ok, empty_view, no_row, near_perpendicular, ...
   row/markers    visualization_msgs/MarkerArray
   /diagnostics   diagnostic_msgs/DiagnosticArray (1 Hz)
@@ -12,12 +13,13 @@ An empty polygon means "no row": downstream nodes stop rather than guess.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped
+from geometry_msgs.msg import PolygonStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
@@ -26,7 +28,14 @@ from visualization_msgs.msg import MarkerArray
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
-from vineyard_nav.core.row_fitting import RowFitResult, RowFitter, RowFitterConfig
+from vineyard_nav.core.lane_tracking import MotionHistory
+from vineyard_nav.core.row_fitting import (
+    ObstacleMemory,
+    ObstacleMemoryConfig,
+    RowFitResult,
+    RowFitter,
+    RowFitterConfig,
+)
 from vineyard_nav.core.transforms import (
     is_optical_frame,
     transform_points,
@@ -47,6 +56,8 @@ from vineyard_nav.ros.parameters import ParameterSet
 
 SHARED = {"safety_margin", "lane_mode"}
 FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
+MEMORY_PREFIX = "obstacle_memory_"
+MEMORY = dataclass_specs(ObstacleMemoryConfig, prefix=MEMORY_PREFIX)
 NODE = (
     ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo.",
                   choices=("cloud", "depth")),
@@ -59,7 +70,7 @@ NODE = (
                   "Frames stamped further than this from now [s] are refused; 0 disables "
                   "(for bags replayed without re-stamping).", 0.0, 3600.0),
 )
-SPECS = (*ROBOT, *CAMERA, *QOS, *FITTER, *NODE)
+SPECS = (*ROBOT, *CAMERA, *QOS, *FITTER, *MEMORY, *NODE)
 
 
 def fitter_config(values: dict[str, Any]) -> RowFitterConfig:
@@ -69,10 +80,19 @@ def fitter_config(values: dict[str, Any]) -> RowFitterConfig:
         "lane_mode": LaneMode(values["lane_mode"])})
 
 
+def memory_config(values: dict[str, Any]) -> ObstacleMemoryConfig:
+    return build_config(ObstacleMemoryConfig, values, prefix=MEMORY_PREFIX)
+
+
+def _validate(values: dict[str, Any]) -> None:
+    fitter_config(values)
+    memory_config(values)
+
+
 class RowDetector(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("row_detector", **node_options)
-        self.parameters = ParameterSet(self, SPECS, fitter_config)
+        self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(self._configure)
         values = self.parameters.values
         qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
@@ -82,6 +102,9 @@ class RowDetector(Node):
         self.obstacles_publisher = self.create_publisher(PointCloud2, "row/obstacles",
                                                          command_qos())
         self.status_publisher = self.create_publisher(String, "row/status", command_qos())
+        # What the supervisor really sent: the rover's motion for the obstacle memory.
+        self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
+                                 command_qos())
         self.markers_publisher = self.create_publisher(MarkerArray, "row/markers", 1)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.camera_info: Intrinsics | None = None
@@ -93,6 +116,9 @@ class RowDetector(Node):
         self.last_result: RowFitResult | None = None
         self.last_status: RowStatus | None = None
         self.last_stamp: float | None = None
+        self.motion = MotionHistory()
+        self.last_command_time = float("-inf")
+        self.memory_stamp: float | None = None
         self._configure(values)
         if values["input"] == "depth":
             self.create_subscription(Image, values["depth_topic"], self._on_depth, qos)
@@ -113,6 +139,16 @@ class RowDetector(Node):
         mount = camera_mount(values)
         self.transforms: dict[bool, np.ndarray] = {
             optical: mount.matrix(optical=optical) for optical in (True, False)}
+        self.memory = ObstacleMemory(self.transforms[True], memory_config(values))
+        self.memory_stamp = None
+
+    def _on_applied(self, message: TwistStamped) -> None:
+        linear, angular = message.twist.linear.x, message.twist.angular.z
+        if np.isfinite(linear) and np.isfinite(angular):
+            sent = stamp_seconds(message.header.stamp)
+            sent = sent if sent > 0.0 else self.get_clock().now().nanoseconds * 1e-9
+            self.motion.add(sent, linear, angular)
+            self.last_command_time = sent
 
     # Inputs -------------------------------------------------------------------------------
     def _on_cloud(self, message: PointCloud2) -> None:
@@ -187,10 +223,27 @@ class RowDetector(Node):
         else:
             # A body-frame sensor (a lidar sees behind and below itself): transform first.
             result = self.fitter.fit(transform_points(points, self.transforms[False]))
+        result = self._remembered(result, stamp_seconds(header.stamp))
         self.total_times.add((time.perf_counter() - start) * 1e3)
         self.frames += 1
         self.last_result = result
         self._publish(result, header, result.status)
+
+    def _remembered(self, result: RowFitResult, stamp: float) -> RowFitResult:
+        """The frame's obstacle points plus those the camera lost sight of up close."""
+        timeout = self.memory.config.command_timeout
+        motion = None
+        if self.memory_stamp is not None and stamp - self.last_command_time <= timeout:
+            motion = self.motion.motion(self.memory_stamp, stamp)
+        self.memory_stamp = stamp
+        has_lane = result.status.has_lane
+        obstacles = self.memory.update(
+            result.obstacle_points if has_lane else np.zeros((0, 3)), motion, has_lane)
+        if not has_lane:
+            return result
+        counts = {**result.stage_counts,
+                  "remembered_obstacles": len(obstacles) - len(result.obstacle_points)}
+        return dataclasses.replace(result, obstacle_points=obstacles, stage_counts=counts)
 
     def _publish(self, result: RowFitResult | None, source_header, status: RowStatus) -> None:
         header = make_header(self.parameters.values["base_frame"], source_header.stamp)

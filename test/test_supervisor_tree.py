@@ -152,3 +152,27 @@ def test_config_validation():
         SupervisorConfig(input_timeout=0.0).validate()
     with pytest.raises(ValueError, match="exit_speed"):
         SupervisorConfig(exit_speed=-0.1).validate()
+
+
+def test_wide_row_coasts_its_width_plus_a_margin(clock):
+    """In a 2.5 m row the last plants leave the view about 1 m before the row end."""
+    from vineyard_nav.core.geometry import Lane, Line
+
+    context = clock.supervisor.context
+    context.note_row_width(Lane(Line(0.0, 1.0), Line(0.0, -1.0)))
+    assert context.exit_distance() == pytest.approx(2.0 + context.config.exit_beyond_width)
+    context.travelled = 10.0
+    clock.frame(RowStatus.OK)
+    assert clock.frame(RowStatus.EMPTY_VIEW).source is Source.COAST
+    context.travelled += context.config.exit_distance + 0.1  # the narrow-row distance
+    assert clock.frame(RowStatus.EMPTY_VIEW).source is Source.COAST
+    context.travelled += context.exit_distance()
+    assert clock.frame(RowStatus.EMPTY_VIEW).behaviour == "mission complete"
+
+
+def test_narrow_row_keeps_the_configured_exit_distance(clock):
+    from vineyard_nav.core.geometry import Lane, Line
+
+    context = clock.supervisor.context
+    context.note_row_width(Lane(Line(0.0, 0.2), Line(0.0, -0.2)))
+    assert context.exit_distance() == context.config.exit_distance

@@ -13,7 +13,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -23,7 +23,12 @@ from std_srvs.srv import Trigger
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
-from vineyard_nav.ros.messages import make_header, make_twist, make_twist_stamped
+from vineyard_nav.ros.messages import (
+    make_header,
+    make_twist,
+    make_twist_stamped,
+    polygon_to_lane,
+)
 from vineyard_nav.ros.node_tools import command_qos, latched_qos, run_node, stamp_seconds
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
@@ -88,6 +93,7 @@ class SupervisorNode(Node):
                 lambda message, source=source: self._on_command(source, message),
                 command_qos())
         self.create_subscription(String, "row/status", self._on_row_status, command_qos())
+        self.create_subscription(PolygonStamped, "row/borders", self._on_borders, command_qos())
         self.create_subscription(Bool, "fallback/aligned", self._on_aligned, command_qos())
         self.create_subscription(String, "approach/state", self._on_approach_state,
                                  command_qos())
@@ -124,6 +130,15 @@ class SupervisorNode(Node):
                                       throttle_duration_sec=5.0)
             status = RowStatus.INVALID_INPUT
         self.state.note_row_status(status, self._now())
+
+    def _on_borders(self, message: PolygonStamped) -> None:
+        """The row width at the rover, for how far to coast out of the row."""
+        try:
+            borders = polygon_to_lane(message)
+        except ValueError:
+            return
+        if borders is not None and self.state.row_status is RowStatus.OK:
+            self.state.note_row_width(borders)
 
     def _on_command(self, source: Source, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z

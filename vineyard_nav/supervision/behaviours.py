@@ -81,7 +81,7 @@ class ExitRow(py_trees.behaviour.Behaviour):
         if context.coast_start is None:
             context.coast_start = context.travelled
         coasted = context.travelled - context.coast_start
-        if coasted >= config.exit_distance:
+        if coasted >= context.exit_distance():
             context.mission_complete = True
             context.coast_start = None
             context.decision = Decision("mission complete", Source.NONE,

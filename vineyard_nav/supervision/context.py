@@ -6,6 +6,7 @@ Decision per tick. Times are seconds on one monotonic clock of the caller's choo
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -52,12 +53,17 @@ class SupervisorConfig:
     end_of_row_min_travel: float = 2.0
     exit_speed: float = 0.3  # [m/s], clamped to the robot limits like every command
     exit_distance: float = 1.5  # [m] driven blind before the end of the row is confirmed
+    # A wide row's last plants leave the 87 degree view further before the row end (about
+    # half the width ahead of the camera): coast at least the last row width plus this [m].
+    exit_beyond_width: float = 1.0
 
     def validate(self) -> None:
         for name in ("input_timeout", "command_timeout", "end_of_row_min_travel",
                      "exit_distance"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.exit_beyond_width < 0.0:
+            raise ValueError(f"exit_beyond_width must be >= 0, got {self.exit_beyond_width}")
         if self.exit_speed < 0.0:
             raise ValueError(f"exit_speed must be >= 0, got {self.exit_speed}")
         for name in ("recovery_confirm_frames", "resume_confirm_frames"):
@@ -78,6 +84,7 @@ class SupervisorContext:
     row_status_time: float = float("-inf")
     status_streak: int = 0  # consecutive frames with the current row status
     travelled: float = 0.0  # metres of forwarded forward motion since start
+    row_width: float | None = None  # between the inner borders of the last two-sided fit [m]
     coast_start: float | None = None  # travelled when the current coast began
     commands: dict[Source, Command] = field(default_factory=dict)
     fallback_aligned: bool = False
@@ -92,6 +99,20 @@ class SupervisorContext:
 
     def note_command(self, source: Source, linear: float, angular: float, now: float) -> None:
         self.commands[source] = Command(linear, angular, now)
+
+    def note_row_width(self, borders) -> None:
+        """Perpendicular distance between the inner borders (a Lane) at the rover."""
+        slope = 0.5 * (borders.left.slope + borders.right.slope)
+        width = (borders.left.intercept - borders.right.intercept) / math.hypot(1.0, slope)
+        if 0.2 < width < 20.0:
+            self.row_width = width
+
+    def exit_distance(self) -> float:
+        """How far to coast blind out of the row: longer in wide rows (see the config)."""
+        config = self.config
+        if self.row_width is None:
+            return config.exit_distance
+        return max(config.exit_distance, self.row_width + config.exit_beyond_width)
 
     def fresh_command(self, source: Source) -> Command | None:
         command = self.commands.get(source)

@@ -82,6 +82,8 @@ class _Stack:
                    if result.left_border and result.right_border else None)
         extent = result.seen_extent
         seen = extent[1] - extent[0] if extent is not None else None
+        if status is RowStatus.OK and borders is not None:
+            self.context.note_row_width(borders)
         if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
             self.fallback.set_row_line(borders.middle)
         fallback = self.fallback.step(0.0)

@@ -37,3 +37,7 @@
     cmd_vel_stamped: true      # Clearpath Jazzy takes TwistStamped
     publish_rate: 20.0
     autostart: false           # ros2 service call /a200_0000/supervisor/start std_srvs/srv/Trigger
+/**/nmpc_controller:
+  ros__parameters:
+    # Husky half-diagonal 0.598 m + 0.03 m: R from base_link would let a corner touch.
+    obstacle_clearance: 0.63

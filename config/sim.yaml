@@ -34,3 +34,7 @@
     cmd_vel_topic: /cmd_vel
     cmd_vel_stamped: false
     camera_rate: 15.0
+/**/nmpc_controller:
+  ros__parameters:
+    # Jackal half-diagonal 0.333 m + 0.03 m: R from base_link would let a corner touch.
+    obstacle_clearance: 0.36

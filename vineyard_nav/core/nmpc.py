@@ -109,6 +109,10 @@ class NmpcConfig:
     limits: VelocityLimits = field(default_factory=VelocityLimits)
     # R of the paper: obstacle clearance and inward shift of the row borders (Jackal: 0.3 m).
     safety_margin: float = 0.3
+    # Clearance from obstacle points [m], at least safety_margin (the paper uses R). R is
+    # measured from base_link, but a Jackal's corner is 0.333 m out (a Husky's 0.598 m):
+    # set this to the footprint's half-diagonal plus a margin so a corner cannot touch.
+    obstacle_clearance: float = 0.0
     lane_weight: float = 1.0
     alignment_weight: float = 1.0
     # Above ~5 the rover no longer parks in front of a point on the centre line (a local
@@ -148,6 +152,10 @@ class NmpcConfig:
     fallback_plan_steps: int = 5
     warm_up: bool = True
 
+    @property
+    def obstacle_radius(self) -> float:
+        return max(self.obstacle_clearance, self.safety_margin)
+
     def validate(self) -> None:
         """Raise ValueError on a configuration that cannot give a well-posed NLP."""
         checks = [
@@ -155,6 +163,7 @@ class NmpcConfig:
             (self.time_step > 0.0, "time_step must be > 0"),
             (self.rk4_substeps >= 1, "rk4_substeps must be >= 1"),
             (self.safety_margin >= 0.0, "safety_margin must be >= 0"),
+            (self.obstacle_clearance >= 0.0, "obstacle_clearance must be >= 0"),
             (self.minimum_lane_width > 0.0, "minimum_lane_width must be > 0"),
             (self.obstacles_per_stage >= 0, "obstacles_per_stage must be >= 0"),
             (self.max_iterations >= 1, "max_iterations must be >= 1"),
@@ -591,7 +600,7 @@ class NmpcController:
         config = self.config
         reach = (
             limits.linear_reach * config.horizon * config.time_step
-            + config.safety_margin
+            + config.obstacle_radius
             + config.obstacle_reach_margin
         )
         return points[np.einsum("ij,ij->i", points, points) <= reach**2]
@@ -691,7 +700,7 @@ class NmpcController:
         infeasible with the paper's constraint; "get no closer" keeps the rover able to move
         away from it instead of stopping for good.
         """
-        radius_squared = self.config.safety_margin**2
+        radius_squared = self.config.obstacle_radius**2
         if not len(points):
             return np.zeros(0)
         current = np.einsum("ij,ij->i", points, points)
@@ -713,7 +722,7 @@ class NmpcController:
         horizon, slots = config.horizon, config.obstacles_per_stage
         parameters = np.empty((horizon, slots, 3))
         parameters[:, :, 0:2] = PARKED_OBSTACLE
-        parameters[:, :, 2] = config.safety_margin**2
+        parameters[:, :, 2] = config.obstacle_radius**2
         if slots == 0 or not len(points):
             return parameters.ravel()
         if not config.select_obstacles:

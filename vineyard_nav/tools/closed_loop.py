@@ -79,6 +79,8 @@ def scenario_parameters(scenario: Scenario, camera_mount) -> dict[str, dict[str,
     if scenario.rover == "husky":
         shared["safety_margin"] = 0.4
     parameters = {"/**": shared}
+    if scenario.rover == "husky":
+        parameters["/**/nmpc_controller"] = {"obstacle_clearance": 0.63}
     if scenario.targets:
         parameters["/**/supervisor"] = {"mission": "traverse_and_approach"}
     return parameters

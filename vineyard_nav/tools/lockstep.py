@@ -59,6 +59,7 @@ class _Stack:
 
     def __init__(self, simulation: Simulation, scenario: Scenario, options: LockstepOptions):
         margin = 0.4 if scenario.rover == "husky" else 0.3
+        clearance = 0.63 if scenario.rover == "husky" else 0.36  # as config/<robot>.yaml
         lane_mode = LaneMode(str(scenario.lane_mode))
         limits = VelocityLimits(0.0, 0.4, 0.5)
         self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode))
@@ -66,6 +67,7 @@ class _Stack:
         # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
         self.follower = RowFollower(
             NmpcConfig(**{"limits": limits, "safety_margin": margin, "max_wall_time": 10.0,
+                          "obstacle_clearance": clearance,
                           **options.nmpc}),
             LaneTrackerConfig(**options.tracker))
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))

@@ -55,7 +55,8 @@ class SupervisorConfig:
     exit_distance: float = 1.5  # [m] driven blind before the end of the row is confirmed
     # A wide row's last plants leave the 87 degree view further before the row end (about
     # half the width ahead of the camera): coast at least the last row width plus this [m].
-    exit_beyond_width: float = 1.0
+    # 1.0 left pergola_4 (4 m rows) 0.5 m short of the row end; 1.5 reached it.
+    exit_beyond_width: float = 1.5
 
     def validate(self) -> None:
         for name in ("input_timeout", "command_timeout", "end_of_row_min_travel",

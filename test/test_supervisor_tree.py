@@ -170,9 +170,11 @@ def test_wide_row_coasts_its_width_plus_a_margin(clock):
     assert clock.frame(RowStatus.EMPTY_VIEW).behaviour == "mission complete"
 
 
-def test_narrow_row_keeps_the_configured_exit_distance(clock):
+def test_without_a_row_width_the_configured_exit_distance_is_used(clock):
     from vineyard_nav.core.geometry import Lane, Line
 
     context = clock.supervisor.context
-    context.note_row_width(Lane(Line(0.0, 0.2), Line(0.0, -0.2)))
+    assert context.exit_distance() == context.config.exit_distance
+    context.note_row_width(Lane(Line(0.0, 0.05), Line(0.0, -0.05)))  # implausible: ignored
+    assert context.row_width is None
     assert context.exit_distance() == context.config.exit_distance

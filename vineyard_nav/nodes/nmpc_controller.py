@@ -14,10 +14,9 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
 
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcResult, VelocityLimits
@@ -25,9 +24,9 @@ from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
-from vineyard_nav.ros.node_tools import command_qos, run_node
+from vineyard_nav.ros.node_tools import applied_command, command_qos, run_node
 from vineyard_nav.ros.parameters import ParameterSet
-from vineyard_nav.ros.row_inputs import RowFrame, RowFrameAssembler
+from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
 NODE = (
     ParameterSpec("lane_timeout", 0.5,
@@ -66,12 +65,7 @@ class NmpcControllerNode(Node):
                                                        command_qos())
         self.path_publisher = self.create_publisher(Path, "nmpc/path", 1)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.assembler = RowFrameAssembler()
-        for part, kind in (("lane", PolygonStamped), ("borders", PolygonStamped),
-                           ("obstacles", PointCloud2)):
-            self.create_subscription(kind, f"row/{part}",
-                                     lambda m, part=part: self._on_row_part(part, m),
-                                     command_qos())
+        subscribe_row_frames(self, self._control)
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
         self.last_frame_time = float("-inf")
@@ -95,19 +89,12 @@ class NmpcControllerNode(Node):
         self.controller = self.follower.controller
 
     def _on_applied(self, message: TwistStamped) -> None:
-        linear, angular = message.twist.linear.x, message.twist.angular.z
-        if math.isfinite(linear) and math.isfinite(angular):
-            # The send time, not our receive time: this node may have been busy solving.
-            sent = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-            self.follower.note_applied(sent if sent > 0.0 else self._ros_now(), linear, angular)
+        applied = applied_command(self, message)
+        if applied is not None:
+            self.follower.note_applied(*applied)
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _on_row_part(self, part: str, message) -> None:
-        frame = self.assembler.add(part, message)
-        if frame is not None:
-            self._control(frame)
 
     def _control(self, frame: RowFrame) -> None:
         self.last_frame_time = time.monotonic()

@@ -51,7 +51,14 @@ from vineyard_nav.parameters import (
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.markers import row_markers
 from vineyard_nav.ros.messages import lane_to_polygon, make_header, points_to_cloud
-from vineyard_nav.ros.node_tools import QOS, command_qos, run_node, sensor_qos, stamp_seconds
+from vineyard_nav.ros.node_tools import (
+    QOS,
+    applied_command,
+    command_qos,
+    run_node,
+    sensor_qos,
+    stamp_seconds,
+)
 from vineyard_nav.ros.parameters import ParameterSet
 
 SHARED = {"safety_margin", "lane_mode"}
@@ -143,12 +150,10 @@ class RowDetector(Node):
         self.memory_stamp = None
 
     def _on_applied(self, message: TwistStamped) -> None:
-        linear, angular = message.twist.linear.x, message.twist.angular.z
-        if np.isfinite(linear) and np.isfinite(angular):
-            sent = stamp_seconds(message.header.stamp)
-            sent = sent if sent > 0.0 else self.get_clock().now().nanoseconds * 1e-9
-            self.motion.add(sent, linear, angular)
-            self.last_command_time = sent
+        applied = applied_command(self, message)
+        if applied is not None:
+            self.motion.add(*applied)
+            self.last_command_time = applied[0]
 
     # Inputs -------------------------------------------------------------------------------
     def _on_cloud(self, message: PointCloud2) -> None:

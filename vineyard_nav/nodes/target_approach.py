@@ -17,7 +17,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PointStamped, PolygonStamped, TwistStamped
+from geometry_msgs.msg import PointStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -37,9 +37,15 @@ from vineyard_nav.core.targets import TargetDetection
 from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
-from vineyard_nav.ros.node_tools import command_qos, latched_qos, run_node, stamp_seconds
+from vineyard_nav.ros.node_tools import (
+    applied_command,
+    command_qos,
+    latched_qos,
+    run_node,
+    stamp_seconds,
+)
 from vineyard_nav.ros.parameters import ParameterSet
-from vineyard_nav.ros.row_inputs import RowFrame, RowFrameAssembler
+from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
 LIMITS = {"maximum_linear_speed": "max_linear_speed",
           "maximum_angular_speed": "max_angular_speed", "safety_margin": "safety_margin"}
@@ -95,12 +101,7 @@ class TargetApproachNode(Node):
         self.create_subscription(PointStamped, "targets/point", self._on_point, command_qos())
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
-        self.assembler = RowFrameAssembler()
-        for part, kind in (("lane", PolygonStamped), ("borders", PolygonStamped),
-                           ("obstacles", PointCloud2)):
-            self.create_subscription(kind, f"row/{part}",
-                                     lambda m, part=part: self._on_row_part(part, m),
-                                     command_qos())
+        subscribe_row_frames(self, self._on_row_frame)
         self.create_subscription(String, "supervisor/mission", self._on_mission, latched_qos())
         # Inputs wait here with their camera stamps until the timer moves them to its now.
         self.pending: list[tuple[float, TargetDetection]] = []
@@ -141,19 +142,13 @@ class TargetApproachNode(Node):
             self.pending.append((stamp_seconds(message.header.stamp), detection))
 
     def _on_applied(self, message: TwistStamped) -> None:
-        linear, angular = message.twist.linear.x, message.twist.angular.z
-        if math.isfinite(linear) and math.isfinite(angular):
-            self.applied = (linear, angular)
-            sent = stamp_seconds(message.header.stamp)
-            self.motion.add(sent if sent > 0.0 else self._ros_now(), linear, angular)
+        applied = applied_command(self, message)
+        if applied is not None:
+            self.applied = applied[1:]
+            self.motion.add(*applied)
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _on_row_part(self, part: str, message: PolygonStamped | PointCloud2) -> None:
-        frame = self.assembler.add(part, message)
-        if frame is not None:
-            self._on_row_frame(frame)
 
     def _on_row_frame(self, frame: RowFrame) -> None:
         usable = frame.problem is None and frame.lane is not None

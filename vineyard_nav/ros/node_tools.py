@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import rclpy
@@ -47,6 +48,21 @@ def latched_qos() -> QoSProfile:
 
 def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def applied_command(node: Node, message) -> tuple[float, float, float] | None:
+    """(send time, linear, angular) of a supervisor/command TwistStamped; None if not finite.
+
+    The send time, not our receive time: the receiver may have been busy when it arrived,
+    and dead reckoning needs when the wheels got the command. An unstamped message counts
+    as sent now.
+    """
+    linear, angular = message.twist.linear.x, message.twist.angular.z
+    if not (math.isfinite(linear) and math.isfinite(angular)):
+        return None
+    sent = stamp_seconds(message.header.stamp)
+    return (sent if sent > 0.0 else node.get_clock().now().nanoseconds * 1e-9,
+            linear, angular)
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:

@@ -7,6 +7,7 @@ not available from PyPI, and an exact-stamp match is all we need).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,7 @@ from sensor_msgs.msg import PointCloud2
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.ros.messages import polygon_extent, polygon_to_lane
+from vineyard_nav.ros.node_tools import command_qos
 
 _PARTS = ("lane", "borders", "obstacles")
 
@@ -28,6 +30,23 @@ class RowFrame:
     obstacles: np.ndarray  # (M, 2) in base_link
     problem: str | None  # why the frame cannot be used, or None
     seen_length: float | None = None  # x span of the lane polygon [m]
+
+
+def subscribe_row_frames(node, on_frame: Callable[[RowFrame], None]) -> RowFrameAssembler:
+    """Subscribe row/lane, row/borders and row/obstacles; call on_frame per joined stamp."""
+    assembler = RowFrameAssembler()
+
+    def on_part(part: str, message: PolygonStamped | PointCloud2) -> None:
+        frame = assembler.add(part, message)
+        if frame is not None:
+            on_frame(frame)
+
+    for part, kind in (("lane", PolygonStamped), ("borders", PolygonStamped),
+                       ("obstacles", PointCloud2)):
+        node.create_subscription(kind, f"row/{part}",
+                                 lambda message, part=part: on_part(part, message),
+                                 command_qos())
+    return assembler
 
 
 class RowFrameAssembler:

@@ -3,14 +3,17 @@
 import time
 
 import pytest
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rclpy.parameter import Parameter
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
 from conftest import spin_until
+from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.nodes.supervisor import SupervisorNode, clamp_command
-from vineyard_nav.ros.messages import make_header, make_twist_stamped
+from vineyard_nav.ros.messages import lane_to_polygon, make_header, make_twist_stamped
+
+STRAIGHT_ROW = Lane(Line(0.0, 0.75), Line(0.0, -0.75))  # along the rover's heading
 
 
 class Rig:
@@ -29,6 +32,7 @@ class Rig:
         self.peer.create_subscription(String, "supervisor/state",
                                       lambda m: self.states.append(m.data), 10)
         self.status = self.peer.create_publisher(String, "row/status", 10)
+        self.borders = self.peer.create_publisher(PolygonStamped, "row/borders", 10)
         self.nmpc = self.peer.create_publisher(TwistStamped, "nmpc/cmd_vel", 10)
         self.estop = self.peer.create_publisher(Bool, "emergency_stop", 10)
 
@@ -37,6 +41,7 @@ class Rig:
         while time.monotonic() < end:
             self.status.publish(String(data=status))
             header = make_header("base_link", self.peer.get_clock().now().to_msg())
+            self.borders.publish(lane_to_polygon(STRAIGHT_ROW, header))
             self.nmpc.publish(make_twist_stamped(linear, angular, header))
             spin_until(self.executor, lambda: False, timeout=1 / 15)
 

@@ -21,10 +21,14 @@ class Clock:
         self.supervisor = supervisor
         self.now = 0.0
 
-    def frame(self, status=RowStatus.OK, sources=(Source.NMPC,), dt=1 / 15):
+    def frame(self, status=RowStatus.OK, sources=(Source.NMPC,), dt=1 / 15, heading=0.0,
+              evidence=5.0):
+        """One camera frame; its borders (`heading` [rad] of the row on `evidence` metres,
+        None for no two-sided fit) reach the supervisor before its commands."""
         self.now += dt
         context = self.supervisor.context
         context.note_row_status(status, self.now)
+        context.note_row_heading(heading, evidence)
         for source in sources:
             context.note_command(source, 0.4, 0.0, self.now)
         decision, _ = self.supervisor.tick(self.now)
@@ -99,32 +103,71 @@ def test_a_row_far_off_the_heading_hands_over_to_fallback_until_aligned(clock):
     sources = (Source.NMPC, Source.FALLBACK)
     thirty = math.radians(30.0)
     for _ in range(2):  # not yet confirmed: at the start, hold rather than drive across
-        context.note_row_heading(thirty, evidence=5.0)
-        decision = clock.frame(RowStatus.OK, sources)
+        decision = clock.frame(RowStatus.OK, sources, heading=thirty)
         assert decision.source is Source.NONE and decision.behaviour == "recover alignment"
-    context.note_row_heading(thirty, evidence=5.0)
-    decision = clock.frame(RowStatus.OK, sources)
+    decision = clock.frame(RowStatus.OK, sources, heading=thirty)
     assert decision.behaviour == "recover alignment" and decision.source is Source.FALLBACK
     context.fallback_aligned = True
-    context.note_row_heading(math.radians(2.0), evidence=5.0)
-    assert [clock.frame(RowStatus.OK, sources).source for _ in range(3)][-1] is Source.NMPC
+    decisions = [clock.frame(RowStatus.OK, sources, heading=math.radians(2.0)).source
+                 for _ in range(3)]
+    assert decisions[-1] is Source.NMPC
 
 
 def test_once_the_rover_has_moved_its_heading_is_the_nmpc_s_own(clock):
     context = clock.supervisor.context
     context.travelled = 0.5  # a narrow right-lane start turns 20+ degrees into its lane
     for _ in range(5):
-        context.note_row_heading(math.radians(30.0), evidence=5.0)
-        assert clock.frame(RowStatus.OK, (Source.NMPC, Source.FALLBACK)).source is Source.NMPC
+        decision = clock.frame(RowStatus.OK, (Source.NMPC, Source.FALLBACK),
+                               heading=math.radians(30.0))
+        assert decision.source is Source.NMPC
 
 
-@pytest.mark.parametrize("angle_deg, evidence", [(12.0, 5.0), (30.0, 0.8), (None, 5.0)])
-def test_a_small_angle_a_short_fit_or_no_fit_is_no_misalignment(clock, angle_deg, evidence):
-    context = clock.supervisor.context
-    angle = None if angle_deg is None else math.radians(angle_deg)
+def test_a_small_angle_is_no_misalignment(clock):
     for _ in range(10):
-        context.note_row_heading(angle, evidence)
-        assert clock.frame(RowStatus.OK, (Source.NMPC, Source.FALLBACK)).source is Source.NMPC
+        decision = clock.frame(RowStatus.OK, (Source.NMPC, Source.FALLBACK),
+                               heading=math.radians(12.0))
+        assert decision.source is Source.NMPC
+
+
+def test_at_the_start_a_command_waits_for_its_frame_s_heading(clock):
+    """The NMPC's command can arrive before its frame's borders: nothing is forwarded until
+    a frame has shown the row along the rover's heading."""
+    context = clock.supervisor.context
+    context.note_row_status(RowStatus.OK, 0.05)
+    context.note_command(Source.NMPC, 0.4, 0.0, 0.05)
+    decision, _ = clock.supervisor.tick(0.05)
+    assert decision.source is Source.NONE and "heading" in decision.reason
+    context.note_row_heading(math.radians(30.0), evidence=5.0)  # the borders, then: off
+    assert clock.supervisor.tick(0.06)[0].source is Source.NONE
+    # An aligned frame, on the other hand, releases its command at once ...
+    clock.supervisor.context.start()
+    context.note_row_heading(math.radians(3.0), evidence=5.0)
+    assert clock.supervisor.tick(0.07)[0].source is Source.NMPC
+    # ... and once checked, a later frame's command goes out before its borders arrive.
+    context.note_command(Source.NMPC, 0.4, 0.0, 0.1)
+    context.note_row_status(RowStatus.OK, 0.1)
+    assert clock.supervisor.tick(0.1)[0].source is Source.NMPC
+
+
+@pytest.mark.parametrize("angle_deg, evidence", [(30.0, 0.8), (None, 5.0)])
+def test_a_short_fit_or_no_fit_waits_for_a_check_then_drives(clock, angle_deg, evidence):
+    """No trusted heading at the start: hold recovery_heading_wait, then trust the NMPC."""
+    angle = None if angle_deg is None else math.radians(angle_deg)
+    sources = (Source.NMPC, Source.FALLBACK)
+    wait = clock.supervisor.context.config.recovery_heading_wait
+    decisions = [clock.frame(RowStatus.OK, sources, heading=angle, evidence=evidence)
+                 for _ in range(30)]
+    held = [decision.source is Source.NONE for decision in decisions]
+    first_drive = held.index(False)
+    assert all(held[:first_drive]) and not any(held[first_drive:]), held
+    assert first_drive * (1 / 15) == pytest.approx(wait, abs=1 / 15 + 1e-9)
+    assert all(decision.source is Source.NMPC for decision in decisions[first_drive:])
+
+
+def test_a_rover_already_moving_does_not_wait_for_a_heading_check(clock):
+    clock.supervisor.context.travelled = 0.5  # the check is for a start at rest only
+    for _ in range(3):
+        assert clock.frame(heading=None).source is Source.NMPC
 
 
 def test_lost_row_triggers_recovery(clock):

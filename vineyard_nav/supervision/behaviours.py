@@ -120,10 +120,15 @@ class Recover(py_trees.behaviour.Behaviour):
         at_row_end = context.travelled >= config.end_of_row_min_travel
         if context.recovering and context.fallback_aligned and (row_back or at_row_end):
             context.recovering = False
+            context.heading_checked = True  # the fallback has just aligned the rover
         if not context.recovering and context.misaligned_streak > 0:
             # At the start (the only time it is checked), wait the few frames that confirm
             # a misaligned row rather than let the NMPC drive off across it meanwhile.
             context.decision = Decision(self.name, Source.NONE, "confirming a misaligned row")
+            return Status.RUNNING
+        if not context.recovering and context.awaiting_heading_check():
+            context.decision = Decision(self.name, Source.NONE,
+                                        "checking the row's heading before driving")
             return Status.RUNNING
         if not context.recovering:
             return Status.FAILURE

@@ -66,6 +66,11 @@ class SupervisorConfig:
     recovery_heading_deg: float = 20.0
     recovery_row_evidence: float = 1.5
     recovery_heading_travel: float = 0.1
+    # The NMPC's command for a frame can reach the supervisor before that frame's borders
+    # (separate topics): at the start nothing is forwarded until a frame's heading has been
+    # checked, so a misaligned start never drives off for a frame. A start whose view never
+    # shows recovery_row_evidence of row waits at most this long [s] for it.
+    recovery_heading_wait: float = 1.0
 
     def validate(self) -> None:
         for name in ("input_timeout", "command_timeout", "end_of_row_min_travel",
@@ -78,6 +83,9 @@ class SupervisorConfig:
         if self.recovery_heading_travel < 0.0:
             raise ValueError(f"recovery_heading_travel must be >= 0, got "
                              f"{self.recovery_heading_travel}")
+        if self.recovery_heading_wait < 0.0:
+            raise ValueError(f"recovery_heading_wait must be >= 0, got "
+                             f"{self.recovery_heading_wait}")
         if self.recovery_row_evidence < 0.0:
             raise ValueError(f"recovery_row_evidence must be >= 0, got "
                              f"{self.recovery_row_evidence}")
@@ -103,6 +111,8 @@ class SupervisorContext:
     row_status_time: float = float("-inf")
     status_streak: int = 0  # consecutive frames with the current row status
     misaligned_streak: int = 0  # consecutive frames with the row beyond recovery_heading_deg
+    heading_checked: bool = False  # a frame since start showed the row along the heading
+    heading_wait_start: float | None = None  # when the start began waiting for that frame
     travelled: float = 0.0  # metres of forwarded forward motion since start
     row_width: float | None = None  # between the inner borders of the last two-sided fit [m]
     coast_start: float | None = None  # travelled when the current coast began
@@ -126,6 +136,19 @@ class SupervisorContext:
                       and abs(angle) > threshold
                       and self.travelled < self.config.recovery_heading_travel)
         self.misaligned_streak = self.misaligned_streak + 1 if misaligned else 0
+        if (not misaligned and angle is not None and math.isfinite(angle)
+                and evidence >= self.config.recovery_row_evidence):
+            self.heading_checked = True
+
+    def awaiting_heading_check(self) -> bool:
+        """At the start, before any frame's heading was checked (see recovery_heading_wait)."""
+        config = self.config
+        if (self.heading_checked or config.recovery_heading_deg <= 0.0
+                or self.travelled >= config.recovery_heading_travel):
+            return False
+        if self.heading_wait_start is None:
+            self.heading_wait_start = self.now
+        return self.now - self.heading_wait_start < config.recovery_heading_wait
 
     def note_command(self, source: Source, linear: float, angular: float, now: float) -> None:
         self.commands[source] = Command(linear, angular, now)
@@ -161,6 +184,8 @@ class SupervisorContext:
         self.recovering = False
         self.travelled = 0.0
         self.coast_start = None
+        self.heading_checked = False
+        self.heading_wait_start = None
 
     def stop(self) -> None:
         self.started = False

@@ -43,3 +43,12 @@ def test_every_command_the_robot_got_was_finite_and_within_limits(short_run):
 def test_run_leaves_a_plot_and_metrics(short_run):
     assert short_run.plot is not None and short_run.plot.stat().st_size > 10_000
     assert (short_run.plot.parent / "metrics.json").is_file()
+
+
+def test_the_pipeline_latency_is_measured_and_is_part_of_the_capture_latency(short_run):
+    """Arrival at the row detector comes after capture: a per-frame match that went wrong
+    (a stamp mix-up between row/frame_arrival and the commands) would break this order."""
+    metrics = short_run.metrics
+    pipeline, capture = metrics["pipeline_latency_median_ms"], metrics["latency_median_ms"]
+    assert 0.0 < pipeline < capture, metrics
+    assert metrics["pipeline_latency_p95_ms"] >= pipeline, metrics

@@ -7,6 +7,9 @@ Publishes, all stamped with the source frame's stamp in base_link:
                                                plus those remembered in the camera's blind zone
   row/status     std_msgs/String               ok, empty_view, no_row, near_perpendicular, ...
   row/markers    visualization_msgs/MarkerArray
+  row/frame_arrival  sensor_msgs/TimeReference  when each accepted frame arrived (header
+                                               stamp, local clock) for its stamp (time_ref):
+                                               the supervisor's pipeline latency starts here
   /diagnostics   diagnostic_msgs/DiagnosticArray (1 Hz)
 An empty polygon means "no row": downstream nodes stop rather than guess.
 """
@@ -20,7 +23,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -108,6 +111,8 @@ class RowDetector(Node):
         self.obstacles_publisher = self.create_publisher(PointCloud2, "row/obstacles",
                                                          command_qos())
         self.status_publisher = self.create_publisher(String, "row/status", command_qos())
+        self.arrival_publisher = self.create_publisher(TimeReference, "row/frame_arrival",
+                                                       command_qos())
         # What the supervisor really sent: the rover's motion for the obstacle memory.
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
@@ -158,6 +163,7 @@ class RowDetector(Node):
     def _on_cloud(self, message: PointCloud2) -> None:
         if not self._accept(message.header):
             return
+        self._note_arrival(message.header)
         try:
             cloud = decode_cloud(message, packed_colour=self.fitter.config.traversable_vegetation)
         except ValueError as error:
@@ -183,6 +189,7 @@ class RowDetector(Node):
     def _on_depth(self, message: Image) -> None:
         if not self._accept(message.header):
             return
+        self._note_arrival(message.header)
         if self.projector is None:
             self._reject(message.header, "no CameraInfo received yet for the depth image")
             return
@@ -213,6 +220,13 @@ class RowDetector(Node):
                 self._reject(header, f"frame stamped {age:+.2f} s from now (limit {max_age} s)")
                 return False
         return True
+
+    def _note_arrival(self, header) -> None:
+        """Separates the sensor's and the transport's share of the latency from ours."""
+        arrival = TimeReference(time_ref=header.stamp, source=header.frame_id)
+        arrival.header.stamp = self.get_clock().now().to_msg()
+        arrival.header.frame_id = self.parameters.values["base_frame"]
+        self.arrival_publisher.publish(arrival)
 
     def _reject(self, header, reason: str) -> None:
         self.rejected += 1

@@ -4,12 +4,17 @@ Controllers publish geometry_msgs/TwistStamped on their own topics, stamped with
 frame they were computed from; the supervisor forwards the active one (clamped to the robot
 limits, as Twist or TwistStamped) the moment it arrives, and otherwise publishes at
 publish_rate so twist_mux's 0.5 s timeout never fires while we are in charge.
+
+Two latencies for each forwarded command: from the camera frame's capture stamp (what the
+rover lives with: sensor, transport and us), and from the frame's arrival at the row detector
+(row/frame_arrival: the pipeline this package is responsible for).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -17,6 +22,7 @@ from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
@@ -95,6 +101,8 @@ class SupervisorNode(Node):
                 command_qos())
         self.create_subscription(String, "row/status", self._on_row_status, command_qos())
         self.create_subscription(PolygonStamped, "row/borders", self._on_borders, command_qos())
+        self.create_subscription(TimeReference, "row/frame_arrival", self._on_frame_arrival,
+                                 command_qos())
         self.create_subscription(Bool, "fallback/aligned", self._on_aligned, command_qos())
         self.create_subscription(String, "approach/state", self._on_approach_state,
                                  command_qos())
@@ -105,6 +113,8 @@ class SupervisorNode(Node):
         self.lane_client = self.create_client(
             SetParameters, f"/{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
+        self.pipeline_latency = RollingTimes(size=3000)
+        self.arrivals: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> arrival [s]
         self.last_sent = float("-inf")
         self.last_linear = 0.0
         self.forwarded = 0
@@ -146,6 +156,11 @@ class SupervisorNode(Node):
         self.state.note_row_heading(borders.middle.angle if borders is not None else None,
                                     evidence)
 
+    def _on_frame_arrival(self, message: TimeReference) -> None:
+        self.arrivals[_nanoseconds(message.time_ref)] = stamp_seconds(message.header.stamp)
+        while len(self.arrivals) > 64:  # a few seconds of frames
+            self.arrivals.popitem(last=False)
+
     def _on_command(self, source: Source, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
         if not (math.isfinite(linear) and math.isfinite(angular)):
@@ -157,9 +172,13 @@ class SupervisorNode(Node):
             return  # a standby controller's heartbeat: the timer's tick hands over to it
         decision, _ = self._tick()
         if decision.source is source:
-            age = self.get_clock().now().nanoseconds * 1e-9 - stamp_seconds(message.header.stamp)
+            now = self.get_clock().now().nanoseconds * 1e-9
+            age = now - stamp_seconds(message.header.stamp)
             if 0.0 <= age < 10.0:
                 self.latency.add(age * 1e3)
+            arrival = self.arrivals.get(_nanoseconds(message.header.stamp))
+            if arrival is not None and 0.0 <= now - arrival < 10.0:
+                self.pipeline_latency.add((now - arrival) * 1e3)
             self._send(linear, angular)
 
     def _on_aligned(self, message: Bool) -> None:
@@ -250,6 +269,7 @@ class SupervisorNode(Node):
 
     def _publish_diagnostics(self) -> None:
         median, p95 = self.latency.summary()
+        pipeline_median, pipeline_p95 = self.pipeline_latency.summary()
         decision = self.state.decision
         level = "ok" if decision.source is not Source.NONE else "warn"
         self.diagnostics_publisher.publish(diagnostic_array(
@@ -260,7 +280,13 @@ class SupervisorNode(Node):
                 "mission_complete": self.state.mission_complete,
                 "travelled_m": self.state.travelled, "commands_sent": self.forwarded,
                 "latency_median_ms": median, "latency_p95_ms": p95,
+                "pipeline_latency_median_ms": pipeline_median,
+                "pipeline_latency_p95_ms": pipeline_p95,
             }))
+
+
+def _nanoseconds(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def main(args: list[str] | None = None) -> None:

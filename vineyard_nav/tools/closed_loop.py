@@ -281,6 +281,12 @@ def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
         "latency_median_ms": _number(diagnostics, "supervisor", "latency_median_ms"),
         "latency_p95_ms": _number(diagnostics, "supervisor", "latency_p95_ms"),
         **_frame_delays(simulator),
+        # From the frame's arrival at the row detector: the sensor and the cloud's transport
+        # left out, what this package adds between a cloud in and a command out.
+        "pipeline_latency_median_ms": _number(diagnostics, "supervisor",
+                                              "pipeline_latency_median_ms"),
+        "pipeline_latency_p95_ms": _number(diagnostics, "supervisor",
+                                           "pipeline_latency_p95_ms"),
         "fit_p95_ms": _number(diagnostics, "row_detector", "fit_p95_ms"),
         "nmpc_p95_ms": _number(diagnostics, "nmpc_controller", "solve_p95_ms"),
         "duration": duration,

@@ -133,9 +133,13 @@ class NmpcConfig:
     # optimum where travel and lane centring balance); above ~20 it cuts curves.
     travel_weight: float = 10.0
     linear_change_weight: float = 1.0
-    # 40 rather than 10: in the lock-step suite (vineyard-nav eval --lockstep) it cut
-    # omega_std from 0.035 to 0.024 rad/s straight and 0.043 to 0.034 curved, MAE no worse.
-    angular_change_weight: float = 40.0
+    # 80 rather than 10: in lock-step (python -m vineyard_nav.tools.lockstep --seeds 2
+    # --set angular_change_weight=W) omega_std fell from 0.024-0.027 / 0.033-0.035 rad/s
+    # (straight / curved) at W = 40 to 0.021-0.022 / 0.028-0.033 at 80, MAE no worse. 160
+    # smoothed more (0.018-0.020 / 0.026-0.028) but corrects slowly: 8.2 s instead of 6.8 s
+    # from a 0.3 m offset to within 2 cm, and on a 20 m radius arc it settles 6 cm off the
+    # lane centre instead of 4 (test_nmpc's corridors).
+    angular_change_weight: float = 80.0
     # Exact (L1) penalty on the keep-in slack: larger than any multiplier, so it stays zero
     # whenever the hard constraint would be feasible.
     keep_in_row_penalty: float = 200.0

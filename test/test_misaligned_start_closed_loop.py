@@ -71,7 +71,8 @@ class Run:
         """Start and end of the first stretch of this behaviour (whatever its reasons) that
         begins with the given source, if any: the fallback's turn, not the few frames the
         supervisor holds ('none') to confirm the misalignment, which a loaded machine can
-        split from it with a 'no data'."""
+        split from it with a 'no data'. A 'no data' stop (a camera gap of 0.3 s on a loaded
+        machine) inside the stretch does not end it: the fallback resumes after it."""
         transitions = self.transitions()
         names = [name for _, name, _ in transitions]
         starts = [index for index, (_, name, by) in enumerate(transitions)
@@ -80,7 +81,9 @@ class Run:
             raise AssertionError(f"no '{behaviour}' from {source} in {transitions}")
         first = starts[0]
         last = first
-        while last + 1 < len(names) and names[last + 1] == behaviour:
+        while last + 1 < len(names) and (names[last + 1] == behaviour or (
+                names[last + 1] == "no data" and last + 2 < len(names)
+                and names[last + 2] == behaviour)):
             last += 1
         end = transitions[last + 1][0] if last + 1 < len(transitions) else math.inf
         return transitions[first][0], end

@@ -80,19 +80,10 @@ class SupervisorConfig:
         if not 0.0 <= self.recovery_heading_deg < 90.0:
             raise ValueError(f"recovery_heading_deg must be within [0, 90), got "
                              f"{self.recovery_heading_deg}")
-        if self.recovery_heading_travel < 0.0:
-            raise ValueError(f"recovery_heading_travel must be >= 0, got "
-                             f"{self.recovery_heading_travel}")
-        if self.recovery_heading_wait < 0.0:
-            raise ValueError(f"recovery_heading_wait must be >= 0, got "
-                             f"{self.recovery_heading_wait}")
-        if self.recovery_row_evidence < 0.0:
-            raise ValueError(f"recovery_row_evidence must be >= 0, got "
-                             f"{self.recovery_row_evidence}")
-        if self.exit_beyond_width < 0.0:
-            raise ValueError(f"exit_beyond_width must be >= 0, got {self.exit_beyond_width}")
-        if self.exit_speed < 0.0:
-            raise ValueError(f"exit_speed must be >= 0, got {self.exit_speed}")
+        for name in ("recovery_heading_travel", "recovery_heading_wait",
+                     "recovery_row_evidence", "exit_beyond_width", "exit_speed"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("recovery_confirm_frames", "resume_confirm_frames"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")

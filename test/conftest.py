@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import time
 from collections.abc import Callable, Iterator
 
@@ -71,3 +72,16 @@ def assert_robot_commands_within_limits(commands, fewest: int) -> None:
     assert np.isfinite(commands[:, :2]).all()
     assert (commands[:, 0] >= 0.0).all() and (commands[:, 0] <= 0.4 + 1e-9).all()
     assert (np.abs(commands[:, 1]) <= 0.5 + 1e-9).all()
+
+
+SUPERVISOR_TRANSITION = re.compile(
+    r"\[(\d+\.\d+)\] \[supervisor\]: behaviour: (.+?) \[(\w+)\] - (.*)")
+
+
+def supervisor_transitions(result) -> list[tuple[float, str, str]]:
+    """(wall stamp, behaviour, source) of every transition a closed-loop run's supervisor
+    logged, from the log beside the run's plot."""
+    assert result.plot is not None
+    log = (result.plot.parent / "logs" / "supervisor.log").read_text()
+    return [(float(stamp), behaviour, source)
+            for stamp, behaviour, source, _ in SUPERVISOR_TRANSITION.findall(log)]

@@ -13,7 +13,6 @@ of (simulator clock, wall clock) so that each transition can be placed on the gr
 from __future__ import annotations
 
 import math
-import re
 import time
 from dataclasses import dataclass, field
 
@@ -21,13 +20,16 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import assert_robot_commands_within_limits, next_domain_id
+from conftest import (
+    assert_robot_commands_within_limits,
+    next_domain_id,
+    supervisor_transitions,
+)
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
 
 LENGTH = 8.0  # [m] of row
-LOG_LINE = re.compile(r"\[(\d+\.\d+)\] \[supervisor\]: behaviour: (.+?) \[(\w+)\] - (.*)")
 DRIVING = ("fallback", "nmpc")  # the sources that steer the rover out of its start pose
 # Fallback hand-back: aligned within 3 degrees (FallbackConfig.aligned_tolerance), released
 # only beyond 6; on dead reckoning from the commands, so a few degrees more are allowed.
@@ -62,10 +64,8 @@ class Run:
 
     def transitions(self) -> list[tuple[float, str, str]]:
         """(simulator time, behaviour, source) of every transition the supervisor logged."""
-        assert self.result.plot is not None
-        log = (self.result.plot.parent / "logs" / "supervisor.log").read_text()
-        return [(self.clock.to_simulator(float(stamp)), behaviour, source)
-                for stamp, behaviour, source, _ in LOG_LINE.findall(log)]
+        return [(self.clock.to_simulator(stamp), behaviour, source)
+                for stamp, behaviour, source in supervisor_transitions(self.result)]
 
     def window(self, behaviour: str, source: str | None = None) -> tuple[float, float]:
         """Start and end of the first stretch of this behaviour (whatever its reasons) that

@@ -14,7 +14,6 @@ received); the supervisor's log lines carry wall-clock stamps, compared with wal
 from __future__ import annotations
 
 import math
-import re
 import time
 from dataclasses import dataclass, field
 
@@ -23,7 +22,11 @@ import pytest
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from conftest import assert_robot_commands_within_limits, next_domain_id
+from conftest import (
+    assert_robot_commands_within_limits,
+    next_domain_id,
+    supervisor_transitions,
+)
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
 
@@ -39,7 +42,6 @@ RELEASED_FOR = 2.5  # [s] between e-stop false and `start`
 CRUISING = 0.2  # [m/s] the rover must be at least this fast when a stop is requested
 STOP_LIMIT = 0.5  # [s] the issue's requirement for a zero command at the wheels
 AT_REST = 0.01  # [m/s]
-LOG_LINE = re.compile(r"\[(\d+\.\d+)\] \[supervisor\]: behaviour: (.+?) \[(\w+)\] - (.*)")
 
 
 @dataclass
@@ -103,10 +105,7 @@ class Run:
 
     def behaviours(self) -> list[tuple[float, str, str]]:
         """(wall stamp, behaviour, source) of every transition the supervisor logged."""
-        assert self.result.plot is not None
-        log = (self.result.plot.parent / "logs" / "supervisor.log").read_text()
-        return [(float(stamp), behaviour, source)
-                for stamp, behaviour, source, _ in LOG_LINE.findall(log)]
+        return supervisor_transitions(self.result)
 
     def stop_latency(self, since: str, until: str) -> float:
         """Seconds from the request until the commands at the wheels were zero for good.

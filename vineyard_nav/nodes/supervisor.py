@@ -36,7 +36,13 @@ from vineyard_nav.ros.messages import (
     polygon_extent,
     polygon_to_lane,
 )
-from vineyard_nav.ros.node_tools import command_qos, latched_qos, run_node, stamp_seconds
+from vineyard_nav.ros.node_tools import (
+    command_qos,
+    latched_qos,
+    run_node,
+    stamp_nanoseconds,
+    stamp_seconds,
+)
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
 from vineyard_nav.supervision.tree import Supervisor
@@ -157,7 +163,7 @@ class SupervisorNode(Node):
                                     evidence)
 
     def _on_frame_arrival(self, message: TimeReference) -> None:
-        self.arrivals[_nanoseconds(message.time_ref)] = stamp_seconds(message.header.stamp)
+        self.arrivals[stamp_nanoseconds(message.time_ref)] = stamp_seconds(message.header.stamp)
         while len(self.arrivals) > 64:  # a few seconds of frames
             self.arrivals.popitem(last=False)
 
@@ -176,7 +182,7 @@ class SupervisorNode(Node):
             age = now - stamp_seconds(message.header.stamp)
             if 0.0 <= age < 10.0:
                 self.latency.add(age * 1e3)
-            arrival = self.arrivals.get(_nanoseconds(message.header.stamp))
+            arrival = self.arrivals.get(stamp_nanoseconds(message.header.stamp))
             if arrival is not None and 0.0 <= now - arrival < 10.0:
                 self.pipeline_latency.add((now - arrival) * 1e3)
             self._send(linear, angular)
@@ -283,10 +289,6 @@ class SupervisorNode(Node):
                 "pipeline_latency_median_ms": pipeline_median,
                 "pipeline_latency_p95_ms": pipeline_p95,
             }))
-
-
-def _nanoseconds(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def main(args: list[str] | None = None) -> None:

@@ -50,6 +50,11 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def stamp_nanoseconds(stamp) -> int:
+    """Exact, so that it can key one frame's messages across topics."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def applied_command(node: Node, message) -> tuple[float, float, float] | None:
     """(send time, linear, angular) of a supervisor/command TwistStamped; None if not finite.
 

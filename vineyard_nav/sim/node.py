@@ -29,7 +29,7 @@ from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.ros.messages import columns_to_cloud, make_header, realsense_cloud
-from vineyard_nav.ros.node_tools import run_node
+from vineyard_nav.ros.node_tools import run_node, stamp_nanoseconds
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
@@ -213,7 +213,7 @@ class SimulatorNode(Node):
             return
         stamp = messages[0][1].header.stamp
         now = self.get_clock().now().nanoseconds
-        self.frame_delays.append((now - (stamp.sec * 1_000_000_000 + stamp.nanosec)) * 1e-6)
+        self.frame_delays.append((now - stamp_nanoseconds(stamp)) * 1e-6)
 
     @staticmethod
     def _camera_info(frame, header) -> CameraInfo:

@@ -158,10 +158,21 @@ class NmpcConfig:
     # IPOPT's scaled KKT tolerance: 1e-4 saves one of ~3 warm iterations (about 1 ms here)
     # and is far below what a 0.5 m/s rover can act on.
     tolerance: float = 1e-4
+    # IPOPT also stops at the first iterate within 10 x tolerance ("acceptable") whose
+    # constraints hold to acceptable_constraint_violation: most warm solves then take one
+    # iteration, not two, whose only job was to shrink the barrier parameter: in the bench
+    # (N = 20, M = 100) 99 of 115 warm steps took one iteration instead of 2-4, and the
+    # median step fell from ~4.9 to ~3.9 ms. IPOPT's own default (15 iterations, 1e-2
+    # violation) would let a centimetre-deep obstacle violation count as acceptable.
+    acceptable_iterations: int = 1
+    acceptable_constraint_violation: float = 1e-4
     # True: shifted primal AND dual start with IPOPT's warm-start options. False: IPOPT's
     # default start from the previous solution as it stands (not shifted), as do-mpc does.
     warm_start: bool = True
-    warm_start_mu: float = 1e-4
+    # The barrier parameter the warm start resumes at. With one acceptable iteration the
+    # answer keeps this much complementarity: 1e-5 put the bench's closed-loop path within
+    # 1.2 mm of the fully converged one (1e-4: 3.5 mm), for the same iteration counts.
+    warm_start_mu: float = 1e-5
     symbolic: str = "sx"
     expand: bool = True
     # "ipopt" (default) or "fatrop" (structure-exploiting, same formulation re-laid out).
@@ -198,6 +209,10 @@ class NmpcConfig:
             (1 <= self.footprint_circles <= 5, "footprint_circles must be within [1, 5]"),
             (self.footprint_length >= 0.0, "footprint_length must be >= 0"),
             (self.max_iterations >= 1, "max_iterations must be >= 1"),
+            (self.tolerance > 0.0, "tolerance must be > 0"),
+            (self.acceptable_iterations >= 0, "acceptable_iterations must be >= 0"),
+            (self.acceptable_constraint_violation > 0.0,
+             "acceptable_constraint_violation must be > 0"),
             (self.max_wall_time > 0.0, "max_wall_time must be > 0"),
             (self.standstill_wall_time > 0.0, "standstill_wall_time must be > 0"),
             (self.fallback_plan_steps >= 0, "fallback_plan_steps must be >= 0"),
@@ -233,6 +248,7 @@ def naive_config(obstacle_count: int, **overrides) -> NmpcConfig:
         obstacles_per_stage=obstacle_count,
         max_wall_time=10.0,
         max_iterations=200,
+        acceptable_iterations=15,  # IPOPT's default, which do-mpc leaves alone
     )
     settings.update(overrides)
     return NmpcConfig(**settings)
@@ -487,7 +503,8 @@ class NmpcController:
             "max_wall_time": wall_time or config.max_wall_time,
             "tol": config.tolerance,
             "acceptable_tol": 10.0 * config.tolerance,
-            "acceptable_iter": 5,
+            "acceptable_iter": config.acceptable_iterations,
+            "acceptable_constr_viol_tol": config.acceptable_constraint_violation,
             "linear_solver": "mumps",
         }
         if warm:

@@ -116,7 +116,7 @@ def closed_loop(controller: NmpcController, count: int, steps: int) -> dict:
 def run(
     horizons=(10, 20, 30),
     obstacle_counts=(0, 20, 100),
-    steps: int = 40,
+    steps: int = 100,
     include_naive: bool = True,
     include_fatrop: bool = True,
     naive_steps: int = 25,
@@ -207,7 +207,8 @@ def format_table(result: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--steps", type=int, default=40)
+    parser.add_argument("--steps", type=int, default=100,
+                        help="closed-loop steps per cell (p95 needs enough of them)")
     parser.add_argument("--naive-steps", type=int, default=25)
     parser.add_argument("--horizons", type=int, nargs="+", default=[10, 20, 30])
     parser.add_argument("--obstacles", type=int, nargs="+", default=[0, 20, 100])

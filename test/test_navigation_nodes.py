@@ -8,7 +8,7 @@ import pytest
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import PointCloud2, PointField, TimeReference
 from std_msgs.msg import Bool, String
 
 from conftest import spin_until
@@ -23,7 +23,7 @@ from vineyard_nav.ros.messages import (
     polygon_to_lane,
     realsense_cloud,
 )
-from vineyard_nav.ros.node_tools import command_qos
+from vineyard_nav.ros.node_tools import command_qos, stamp_nanoseconds
 
 CAMERA = {"camera_x": 0.20, "camera_y": 0.0, "camera_z": 0.45, "camera_pitch": 0.0}
 
@@ -63,14 +63,23 @@ def test_row_detector_turns_a_camera_cloud_into_lane_borders(executor, ros_conte
     executor.add_node(detector)
     peer = Peer(executor, ros_context)
     for topic, kind in (("row/lane", PolygonStamped), ("row/borders", PolygonStamped),
-                        ("row/obstacles", PointCloud2), ("row/status", String)):
+                        ("row/obstacles", PointCloud2), ("row/status", String),
+                        ("row/frame_arrival", TimeReference)):
         peer.listen(kind, topic)
     cloud_publisher = peer.node.create_publisher(PointCloud2, "/camera/camera/depth/color/points",
                                                  10)
     assert spin_until(executor, lambda: cloud_publisher.get_subscription_count() > 0)
     header = make_header("camera_depth_optical_frame", peer.node.get_clock().now().to_msg())
-    cloud_publisher.publish(realsense_cloud(points, rgb, header))
+    cloud = realsense_cloud(points, rgb, header)
+    before = peer.node.get_clock().now().nanoseconds
+    cloud_publisher.publish(cloud)
     assert peer.wait("row/lane") and peer.wait("row/status") and peer.wait("row/obstacles")
+    assert peer.wait("row/frame_arrival")
+    # The frame's publication (its DDS source timestamp), keyed by the frame's stamp.
+    arrival = peer.received["row/frame_arrival"][-1]
+    assert arrival.time_ref == header.stamp
+    published = stamp_nanoseconds(arrival.header.stamp)
+    assert before <= published <= peer.node.get_clock().now().nanoseconds
     assert peer.received["row/status"][-1].data == "ok"
     borders = polygon_to_lane(peer.received["row/borders"][-1])
     lane = polygon_to_lane(peer.received["row/lane"][-1])

@@ -7,9 +7,11 @@ Publishes, all stamped with the source frame's stamp in base_link:
                                                plus those remembered in the camera's blind zone
   row/status     std_msgs/String               ok, empty_view, no_row, near_perpendicular, ...
   row/markers    visualization_msgs/MarkerArray
-  row/frame_arrival  sensor_msgs/TimeReference  when each accepted frame arrived (header
-                                               stamp, local clock) for its stamp (time_ref):
-                                               the supervisor's pipeline latency starts here
+  row/frame_arrival  sensor_msgs/TimeReference  when each accepted frame was published by
+                                               its driver (header stamp: the DDS source
+                                               timestamp, else its arrival) for its stamp
+                                               (time_ref): the supervisor's cloud-to-command
+                                               latency starts here
   /diagnostics   diagnostic_msgs/DiagnosticArray (1 Hz)
 An empty polygon means "no row": downstream nodes stop rather than guess.
 """
@@ -23,6 +25,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -121,6 +124,7 @@ class RowDetector(Node):
         self.camera_info: Intrinsics | None = None
         self.projector: DepthProjector | None = None
         self.total_times = RollingTimes()
+        self.transport_times = RollingTimes()  # publication to arrival [ms]
         self.frames = 0
         self.rejected = 0
         self.statuses: dict[str, int] = {}
@@ -160,10 +164,10 @@ class RowDetector(Node):
             self.last_command_time = applied[0]
 
     # Inputs -------------------------------------------------------------------------------
-    def _on_cloud(self, message: PointCloud2) -> None:
+    def _on_cloud(self, message: PointCloud2, info: dict) -> None:
         if not self._accept(message.header):
             return
-        self._note_arrival(message.header)
+        self._note_arrival(message.header, info)
         try:
             cloud = decode_cloud(message, packed_colour=self.fitter.config.traversable_vegetation)
         except ValueError as error:
@@ -186,10 +190,10 @@ class RowDetector(Node):
             self.projector = DepthProjector(intrinsics,
                                             stride=self.parameters.values["depth_stride"])
 
-    def _on_depth(self, message: Image) -> None:
+    def _on_depth(self, message: Image, info: dict) -> None:
         if not self._accept(message.header):
             return
-        self._note_arrival(message.header)
+        self._note_arrival(message.header, info)
         if self.projector is None:
             self._reject(message.header, "no CameraInfo received yet for the depth image")
             return
@@ -221,10 +225,20 @@ class RowDetector(Node):
                 return False
         return True
 
-    def _note_arrival(self, header) -> None:
-        """Separates the sensor's and the transport's share of the latency from ours."""
+    def _note_arrival(self, header, info: dict) -> None:
+        """Separates the sensor's share of the latency (capture to publication) from ours.
+
+        The DDS source timestamp is when the driver handed the frame to DDS, on the
+        publisher's system clock; the transport, deserialisation and queueing after it are
+        ours to answer for. Without one (an rmw that does not fill it) the arrival stands in.
+        """
+        now = self.get_clock().now().nanoseconds
+        published = int(info.get("source_timestamp") or 0) if isinstance(info, dict) else 0
+        if not 0 < now - published < 10**10:  # missing, or another machine's clock
+            published = now
+        self.transport_times.add((now - published) * 1e-6)
         arrival = TimeReference(time_ref=header.stamp, source=header.frame_id)
-        arrival.header.stamp = self.get_clock().now().to_msg()
+        arrival.header.stamp = Time(nanoseconds=published).to_msg()
         arrival.header.frame_id = self.parameters.values["base_frame"]
         self.arrival_publisher.publish(arrival)
 
@@ -302,6 +316,8 @@ class RowDetector(Node):
         values: dict[str, object] = {
             "frames": self.frames, "rejected": self.rejected,
             "fit_median_ms": median, "fit_p95_ms": p95,
+            **dict(zip(("transport_median_ms", "transport_p95_ms"),
+                       self.transport_times.summary(), strict=True)),
             **{f"status_{name}": count for name, count in self.statuses.items()},
         }
         if result is not None:

@@ -5,9 +5,10 @@ frame they were computed from; the supervisor forwards the active one (clamped t
 limits, as Twist or TwistStamped) the moment it arrives, and otherwise publishes at
 publish_rate so twist_mux's 0.5 s timeout never fires while we are in charge.
 
-Two latencies for each forwarded command: from the camera frame's capture stamp (what the
-rover lives with: sensor, transport and us), and from the frame's arrival at the row detector
-(row/frame_arrival: the pipeline this package is responsible for).
+Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
+capture stamp (what the rover lives with: the sensor's own processing, transport and us), and
+from the frame's publication by its driver (row/frame_arrival, from the DDS source timestamp:
+transport, deserialisation and our nodes, the pipeline this package is responsible for).
 """
 
 from __future__ import annotations
@@ -120,7 +121,8 @@ class SupervisorNode(Node):
             SetParameters, f"/{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
         self.pipeline_latency = RollingTimes(size=3000)
-        self.arrivals: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> arrival [s]
+        # frame stamp [ns] -> its publication by the driver [s]
+        self.arrivals: OrderedDict[int, float] = OrderedDict()
         self.last_sent = float("-inf")
         self.last_linear = 0.0
         self.forwarded = 0
@@ -178,14 +180,14 @@ class SupervisorNode(Node):
             return  # a standby controller's heartbeat: the timer's tick hands over to it
         decision, _ = self._tick()
         if decision.source is source:
+            self._send(linear, angular)
             now = self.get_clock().now().nanoseconds * 1e-9
             age = now - stamp_seconds(message.header.stamp)
             if 0.0 <= age < 10.0:
                 self.latency.add(age * 1e3)
-            arrival = self.arrivals.get(stamp_nanoseconds(message.header.stamp))
-            if arrival is not None and 0.0 <= now - arrival < 10.0:
-                self.pipeline_latency.add((now - arrival) * 1e3)
-            self._send(linear, angular)
+            published = self.arrivals.get(stamp_nanoseconds(message.header.stamp))
+            if published is not None and 0.0 <= now - published < 10.0:
+                self.pipeline_latency.add((now - published) * 1e3)
 
     def _on_aligned(self, message: Bool) -> None:
         self.state.fallback_aligned = bool(message.data)

@@ -11,6 +11,7 @@ import json
 import math
 import os
 import random
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -46,6 +47,10 @@ class ClosedLoopOptions:
     # Called about once a second with (elapsed, graph, simulator, monitor): soak sampling.
     on_tick: Callable[..., None] | None = None
     domain_id: int | None = None  # default: $ROS_DOMAIN_ID, else a random one
+    # Niceness of the simulator's worker threads (ray casting, physics, DDS), 0 to leave
+    # them be: on a rover the camera renders on its own silicon, here it shares the two
+    # cores with the nodes it feeds, and at equal priority its 20 ms ray casts preempt them.
+    simulator_niceness: int = 10
 
 
 @dataclass
@@ -154,6 +159,26 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     return result
 
 
+def deprioritise_worker_threads(niceness: int) -> None:
+    """Lower every thread of this process but the main one (which starts the node graph,
+    whose processes must not inherit it); unprivileged, so it can only ever go up."""
+    if niceness <= 0 or not hasattr(os, "setpriority"):
+        return
+    main = threading.main_thread().native_id
+    try:
+        threads = [int(name) for name in os.listdir("/proc/self/task")]
+    except OSError:
+        return
+    for thread in threads:
+        if thread == main:
+            continue
+        try:
+            if os.getpriority(os.PRIO_PROCESS, thread) < niceness:
+                os.setpriority(os.PRIO_PROCESS, thread, niceness)
+        except OSError:
+            pass  # the thread ended, or the system forbids it: run as it is
+
+
 def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str]]:
     deadline = time.monotonic() + options.timeout
     faults = sorted(options.faults, key=lambda step: step[0])
@@ -176,6 +201,7 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
                 events.append((simulator.elapsed(), f"fault {values}"))
         if time.monotonic() - last_report > 0.5:
             last_report = time.monotonic()
+            deprioritise_worker_threads(options.simulator_niceness)
             progress = float(simulator.world.progress(state.x, state.y))
             if options.on_progress:
                 options.on_progress(min(max(progress / length, 0.0), 1.0))
@@ -281,12 +307,14 @@ def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
         "latency_median_ms": _number(diagnostics, "supervisor", "latency_median_ms"),
         "latency_p95_ms": _number(diagnostics, "supervisor", "latency_p95_ms"),
         **_frame_delays(simulator),
-        # From the frame's arrival at the row detector: the sensor and the cloud's transport
-        # left out, what this package adds between a cloud in and a command out.
+        # From the frame's publication (its DDS source timestamp): the sensor's own work
+        # left out, what the transport and this package add between a cloud and a command.
         "pipeline_latency_median_ms": _number(diagnostics, "supervisor",
                                               "pipeline_latency_median_ms"),
         "pipeline_latency_p95_ms": _number(diagnostics, "supervisor",
                                            "pipeline_latency_p95_ms"),
+        "transport_median_ms": _number(diagnostics, "row_detector", "transport_median_ms"),
+        "transport_p95_ms": _number(diagnostics, "row_detector", "transport_p95_ms"),
         "fit_p95_ms": _number(diagnostics, "row_detector", "fit_p95_ms"),
         "nmpc_p95_ms": _number(diagnostics, "nmpc_controller", "solve_p95_ms"),
         "duration": duration,

@@ -15,6 +15,9 @@ from launch_ros.actions import Node
 
 NODES = ("row_detector", "nmpc_controller", "fallback_controller", "target_detector",
          "target_approach", "supervisor")
+# As vineyard_nav.tools.bringup: the detector yields to the loop that steers.
+PREFIX = {"target_detector": "nice -n 5"}
+PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 
 
 def _nodes(context):
@@ -25,9 +28,13 @@ def _nodes(context):
     if extra:
         params.append(extra)
     namespace = LaunchConfiguration("namespace").perform(context)
+    # Shared memory large enough for camera clouds, unless a profile was chosen already.
+    environment = {} if os.environ.get(PROFILE_VARIABLE) else {
+        PROFILE_VARIABLE: os.path.join(share, "config", "fastdds_large_clouds.xml")}
     return [
         Node(package="vineyard_nav", executable=name, name=name, namespace=namespace,
-             parameters=params, output="screen", respawn=True, respawn_delay=1.0)
+             parameters=params, output="screen", respawn=True, respawn_delay=1.0,
+             prefix=PREFIX.get(name), additional_env=environment)
         for name in NODES
     ]
 

@@ -28,6 +28,7 @@ from test_targets import CRATE_SIZE, crate_at, scene
 
 from conftest import spin_until
 from vineyard_nav.core.cloud_codec import structured_view
+from vineyard_nav.paths import FASTDDS_PROFILE_VARIABLE, dds_environment
 from vineyard_nav.ros.messages import make_header, realsense_cloud
 from vineyard_nav.ros.node_tools import command_qos
 from vineyard_nav.tools.bringup import NodeGraph
@@ -146,3 +147,33 @@ def test_the_detector_subscribes_to_the_cloud_only_while_the_mission_wants_targe
     assert len(robot.detections) == detected
     log = robot.detector_log()
     assert not re.search(r"Traceback|\bERROR\b", log), log
+
+
+def test_the_graph_runs_the_detector_below_the_steering_loop_with_shared_memory(ros_domain,
+                                                                               tmp_path):
+    """NodeGraph's children: the detector at niceness +5, every node with our Fast DDS
+    profile (8 MB shared-memory segments, so a 2 MB cloud does not fall back to UDP)."""
+    environment = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain),
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
+    environment.pop(FASTDDS_PROFILE_VARIABLE, None)
+    graph = NodeGraph(nodes=("supervisor", "target_detector"), respawn=False,
+                      log_directory=tmp_path / "logs", environment=environment)
+    graph.start()
+    try:
+        base = os.getpriority(os.PRIO_PROCESS, 0)
+        detector, supervisor = graph.pid("target_detector"), graph.pid("supervisor")
+        assert os.getpriority(os.PRIO_PROCESS, detector) == min(base + 5, 19)
+        assert os.getpriority(os.PRIO_PROCESS, supervisor) == base
+        for pid in (detector, supervisor):
+            variables = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+            profiles = [v for v in variables if v.startswith(FASTDDS_PROFILE_VARIABLE.encode())]
+            assert len(profiles) == 1 and profiles[0].endswith(b"/fastdds_large_clouds.xml")
+    finally:
+        graph.stop()
+
+
+def test_a_profile_the_user_chose_is_kept():
+    chosen = {FASTDDS_PROFILE_VARIABLE: "/opt/robot/fastdds.xml", "PATH": "/usr/bin"}
+    assert dds_environment(chosen) == chosen
+    ours = dds_environment({"PATH": "/usr/bin"})[FASTDDS_PROFILE_VARIABLE]
+    assert Path(ours).is_file() and Path(ours).name == "fastdds_large_clouds.xml"

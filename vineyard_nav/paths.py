@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 _SOURCE_ROOT = Path(__file__).resolve().parent.parent
@@ -25,6 +26,20 @@ def config_file(name: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"no config file {path}")
     return path
+
+
+FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def dds_environment(environment: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment with our Fast DDS profile (shared memory for large clouds), unless
+    the user already chose a profile file; returns a copy."""
+    environment = dict(os.environ if environment is None else environment)
+    if not environment.get(FASTDDS_PROFILE_VARIABLE):
+        profile = share_directory() / "config" / "fastdds_large_clouds.xml"
+        if profile.is_file():
+            environment[FASTDDS_PROFILE_VARIABLE] = str(profile)
+    return environment
 
 
 def scenario_file(name: str) -> Path:

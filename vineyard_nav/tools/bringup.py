@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vineyard_nav.paths import dds_environment
+
 NAVIGATION_NODES = (
     "row_detector", "nmpc_controller", "fallback_controller", "target_detector",
     "target_approach", "supervisor",
@@ -30,6 +32,10 @@ MODULES = {
     "supervisor": "vineyard_nav.nodes.supervisor",
     "simulator": "vineyard_nav.sim.node",
 }
+# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and at equal
+# priority its bursts delayed the row detector and the NMPC (vineyard-nav eval, target_box:
+# cloud-to-command p95 76 ms against 39-50 ms in the scenarios without it).
+NICENESS = {"target_detector": 5}
 
 
 def ros_arguments(params_files: Sequence[Path], namespace: str = "",
@@ -63,6 +69,8 @@ class NodeGraph:
     log_directory: Path | None = None
     extra_arguments: dict[str, list[str]] = field(default_factory=dict)
     environment: dict[str, str] | None = None
+    # Extra niceness per node (only ever lowers its priority, so no privileges are needed).
+    niceness: dict[str, int] = field(default_factory=lambda: dict(NICENESS))
     managed: list[ManagedNode] = field(default_factory=list)
 
     def start(self) -> None:
@@ -79,10 +87,12 @@ class NodeGraph:
             self.log_directory.mkdir(parents=True, exist_ok=True)
             mode = "ab" if node.restarts else "wb"  # a fresh log per run, restarts appended
             output = open(self.log_directory / f"{node.name}.log", mode)  # noqa: SIM115
+        niceness = self.niceness.get(node.name, 0)
         node.process = subprocess.Popen(
             node.command, stdout=output, stderr=subprocess.STDOUT if output else None,
-            env={**(self.environment or os.environ), "PYTHONUNBUFFERED": "1"},
-            start_new_session=True)
+            env={**dds_environment(self.environment), "PYTHONUNBUFFERED": "1"},
+            start_new_session=True,
+            preexec_fn=(lambda: os.nice(niceness)) if niceness > 0 else None)
         if output is not None:
             output.close()
 

@@ -22,7 +22,12 @@ import numpy as np
 import yaml
 
 from vineyard_nav.core.metrics import RunLog, run_metrics
-from vineyard_nav.paths import config_file, scenario_file
+from vineyard_nav.paths import (
+    FASTDDS_PROFILE_VARIABLE,
+    config_file,
+    dds_environment,
+    scenario_file,
+)
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
 from vineyard_nav.tools.ground_truth import ClearanceField
@@ -119,6 +124,11 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     domain = options.domain_id if options.domain_id is not None else free_domain_id()
     environment = {**os.environ, "ROS_DOMAIN_ID": str(domain),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
+    # The simulator's participant lives in this process: it needs the large shared-memory
+    # segments before rclpy.init, as the node processes get them from NodeGraph.
+    profile = dds_environment().get(FASTDDS_PROFILE_VARIABLE)
+    if profile and not os.environ.get(FASTDDS_PROFILE_VARIABLE):
+        os.environ[FASTDDS_PROFILE_VARIABLE] = profile
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     # Two threads: the simulator renders in one while the other delivers commands.

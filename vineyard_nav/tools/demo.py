@@ -39,14 +39,15 @@ def main(arguments: argparse.Namespace) -> int:
     print(f"outcome: {result.outcome}; success: {metrics['success']}; collisions: "
           f"{metrics['collided']} {metrics['collision_with']}".rstrip())
     print(f"commands {metrics['command_rate']:.1f} Hz, camera {metrics['camera_rate']:.1f} Hz,"
-          f" cloud-to-command latency median {metrics['latency_median_ms']:.1f} ms / p95 "
-          f"{metrics['latency_p95_ms']:.1f} ms (from the capture stamp; the simulator's own "
+          f" capture-to-command latency median {metrics['latency_median_ms']:.1f} ms / p95 "
+          f"{metrics['latency_p95_ms']:.1f} ms (the simulator's own "
           f"ray cast and encoding before publishing: median "
           f"{metrics.get('frame_delay_median_ms', float('nan')):.1f} / p95 "
           f"{metrics.get('frame_delay_p95_ms', float('nan')):.1f} ms)")
-    print(f"pipeline latency, cloud received by the row detector to command sent: median "
+    print(f"cloud-to-command latency, from the cloud's publication to the command's: median "
           f"{metrics.get('pipeline_latency_median_ms', float('nan')):.1f} ms / p95 "
-          f"{metrics.get('pipeline_latency_p95_ms', float('nan')):.1f} ms; row fit p95 "
+          f"{metrics.get('pipeline_latency_p95_ms', float('nan')):.1f} ms (of it transport "
+          f"p95 {metrics.get('transport_p95_ms', float('nan')):.1f} ms); row fit p95 "
           f"{metrics['fit_p95_ms']:.1f} ms, NMPC p95 {metrics['nmpc_p95_ms']:.1f} ms")
     print(f"plot: {result.plot}\nmetrics: {arguments.output / 'metrics.json'}\n"
           f"node logs: {arguments.output / 'logs'}\n"

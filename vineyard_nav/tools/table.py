@@ -20,9 +20,9 @@ EXTRA_COLUMNS = (
     ("heading_std", "gamma_std [rad]", 3),
     ("min_clearance", "min clear. [m]", 2),
     ("command_rate", "cmd [Hz]", 1),
-    ("latency_p95_ms", "lat p95 [ms]", 1),
+    ("latency_p95_ms", "capture lat. p95 [ms]", 1),
     ("frame_delay_p95_ms", "of it sim p95 [ms]", 1),
-    ("pipeline_latency_p95_ms", "pipeline p95 [ms]", 1),
+    ("pipeline_latency_p95_ms", "cloud-to-cmd p95 [ms]", 1),
 )
 
 # The paper's Table I, PCD camera rows, for the same columns.

@@ -32,9 +32,10 @@ MODULES = {
     "supervisor": "vineyard_nav.nodes.supervisor",
     "simulator": "vineyard_nav.sim.node",
 }
-# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and at equal
-# priority its bursts delayed the row detector and the NMPC (vineyard-nav eval, target_box:
-# cloud-to-command p95 76 ms against 39-50 ms in the scenarios without it).
+# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and should
+# yield to the row detector and the NMPC when they compete for the cores. (Measured alone it
+# moved target_box's cloud-to-command p95 only from 76 to 72 ms, within this machine's
+# noise; the shared-memory profile, 72 to 40 ms, did most.)
 NICENESS = {"target_detector": 5}
 
 

@@ -160,7 +160,7 @@ class NmpcConfig:
     tolerance: float = 1e-4
     # IPOPT also stops at the first iterate within 10 x tolerance ("acceptable") whose
     # constraints hold to acceptable_constraint_violation: most warm solves then take one
-    # iteration, not two, whose only job was to shrink the barrier parameter: in the bench
+    # iteration, not two (the second mainly shrank the barrier parameter): in the bench
     # (N = 20, M = 100) 99 of 115 warm steps took one iteration instead of 2-4, and the
     # median step fell from ~4.9 to ~3.9 ms. IPOPT's own default (15 iterations, 1e-2
     # violation) would let a centimetre-deep obstacle violation count as acceptable.

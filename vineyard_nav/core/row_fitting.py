@@ -764,7 +764,6 @@ class ObstacleMemory:
         self.points, self._travel = points, travels
         return np.concatenate([observed, kept])
 
-
     def remembered(self, result: RowFitResult,
                    motion: tuple[float, float, float] | None) -> RowFitResult:
         """A frame's result with the remembered points it cannot see added to its obstacles.

@@ -121,8 +121,7 @@ class SupervisorNode(Node):
             SetParameters, f"/{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
         self.pipeline_latency = RollingTimes(size=3000)
-        # frame stamp [ns] -> its publication by the driver [s]
-        self.arrivals: OrderedDict[int, float] = OrderedDict()
+        self.publications: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> [s]
         self.last_sent = float("-inf")
         self.last_linear = 0.0
         self.forwarded = 0
@@ -165,9 +164,11 @@ class SupervisorNode(Node):
                                     evidence)
 
     def _on_frame_arrival(self, message: TimeReference) -> None:
-        self.arrivals[stamp_nanoseconds(message.time_ref)] = stamp_seconds(message.header.stamp)
-        while len(self.arrivals) > 64:  # a few seconds of frames
-            self.arrivals.popitem(last=False)
+        """When the driver published the frame with this stamp (row/frame_arrival)."""
+        self.publications[stamp_nanoseconds(message.time_ref)] = stamp_seconds(
+            message.header.stamp)
+        while len(self.publications) > 64:  # a few seconds of frames
+            self.publications.popitem(last=False)
 
     def _on_command(self, source: Source, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
@@ -185,7 +186,7 @@ class SupervisorNode(Node):
             age = now - stamp_seconds(message.header.stamp)
             if 0.0 <= age < 10.0:
                 self.latency.add(age * 1e3)
-            published = self.arrivals.get(stamp_nanoseconds(message.header.stamp))
+            published = self.publications.get(stamp_nanoseconds(message.header.stamp))
             if published is not None and 0.0 <= now - published < 10.0:
                 self.pipeline_latency.add((now - published) * 1e3)
 

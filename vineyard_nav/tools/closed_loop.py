@@ -126,8 +126,8 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
     # The simulator's participant lives in this process: it needs the large shared-memory
     # segments before rclpy.init, as the node processes get them from NodeGraph.
-    profile = dds_environment().get(FASTDDS_PROFILE_VARIABLE)
-    if profile and not os.environ.get(FASTDDS_PROFILE_VARIABLE):
+    profile = dds_environment().get(FASTDDS_PROFILE_VARIABLE)  # the user's, else ours
+    if profile:
         os.environ[FASTDDS_PROFILE_VARIABLE] = profile
     context = Context()
     rclpy.init(context=context, domain_id=domain)

@@ -53,10 +53,12 @@ def test_realsense_layout_round_trip_with_colour_and_nan_dropped():
     xyz = rng.normal(size=(50, 3)).astype(np.float32)
     xyz[7] = (np.nan, 0, 1)
     xyz[9] = (np.inf, 0, 1)
+    xyz[20] = (0, -np.inf, 1)
+    xyz[33] = (0, 1, np.nan)
     rgb = rng.integers(0, 256, size=(50, 3), dtype=np.uint8)
     decoded = decode_cloud(realsense_cloud(xyz, rgb), with_colour=True)
     keep = np.isfinite(xyz).all(axis=1)
-    assert decoded.total_points == 50 and not decoded.organised
+    assert decoded.total_points == 50 and not decoded.organised and len(decoded.xyz) == 46
     np.testing.assert_array_equal(decoded.xyz, xyz[keep])
     np.testing.assert_array_equal(decoded.rgb, rgb[keep])
 

@@ -403,3 +403,19 @@ def test_detection_is_a_plain_value():
     detection = TargetDetection((1.0, 2.0, 0.1), (0.5, 0.3, 0.3), 0.9, 100)
     assert detection.is_finite()
     assert not TargetDetection((np.nan, 0.0, 0.0), (0.5, 0.3, 0.3), 0.9, 100).is_finite()
+
+
+def test_points_in_the_optical_frame_give_the_same_detections(detector, rng):
+    """The node hands over sensor-frame points and the mount; only candidates are moved."""
+    xyz, rgb = scene(rng, boxes=[crate_at(2.5, -0.7), crate_at(4.0, 0.8)])
+    base_to_optical = np.linalg.inv(CameraMount().matrix(optical=True))
+    optical = xyz @ base_to_optical[:3, :3].T + base_to_optical[:3, 3]
+    expected = detector.detect_in_cloud(xyz, rgb)
+    found = detector.detect_in_cloud(optical, rgb, CameraMount().matrix(optical=True))
+    assert len(expected) == 2 and len(found) == 2
+    for ours, theirs in zip(found, expected, strict=True):
+        np.testing.assert_allclose(ours.position, theirs.position, atol=1e-9)
+        assert ours.confidence == pytest.approx(theirs.confidence, abs=1e-9)
+    background, colours = scene(rng)
+    optical = background @ base_to_optical[:3, :3].T + base_to_optical[:3, 3]
+    assert detector.detect_in_cloud(optical, colours, CameraMount().matrix(optical=True)) == []

@@ -198,8 +198,14 @@ class TargetDetector:
         return mask.reshape(shape)
 
     # ------------------------------------------------------------------ cloud
-    def detect_in_cloud(self, xyz: np.ndarray, rgb: np.ndarray) -> list[TargetDetection]:
-        """Detections from (N, 3) base_link points and their (N, 3) uint8 RGB colours."""
+    def detect_in_cloud(self, xyz: np.ndarray, rgb: np.ndarray,
+                        sensor_to_base: np.ndarray | None = None) -> list[TargetDetection]:
+        """Detections from (N, 3) points and their (N, 3) uint8 RGB colours.
+
+        The points are in base_link, or in a sensor frame given its 4x4 sensor_to_base: then
+        only the target-coloured points are moved, and the rest only when an object is found
+        (a whole 424x240 frame took 1.3 ms to transform, four times the detection itself).
+        """
         xyz = np.asarray(xyz)
         rgb = np.asarray(rgb)
         if xyz.ndim != 2 or xyz.shape[1] != 3:
@@ -208,10 +214,14 @@ class TargetDetector:
             raise ValueError(f"rgb must be (N, 3) like xyz {xyz.shape}, got {rgb.shape}")
         colour_bytes = self._colour_bytes(rgb)
         candidates = np.asarray(xyz[np.flatnonzero(colour_bytes)], dtype=np.float64)
+        if sensor_to_base is not None:
+            candidates = transform_points(candidates, sensor_to_base)
         candidates = candidates[self._usable(candidates)]
         shapes = [shape for shape in self._objects(candidates) if self._passes_gates(shape)]
         if not shapes:
             return []
+        if sensor_to_base is not None:
+            xyz = transform_points(xyz, sensor_to_base)
         nearby = _points_near(xyz, shapes)
         nearby_points, nearby_colours = xyz[nearby], colour_bytes[nearby]
         viewpoint = np.asarray(self.config.viewpoint, dtype=np.float64)

@@ -18,7 +18,7 @@ from std_msgs.msg import String
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.targets import TargetDetection, TargetDetector, TargetDetectorConfig
-from vineyard_nav.core.transforms import is_optical_frame, transform_points
+from vineyard_nav.core.transforms import is_optical_frame
 from vineyard_nav.parameters import (
     CAMERA,
     ROBOT,
@@ -116,12 +116,10 @@ class TargetDetectorNode(Node):
                                       throttle_duration_sec=10.0)
             return
         base_frame = self.parameters.values["base_frame"]
-        points = cloud.xyz
-        if message.header.frame_id != base_frame:
-            points = transform_points(
-                points, self.transforms[is_optical_frame(message.header.frame_id)])
+        sensor_to_base = None if message.header.frame_id == base_frame else (
+            self.transforms[is_optical_frame(message.header.frame_id)])
         try:
-            detections = self.detector.detect_in_cloud(points, cloud.rgb)
+            detections = self.detector.detect_in_cloud(cloud.xyz, cloud.rgb, sensor_to_base)
         except ValueError as error:
             self.get_logger().warning(f"target detection failed: {error}",
                                       throttle_duration_sec=5.0)

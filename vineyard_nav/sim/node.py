@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import array
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import replace
@@ -20,7 +21,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
@@ -31,6 +31,7 @@ from vineyard_nav.paths import scenario_file
 from vineyard_nav.ros.messages import columns_to_cloud, make_header, realsense_cloud
 from vineyard_nav.ros.node_tools import run_node, stamp_nanoseconds
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.sim.periodic import PeriodicThread
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 
@@ -67,7 +68,10 @@ def load_scenario(name: str, seed: int) -> Scenario:
 
 
 class SimulatorNode(Node):
-    def __init__(self, scenario: Scenario | None = None, **node_options: Any) -> None:
+    def __init__(self, scenario: Scenario | None = None, start: bool = True,
+                 **node_options: Any) -> None:
+        """start=False leaves the world still until start() (a harness that first starts
+        the node graph, so that its processes do not fork off a rendering process)."""
         super().__init__("simulator", **node_options)
         self.parameters = ParameterSet(self, SPECS)
         values = self.parameters.values
@@ -82,6 +86,7 @@ class SimulatorNode(Node):
         self.started = time.monotonic()
         self.last_physics = self.started
         self.pending: tuple[float, float, float] | None = None
+        self.pending_lock = threading.Lock()  # commands arrive on the executor's thread
         self.commands_received = 0
         self.command_log: list[tuple[float, float, float]] = []  # (v, omega, time)
         self.frames_published = 0
@@ -99,18 +104,46 @@ class SimulatorNode(Node):
         self.outcome_publisher = self.create_publisher(String, "sim/outcome", 10)
         kind = TwistStamped if values["cmd_vel_stamped"] else Twist
         self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10)
-        self.create_timer(1.0 / values["physics_rate"], self._on_physics)
-        # Rendering takes 20-40 ms of CPU a frame; in its own callback group a
-        # multi-threaded executor keeps taking commands and stepping the rover meanwhile,
-        # as a real rover's wheels do while its camera exposes.
-        self.create_timer(1.0 / values["camera_rate"], self._on_camera,
-                          callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_timer(0.02, self._flush_delayed)
+        # Physics and camera on threads of their own: the rover keeps moving and taking
+        # commands while a frame renders (20-40 ms of CPU), as a real rover's wheels do while
+        # its camera exposes; see PeriodicThread for why not rclpy timers.
+        self.threads = [
+            PeriodicThread("sim-physics", lambda: self.parameters.values["physics_rate"],
+                           self._on_physics, self._on_thread_error),
+            PeriodicThread("sim-camera", lambda: self.parameters.values["camera_rate"],
+                           self._on_camera, self._on_thread_error),
+        ]
         self.get_logger().info(
             f"simulating '{self.scenario.name}' (seed {self.scenario.seed}, "
             f"{self.scenario.rover}, {self.simulation.camera.model.width}x"
             f"{self.simulation.camera.model.height} at {values['camera_rate']} Hz); goal "
             f"{self.goal_progress:.1f} m along the row")
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Set the rover's clock and camera going (once)."""
+        if any(thread.running for thread in self.threads):
+            return
+        self.last_physics = time.monotonic()
+        for thread in self.threads:
+            thread.start()
+
+    def stop(self) -> None:
+        """Stop physics and camera; before the context shuts down, or they publish into it."""
+        for thread in self.threads:
+            thread.stop()
+
+    def destroy_node(self) -> None:
+        self.stop()
+        super().destroy_node()
+
+    def _on_thread_error(self, error: Exception) -> None:
+        if not self.context.ok():
+            self.stop()  # shutting down: the next publish would fail the same way
+            return
+        self.get_logger().error(f"simulator step failed ({type(error).__name__}: {error})",
+                                throttle_duration_sec=2.0)
 
     # Time and rover ----------------------------------------------------------------------
     def elapsed(self) -> float:
@@ -123,8 +156,10 @@ class SimulatorNode(Node):
             self.get_logger().error("received a non-finite cmd_vel", throttle_duration_sec=1.0)
             return
         self.commands_received += 1
-        self.pending = (linear, angular, self.elapsed())
-        self.command_log.append(self.pending)
+        command = (linear, angular, self.elapsed())
+        with self.pending_lock:
+            self.pending = command
+        self.command_log.append(command)
 
     def _on_physics(self) -> None:
         now = time.monotonic()
@@ -132,8 +167,8 @@ class SimulatorNode(Node):
         if dt <= 0.0:
             return
         self.last_physics = now
-        command = self.pending
-        self.pending = None
+        with self.pending_lock:
+            command, self.pending = self.pending, None
         if command is None:
             state = self.simulation.step(None, None, dt, self.elapsed())
         else:
@@ -141,6 +176,8 @@ class SimulatorNode(Node):
                                          command_time=command[2])
         self._update_outcome(state)
         self.truth_publisher.publish(self._odometry(state))
+        if self.delayed:
+            self._flush_delayed()
 
     def _update_outcome(self, state) -> None:
         if state.collision and self.outcome != "collision":

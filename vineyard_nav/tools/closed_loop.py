@@ -112,7 +112,7 @@ def free_domain_id() -> int:
 def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from vineyard_nav.sim.node import SimulatorNode
@@ -131,15 +131,16 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         os.environ[FASTDDS_PROFILE_VARIABLE] = profile
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    # Two threads: the simulator renders in one while the other delivers commands.
-    executor = MultiThreadedExecutor(num_threads=2, context=context)
+    # The simulator renders and steps the rover on threads of its own; the executor only
+    # delivers commands, diagnostics and parameter changes.
+    executor = SingleThreadedExecutor(context=context)
     graph = None
     simulator = monitor = None
     try:
         sim_yaml = config_file("sim")
         # parameter_overrides beat the file's node-specific entries; "-p" would not.
         simulator = SimulatorNode(
-            scenario=scenario, context=context,
+            scenario=scenario, context=context, start=False,
             cli_args=["--ros-args", "--params-file", str(sim_yaml)],
             parameter_overrides=[Parameter("camera_rate", value=float(options.camera_rate))])
         parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
@@ -149,11 +150,14 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
                           log_directory=output / "logs", environment=environment)
         graph.start()
+        simulator.start()
         monitor = GraphMonitor(context=context)
         executor.add_node(simulator)
         executor.add_node(monitor)
         events = _spin(executor, simulator, monitor, graph, options)
     finally:
+        if simulator is not None:
+            simulator.stop()
         if graph is not None:
             graph.stop()
         diagnostics = dict(monitor.diagnostics) if monitor is not None else {}

@@ -39,6 +39,7 @@ NODE = (
 )
 SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *NODE)
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
+HEARTBEAT_PERIOD = 0.1  # [s] the slowest this node publishes, with or without frames
 
 
 def fallback_config(values: dict[str, Any]) -> FallbackConfig:
@@ -63,8 +64,9 @@ class FallbackControllerNode(Node):
         self.last_trusted = float("-inf")
         self.last_applied: float | None = None
         self.applied_angular = 0.0
+        self.last_published = float("-inf")
         self._configure(self.parameters.values)
-        self.create_timer(0.1, self._publish)
+        self.create_timer(HEARTBEAT_PERIOD, self._on_timer)
 
     def _configure(self, values: dict[str, Any]) -> None:
         self.controller = FallbackController(fallback_config(values))
@@ -116,7 +118,14 @@ class FallbackControllerNode(Node):
         self.applied_angular = angular if math.isfinite(angular) else 0.0
         self.last_applied = now
 
+    def _on_timer(self) -> None:
+        """Covers the gaps between frames only: every frame's borders already publish, and
+        a second command per frame is one more wake-up of the supervisor for nothing."""
+        if time.monotonic() - self.last_published >= 0.9 * HEARTBEAT_PERIOD:
+            self._publish()
+
     def _publish(self) -> None:
+        self.last_published = time.monotonic()
         if time.monotonic() - self.last_trusted > self.parameters.values["direction_timeout"]:
             if self.controller.heading_error is not None:
                 self.get_logger().warning("row direction too old to trust; fallback stops")

@@ -207,8 +207,8 @@ class TargetApproachNode(Node):
         self.ticks += 1
         if self.mission != APPROACH_MISSION:
             pending = []  # never start (or mark visited) a target the mission ignores
-            if self.approach.state.value == "idle" and self.ticks % 4:
-                return  # nothing to do: report at 5 Hz and leave the CPU to the row follower
+        if self.approach.state.value == "idle" and not pending and self.ticks % 4:
+            return  # nothing seen, nothing to do: report at 5 Hz, leave the CPU to the others
         now = self._ros_now()
         lane, corridor = self._row_now(now)
         output = self.approach.update(time.monotonic(), self._detections_now(pending, now),

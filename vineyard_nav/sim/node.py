@@ -134,6 +134,11 @@ class SimulatorNode(Node):
         for thread in self.threads:
             thread.stop()
 
+    def timekeeping_threads(self) -> set[int]:
+        """Thread ids that must keep time (the physics), unlike rendering, which may wait."""
+        native_id = self.threads[0].native_id
+        return set() if native_id is None else {native_id}
+
     def destroy_node(self) -> None:
         self.stop()
         super().destroy_node()

@@ -34,6 +34,11 @@ class PeriodicThread:
             self._thread.join(timeout)
 
     @property
+    def native_id(self) -> int | None:
+        """The kernel's thread id once started (for scheduling policy), else None."""
+        return self._thread.native_id
+
+    @property
     def running(self) -> bool:
         return self._thread.is_alive() and not self._stopping.is_set()
 

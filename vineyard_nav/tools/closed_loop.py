@@ -13,7 +13,7 @@ import os
 import random
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,11 @@ class ClosedLoopOptions:
     # them be: on a rover the camera renders on its own silicon, here it shares the two
     # cores with the nodes it feeds, and at equal priority its 20 ms ray casts preempt them.
     simulator_niceness: int = 10
+    # Rendering (the camera thread and Embree's workers) also at idle priority: it then runs
+    # only on CPU time no node wants, as a real camera's depth costs the host nothing. The
+    # physics and DDS threads stay at simulator_niceness: they move the rover and carry its
+    # commands, and must keep time.
+    render_at_idle_priority: bool = True
 
 
 @dataclass
@@ -173,9 +178,15 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     return result
 
 
-def deprioritise_worker_threads(niceness: int) -> None:
+def deprioritise_worker_threads(niceness: int, idle_except: Collection[int] | None = None
+                                ) -> None:
     """Lower every thread of this process but the main one (which starts the node graph,
-    whose processes must not inherit it); unprivileged, so it can only ever go up."""
+    whose processes must not inherit it); unprivileged, so niceness can only ever go up.
+
+    With idle_except, every such thread but those ids and Fast DDS's own ("dds.*") also goes
+    to SCHED_IDLE. It runs every half second, to catch threads that start late (Open3D's
+    TBB workers start with the first ray cast).
+    """
     if niceness <= 0 or not hasattr(os, "setpriority"):
         return
     main = threading.main_thread().native_id
@@ -189,8 +200,18 @@ def deprioritise_worker_threads(niceness: int) -> None:
         try:
             if os.getpriority(os.PRIO_PROCESS, thread) < niceness:
                 os.setpriority(os.PRIO_PROCESS, thread, niceness)
+            if idle_except is not None and thread not in idle_except and (
+                    _idle_allowed(thread)):
+                os.sched_setscheduler(thread, os.SCHED_IDLE, os.sched_param(0))
         except OSError:
             pass  # the thread ended, or the system forbids it: run as it is
+
+
+def _idle_allowed(thread: int) -> bool:
+    if not hasattr(os, "SCHED_IDLE") or os.sched_getscheduler(thread) == os.SCHED_IDLE:
+        return False
+    with open(f"/proc/self/task/{thread}/comm") as comm:
+        return not comm.read().startswith("dds.")
 
 
 def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str]]:
@@ -200,10 +221,13 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
     moving_since: float | None = None
     finished_at: float | None = None
     length = max(simulator.goal_progress, 1e-6)
-    last_report = 0.0
+    last_report = last_watch = 0.0
     while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-        graph.watch()
+        # Callbacks return at once; the timeout only sets how often an idle loop looks round.
+        executor.spin_once(timeout_sec=0.02)
+        if time.monotonic() - last_watch > 0.1:
+            last_watch = time.monotonic()
+            graph.watch()
         state = simulator.simulation.rover.state
         if moving_since is None and abs(state.v) > 0.02:
             moving_since = simulator.elapsed()
@@ -215,7 +239,9 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
                 events.append((simulator.elapsed(), f"fault {values}"))
         if time.monotonic() - last_report > 0.5:
             last_report = time.monotonic()
-            deprioritise_worker_threads(options.simulator_niceness)
+            deprioritise_worker_threads(
+                options.simulator_niceness,
+                simulator.timekeeping_threads() if options.render_at_idle_priority else None)
             progress = float(simulator.world.progress(state.x, state.y))
             if options.on_progress:
                 options.on_progress(min(max(progress / length, 0.0), 1.0))

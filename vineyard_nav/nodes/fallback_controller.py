@@ -13,7 +13,6 @@ import time
 from typing import Any
 
 from geometry_msgs.msg import PolygonStamped, TwistStamped
-from rclpy.node import Node
 from std_msgs.msg import Bool, String
 
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
@@ -25,7 +24,7 @@ from vineyard_nav.ros.messages import (
     polygon_extent,
     polygon_to_lane,
 )
-from vineyard_nav.ros.node_tools import command_qos, run_node
+from vineyard_nav.ros.node_tools import GraphNode, command_qos, run_node
 from vineyard_nav.ros.parameters import ParameterSet
 
 NODE = (
@@ -47,7 +46,7 @@ def fallback_config(values: dict[str, Any]) -> FallbackConfig:
         "angular_velocity_max": float(values["max_angular_speed"])})
 
 
-class FallbackControllerNode(Node):
+class FallbackControllerNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("fallback_controller", **node_options)
         self.parameters = ParameterSet(self, SPECS, fallback_config)

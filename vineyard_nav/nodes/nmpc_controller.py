@@ -16,7 +16,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
-from rclpy.node import Node
 
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcResult, VelocityLimits
@@ -24,7 +23,7 @@ from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
-from vineyard_nav.ros.node_tools import applied_command, command_qos, run_node
+from vineyard_nav.ros.node_tools import GraphNode, applied_command, command_qos, run_node
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
@@ -56,7 +55,7 @@ def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
         "limits": limits, "safety_margin": float(values["safety_margin"])})
 
 
-class NmpcControllerNode(Node):
+class NmpcControllerNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("nmpc_controller", **node_options)
         self.parameters = ParameterSet(self, SPECS, _validate)

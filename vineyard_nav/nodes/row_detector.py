@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, TwistStamped
-from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
 from std_msgs.msg import String
@@ -58,8 +57,10 @@ from vineyard_nav.ros.markers import row_markers
 from vineyard_nav.ros.messages import lane_to_polygon, make_header, points_to_cloud
 from vineyard_nav.ros.node_tools import (
     QOS,
+    GraphNode,
     applied_command,
     command_qos,
+    external_subscription_events,
     run_node,
     sensor_qos,
     stamp_seconds,
@@ -101,7 +102,7 @@ def _validate(values: dict[str, Any]) -> None:
     memory_config(values)
 
 
-class RowDetector(Node):
+class RowDetector(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("row_detector", **node_options)
         self.parameters = ParameterSet(self, SPECS, _validate)
@@ -136,12 +137,15 @@ class RowDetector(Node):
         self.memory_stamp: float | None = None
         self._configure(values)
         if values["input"] == "depth":
-            self.create_subscription(Image, values["depth_topic"], self._on_depth, qos)
+            self.create_subscription(Image, values["depth_topic"], self._on_depth, qos,
+                                     event_callbacks=external_subscription_events())
             self.create_subscription(CameraInfo, values["camera_info_topic"],
-                                     self._on_camera_info, qos)
+                                     self._on_camera_info, qos,
+                                     event_callbacks=external_subscription_events())
             source = values["depth_topic"]
         else:
-            self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud, qos)
+            self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud, qos,
+                                     event_callbacks=external_subscription_events())
             source = values["cloud_topic"]
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(

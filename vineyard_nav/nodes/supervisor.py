@@ -21,7 +21,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rcl_interfaces.srv import SetParameters
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
@@ -38,7 +37,10 @@ from vineyard_nav.ros.messages import (
     polygon_to_lane,
 )
 from vineyard_nav.ros.node_tools import (
+    GraphNode,
     command_qos,
+    external_publisher_events,
+    external_subscription_events,
     latched_qos,
     run_node,
     stamp_nanoseconds,
@@ -78,7 +80,7 @@ def clamp_command(linear: float, angular: float, values: dict[str, Any]) -> tupl
     return linear, min(max(angular, -limit), limit)
 
 
-class SupervisorNode(Node):
+class SupervisorNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("supervisor", **node_options)
         self.parameters = ParameterSet(self, SPECS, supervisor_config)
@@ -91,9 +93,11 @@ class SupervisorNode(Node):
         self.started_at = time.monotonic()
         if values["cmd_vel_stamped"]:
             self.command_publisher = self.create_publisher(
-                TwistStamped, values["cmd_vel_topic"], 10)
+                TwistStamped, values["cmd_vel_topic"], 10,
+                event_callbacks=external_publisher_events())
         else:
-            self.command_publisher = self.create_publisher(Twist, values["cmd_vel_topic"], 10)
+            self.command_publisher = self.create_publisher(
+                Twist, values["cmd_vel_topic"], 10, event_callbacks=external_publisher_events())
         # The exact command sent, stamped: controllers and dead reckoning use what was applied.
         self.applied_publisher = self.create_publisher(TwistStamped, "supervisor/command",
                                                        command_qos())
@@ -114,7 +118,8 @@ class SupervisorNode(Node):
         self.create_subscription(String, "approach/state", self._on_approach_state,
                                  command_qos())
         # Volatile and reliable: compatible with volatile and transient-local publishers.
-        self.create_subscription(Bool, "emergency_stop", self._on_emergency_stop, 10)
+        self.create_subscription(Bool, "emergency_stop", self._on_emergency_stop, 10,
+                                 event_callbacks=external_subscription_events())
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.lane_client = self.create_client(

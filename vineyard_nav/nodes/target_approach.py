@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
@@ -38,6 +37,7 @@ from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
 from vineyard_nav.ros.node_tools import (
+    GraphNode,
     applied_command,
     command_qos,
     latched_qos,
@@ -87,7 +87,7 @@ def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
     return detections
 
 
-class TargetApproachNode(Node):
+class TargetApproachNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("target_approach", **node_options)
         self.parameters = ParameterSet(self, SPECS, approach_config)

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
@@ -28,7 +27,15 @@ from vineyard_nav.parameters import (
     dataclass_specs,
 )
 from vineyard_nav.ros.messages import columns_to_cloud, make_header
-from vineyard_nav.ros.node_tools import QOS, command_qos, latched_qos, run_node, sensor_qos
+from vineyard_nav.ros.node_tools import (
+    QOS,
+    GraphNode,
+    command_qos,
+    external_subscription_events,
+    latched_qos,
+    run_node,
+    sensor_qos,
+)
 from vineyard_nav.ros.parameters import ParameterSet
 
 NODE = (
@@ -54,7 +61,7 @@ def detections_cloud(detections: list[TargetDetection], header) -> PointCloud2:
     return columns_to_cloud({name: rows[:, i] for i, name in enumerate(names)}, header)
 
 
-class TargetDetectorNode(Node):
+class TargetDetectorNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("target_detector", **node_options)
         self.parameters = ParameterSet(self, SPECS, detector_config)
@@ -80,7 +87,8 @@ class TargetDetectorNode(Node):
             values = self.parameters.values
             self.cloud_subscription = self.create_subscription(
                 PointCloud2, values["cloud_topic"], self._on_cloud,
-                sensor_qos(values["qos_reliability"], values["qos_depth"]))
+                sensor_qos(values["qos_reliability"], values["qos_depth"]),
+                event_callbacks=external_subscription_events())
         elif not active and self.cloud_subscription is not None:
             self.destroy_subscription(self.cloud_subscription)
             self.cloud_subscription = None

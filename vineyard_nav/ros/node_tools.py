@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,6 +22,38 @@ QOS = (
     ParameterSpec("qos_depth", 2, "Input subscription queue depth (small keeps latency low).",
                   1, 100),
 )
+
+
+class GraphNode(Node):
+    """Base of our nodes: endpoints without rclpy's default QoS-event handlers.
+
+    By default rclpy gives every publisher and subscription an incompatible-QoS and an
+    incompatible-type handler: two waitables per endpoint that every executor wake-up walks
+    in Python. With 9 subscriptions and 6 publishers (the supervisor) a wake-up cost 1.08 ms
+    of CPU with them and 0.56 ms without, and our nodes wake 50-150 times a second. Between
+    our own nodes QoS and types are ours and match; the endpoints that face other software
+    (the camera, cmd_vel, the emergency stop) pass event_callbacks=external_*_events() and
+    keep the warnings.
+    """
+
+    def create_subscription(self, *args, event_callbacks=None, **kwargs):
+        return super().create_subscription(
+            *args, event_callbacks=event_callbacks or SubscriptionEventCallbacks(
+                use_default_callbacks=False), **kwargs)
+
+    def create_publisher(self, *args, event_callbacks=None, **kwargs):
+        return super().create_publisher(
+            *args, event_callbacks=event_callbacks or PublisherEventCallbacks(
+                use_default_callbacks=False), **kwargs)
+
+
+def external_subscription_events() -> SubscriptionEventCallbacks:
+    """rclpy's defaults: a warning when a driver's QoS or type does not match ours."""
+    return SubscriptionEventCallbacks()
+
+
+def external_publisher_events() -> PublisherEventCallbacks:
+    return PublisherEventCallbacks()
 
 
 def sensor_qos(reliability: str, depth: int) -> QoSProfile:

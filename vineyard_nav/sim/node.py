@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
 
@@ -29,7 +28,12 @@ from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.ros.messages import columns_to_cloud, make_header, realsense_cloud
-from vineyard_nav.ros.node_tools import run_node, stamp_nanoseconds
+from vineyard_nav.ros.node_tools import (
+    GraphNode,
+    external_subscription_events,
+    run_node,
+    stamp_nanoseconds,
+)
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.sim.periodic import PeriodicThread
 from vineyard_nav.sim.scenario import Scenario
@@ -67,7 +71,7 @@ def load_scenario(name: str, seed: int) -> Scenario:
     return replace(scenario, seed=seed) if seed >= 0 else scenario
 
 
-class SimulatorNode(Node):
+class SimulatorNode(GraphNode):
     def __init__(self, scenario: Scenario | None = None, start: bool = True,
                  **node_options: Any) -> None:
         """start=False leaves the world still until start() (a harness that first starts
@@ -103,7 +107,8 @@ class SimulatorNode(Node):
         self.truth_publisher = self.create_publisher(Odometry, "sim/ground_truth", 10)
         self.outcome_publisher = self.create_publisher(String, "sim/outcome", 10)
         kind = TwistStamped if values["cmd_vel_stamped"] else Twist
-        self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10)
+        self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10,
+                                 event_callbacks=external_subscription_events())
         # Physics and camera on threads of their own: the rover keeps moving and taking
         # commands while a frame renders (20-40 ms of CPU), as a real rover's wheels do while
         # its camera exposes; see PeriodicThread for why not rclpy timers.

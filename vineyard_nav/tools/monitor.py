@@ -5,12 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from vineyard_nav.ros.node_tools import GraphNode
 
-class GraphMonitor(Node):
+
+class GraphMonitor(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("graph_monitor", **node_options)
         self.diagnostics: dict[str, dict[str, str]] = {}

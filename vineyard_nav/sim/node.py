@@ -130,7 +130,8 @@ class SimulatorNode(GraphNode):
         """Set the rover's clock and camera going (once)."""
         if any(thread.running for thread in self.threads):
             return
-        self.last_physics = time.monotonic()
+        # The world's clock starts now (nothing has stepped yet), so rates count from here.
+        self.started = self.last_physics = time.monotonic()
         for thread in self.threads:
             thread.start()
 

@@ -74,8 +74,9 @@ def load_scenario(name: str, seed: int) -> Scenario:
 class SimulatorNode(GraphNode):
     def __init__(self, scenario: Scenario | None = None, start: bool = True,
                  **node_options: Any) -> None:
-        """start=False leaves the world still until start() (a harness that first starts
-        the node graph, so that its processes do not fork off a rendering process)."""
+        """start=False leaves the world still until start(): a harness that starts the node
+        graph first sends no frames before the nodes exist, and forks their processes while
+        no rendering thread runs."""
         super().__init__("simulator", **node_options)
         self.parameters = ParameterSet(self, SPECS)
         values = self.parameters.values
@@ -91,6 +92,7 @@ class SimulatorNode(GraphNode):
         self.last_physics = self.started
         self.pending: tuple[float, float, float] | None = None
         self.pending_lock = threading.Lock()  # commands arrive on the executor's thread
+        self.world_started = False
         self.commands_received = 0
         self.command_log: list[tuple[float, float, float]] = []  # (v, omega, time)
         self.frames_published = 0
@@ -127,9 +129,10 @@ class SimulatorNode(GraphNode):
             self.start()
 
     def start(self) -> None:
-        """Set the rover's clock and camera going (once)."""
-        if any(thread.running for thread in self.threads):
+        """Set the rover's clock and camera going; only the first call does anything."""
+        if self.world_started:
             return
+        self.world_started = True
         # The world's clock starts now (nothing has stepped yet), so rates count from here.
         self.started = self.last_physics = time.monotonic()
         for thread in self.threads:

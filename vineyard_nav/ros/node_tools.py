@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -36,12 +37,15 @@ class GraphNode(Node):
     keep the warnings.
     """
 
-    def create_subscription(self, *args, event_callbacks=None, **kwargs):
+    def create_subscription(self, *args: Any,
+                            event_callbacks: SubscriptionEventCallbacks | None = None,
+                            **kwargs: Any):
         return super().create_subscription(
             *args, event_callbacks=event_callbacks or SubscriptionEventCallbacks(
                 use_default_callbacks=False), **kwargs)
 
-    def create_publisher(self, *args, event_callbacks=None, **kwargs):
+    def create_publisher(self, *args: Any,
+                         event_callbacks: PublisherEventCallbacks | None = None, **kwargs: Any):
         return super().create_publisher(
             *args, event_callbacks=event_callbacks or PublisherEventCallbacks(
                 use_default_callbacks=False), **kwargs)

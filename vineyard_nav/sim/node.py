@@ -93,6 +93,7 @@ class SimulatorNode(GraphNode):
         self.pending: tuple[float, float, float] | None = None
         self.pending_lock = threading.Lock()  # commands arrive on the executor's thread
         self.world_started = False
+        self.stopped_at: float | None = None
         self.commands_received = 0
         self.command_log: list[tuple[float, float, float]] = []  # (v, omega, time)
         self.frames_published = 0
@@ -142,6 +143,15 @@ class SimulatorNode(GraphNode):
         """Stop physics and camera; before the context shuts down, or they publish into it."""
         for thread in self.threads:
             thread.stop()
+        if self.world_started and self.stopped_at is None:
+            self.stopped_at = time.monotonic()
+
+    def run_time(self) -> float:
+        """How long the world has run [s]: from start() to stop() (or to now)."""
+        if not self.world_started:
+            return 0.0
+        end = self.stopped_at if self.stopped_at is not None else time.monotonic()
+        return end - self.started
 
     def timekeeping_threads(self) -> set[int]:
         """Thread ids that must keep time (the physics), unlike rendering, which may wait."""

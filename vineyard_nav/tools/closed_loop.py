@@ -340,7 +340,7 @@ def _frame_delays(simulator) -> dict[str, float]:
 
 def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
     duration = float(log.time[-1] - log.time[0]) if len(log.time) > 1 else math.nan
-    elapsed = simulator.elapsed()
+    elapsed = simulator.run_time()  # not the node graph's shutdown after the world stopped
     return {
         "command_rate": simulator.commands_received / elapsed if elapsed > 0 else math.nan,
         "camera_rate": simulator.frames_published / elapsed if elapsed > 0 else math.nan,

@@ -92,8 +92,12 @@ def _compose(first: Pose, second: Pose) -> Pose:
 
 @dataclass(frozen=True, slots=True)
 class LaneTrackerConfig:
-    # Weight of a new fit against the motion-compensated estimate (1 = no smoothing).
-    gain: float = 0.2
+    # Weight of a new fit against the motion-compensated estimate (1 = no smoothing): a time
+    # constant of about 0.45 s at 15 Hz. In lock-step runs 0.15 was smoother than 0.2 in
+    # every scenario but one seed of missing_30 (curved omega_std 0.0285 / 0.0285 against
+    # 0.0299 / 0.0293, straight 0.0194 against 0.0210) at the same MAE; 0.1 lags so far
+    # that a rover with 30 % of the plants missing lost the row.
+    gain: float = 0.15
     # A fit this far (m at the rover) from the estimate is an outlier; this many in a row
     # mean the estimate is wrong instead, and it restarts from the fit.
     outlier_distance: float = 0.2

@@ -207,6 +207,25 @@ def test_near_perpendicular_after_travel_recovers_only_when_misaligned(clock):
     assert decision.source is Source.FALLBACK
 
 
+@pytest.mark.parametrize(("heading_deg", "travel_since", "expected"), [
+    (4.0, 1.0, Source.COAST),  # just outside the fallback's 3 degrees: still the headland
+    (30.0, 1.0, Source.FALLBACK),  # the last trusted fit had the row far off the heading
+    (4.0, 3.0, Source.FALLBACK),  # that fit is too far back to vouch for the heading
+])
+def test_near_perpendicular_at_a_row_end_is_the_headland_while_facing_the_row(
+        clock, heading_deg, travel_since, expected):
+    context = clock.supervisor.context
+    context.travelled = 10.0
+    sources = (Source.NMPC, Source.FALLBACK)
+    clock.frame(RowStatus.OK, sources, heading=math.radians(heading_deg))
+    context.travelled += travel_since
+    assert not context.fallback_aligned
+    for _ in range(3):
+        decision = clock.frame(RowStatus.NEAR_PERPENDICULAR, sources, heading=None,
+                               evidence=0.0)
+    assert decision.source is expected
+
+
 def test_target_approach_only_in_approach_mission(clock):
     context = clock.supervisor.context
     context.approach_state, context.approach_state_time = "approaching", clock.now + 1 / 15

@@ -71,10 +71,10 @@ class ExitRow(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         context, config = self.context, self.context.config
-        # A perpendicular structure ahead while still aligned with the row is the headland
+        # A perpendicular structure ahead while still facing along the row is the headland
         # (end posts lined up across the view), not a misalignment.
         lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
-            context.row_status is RowStatus.NEAR_PERPENDICULAR and context.fallback_aligned)
+            context.row_status is RowStatus.NEAR_PERPENDICULAR and context.facing_row())
         if not lost or context.recovering or context.travelled < config.end_of_row_min_travel:
             context.coast_start = None
             return Status.FAILURE

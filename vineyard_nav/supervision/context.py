@@ -71,6 +71,13 @@ class SupervisorConfig:
     # checked, so a misaligned start never drives off for a frame. A start whose view never
     # shows recovery_row_evidence of row waits at most this long [s] for it.
     recovery_heading_wait: float = 1.0
+    # At a row end the last plants are seen on less and less row, and the end posts lined up
+    # across the headland make the view near-perpendicular. That is the headland, not a
+    # misalignment, while the fallback reports aligned (3 degrees) or the last fit on
+    # recovery_row_evidence of row, at most this many metres back [m], had the row within
+    # recovery_heading_deg of the heading: the 3 degrees alone handed a rover 4 degrees off
+    # to the fallback for 0.3 s at the row end before it coasted out.
+    headland_heading_travel: float = 2.0
 
     def validate(self) -> None:
         for name in ("input_timeout", "command_timeout", "end_of_row_min_travel",
@@ -81,7 +88,8 @@ class SupervisorConfig:
             raise ValueError(f"recovery_heading_deg must be within [0, 90), got "
                              f"{self.recovery_heading_deg}")
         for name in ("recovery_heading_travel", "recovery_heading_wait",
-                     "recovery_row_evidence", "exit_beyond_width", "exit_speed"):
+                     "recovery_row_evidence", "exit_beyond_width", "exit_speed",
+                     "headland_heading_travel"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("recovery_confirm_frames", "resume_confirm_frames"):
@@ -104,6 +112,9 @@ class SupervisorContext:
     misaligned_streak: int = 0  # consecutive frames with the row beyond recovery_heading_deg
     heading_checked: bool = False  # a frame since start showed the row along the heading
     heading_wait_start: float | None = None  # when the start began waiting for that frame
+    # The row's angle in the last fit on recovery_row_evidence of row, and travelled then.
+    trusted_heading: float | None = None
+    trusted_heading_travelled: float = float("-inf")
     travelled: float = 0.0  # metres of forwarded forward motion since start
     row_width: float | None = None  # between the inner borders of the last two-sided fit [m]
     coast_start: float | None = None  # travelled when the current coast began
@@ -130,6 +141,21 @@ class SupervisorContext:
         if (not misaligned and angle is not None and math.isfinite(angle)
                 and evidence >= self.config.recovery_row_evidence):
             self.heading_checked = True
+        if (angle is not None and math.isfinite(angle)
+                and evidence >= self.config.recovery_row_evidence
+                and self.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)):
+            # Not a near-perpendicular frame's one border across the view.
+            self.trusted_heading, self.trusted_heading_travelled = angle, self.travelled
+
+    def facing_row(self) -> bool:
+        """Whether the rover still faces along the row (see headland_heading_travel)."""
+        if self.fallback_aligned:
+            return True
+        config = self.config
+        return (self.trusted_heading is not None
+                and self.travelled - self.trusted_heading_travelled
+                <= config.headland_heading_travel
+                and abs(self.trusted_heading) <= math.radians(config.recovery_heading_deg))
 
     def awaiting_heading_check(self) -> bool:
         """At the start, before any frame's heading was checked (see recovery_heading_wait)."""

@@ -226,6 +226,15 @@ def test_near_perpendicular_at_a_row_end_is_the_headland_while_facing_the_row(
     assert decision.source is expected
 
 
+def test_a_new_start_forgets_the_last_missions_trusted_heading(clock):
+    context = clock.supervisor.context
+    context.travelled = 20.0
+    clock.frame(RowStatus.OK, heading=0.0)
+    context.start()  # travelled back to 0: the old fit would otherwise seem 20 m ahead
+    context.travelled = 10.0
+    assert not context.facing_row()
+
+
 def test_target_approach_only_in_approach_mission(clock):
     context = clock.supervisor.context
     context.approach_state, context.approach_state_time = "approaching", clock.now + 1 / 15

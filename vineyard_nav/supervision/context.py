@@ -143,7 +143,7 @@ class SupervisorContext:
             self.heading_checked = True
         if (angle is not None and math.isfinite(angle)
                 and evidence >= self.config.recovery_row_evidence
-                and self.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)):
+                and self.row_status is not None and self.row_status.has_lane):
             # Not a near-perpendicular frame's one border across the view.
             self.trusted_heading, self.trusted_heading_travelled = angle, self.travelled
 
@@ -201,6 +201,8 @@ class SupervisorContext:
         self.recovering = False
         self.travelled = 0.0
         self.coast_start = None
+        # travelled restarts at 0: a fit from the last mission must not look a metre old.
+        self.trusted_heading, self.trusted_heading_travelled = None, float("-inf")
         self.heading_checked = False
         self.heading_wait_start = None
 

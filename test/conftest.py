@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 import re
+import sys
 import time
 from collections.abc import Callable, Iterator
 
@@ -61,6 +62,14 @@ def spin_until(executor, predicate: Callable[[], bool], timeout: float = 10.0) -
         if predicate():
             return True
     return False
+
+
+def as_a_background_job(command: list[str]) -> list[str]:
+    """The command started the way a script's `command &` starts it: SIGINT ignored (and
+    inherited through exec), which Python then leaves ignored instead of raising
+    KeyboardInterrupt. Our long-running commands must still stop on Ctrl-C."""
+    return [sys.executable, "-c", "import os, signal, sys; signal.signal(signal.SIGINT, "
+            "signal.SIG_IGN); os.execv(sys.argv[1], sys.argv[1:])", *command]
 
 
 def assert_robot_commands_within_limits(commands, fewest: int) -> None:

@@ -17,7 +17,7 @@ import pytest
 from geometry_msgs.msg import PolygonStamped
 from rclpy.parameter import Parameter
 
-from conftest import spin_until
+from conftest import as_a_background_job, spin_until
 from vineyard_nav.cli import main as cli
 from vineyard_nav.tools.bag_io import BagWriter, InputError, open_bag
 from vineyard_nav.tools.replay import (
@@ -267,12 +267,30 @@ def _mount_overrides(bag: Path) -> list[Parameter]:
     return [Parameter(f"camera_{key}", value=float(value)) for key, value in mount.items()]
 
 
-@pytest.mark.parametrize(("bag", "overrides", "flags"), [
-    (CLOUD_BAG, {"max_frame_age": 0.0}, ()),
-    (DEPTH_BAG, {"input": "depth"}, ("--restamp",)),
-], ids=["cloud_raw_bytes", "depth_restamped"])
+def _interrupt(player: subprocess.Popen, grace: float = 30.0) -> str:
+    """Ctrl-C, as a user would; a player still running after the grace period is dumped
+    (faulthandler on SIGABRT) and the test fails with its signal masks and its tracebacks."""
+    player.send_signal(signal.SIGINT)
+    try:
+        return player.communicate(timeout=grace)[1]
+    except subprocess.TimeoutExpired:
+        status = Path(f"/proc/{player.pid}/status").read_text()
+        masks = " ".join(line for line in status.splitlines() if line.startswith("Sig"))
+        player.send_signal(signal.SIGABRT)
+        try:
+            stderr = player.communicate(timeout=10)[1]
+        except subprocess.TimeoutExpired:
+            player.kill()
+            stderr = player.communicate()[1]
+        pytest.fail(f"replay still running {grace:g} s after SIGINT ({masks}):\n{stderr}")
+
+
+@pytest.mark.parametrize(("bag", "overrides", "flags", "background"), [
+    (CLOUD_BAG, {"max_frame_age": 0.0}, (), False),
+    (DEPTH_BAG, {"input": "depth"}, ("--restamp",), True),
+], ids=["cloud_raw_bytes", "depth_restamped_background_job"])
 def test_publish_mode_feeds_a_live_row_detector_and_stops_on_ctrl_c(
-        bag, overrides, flags, executor, ros_context):
+        bag, overrides, flags, background, executor, ros_context):
     from rclpy.node import Node
 
     from vineyard_nav.nodes.row_detector import RowDetector
@@ -284,15 +302,16 @@ def test_publish_mode_feeds_a_live_row_detector_and_stops_on_ctrl_c(
     listener.create_subscription(PolygonStamped, "row/lane", lanes.append, 10)
     executor.add_node(detector)
     executor.add_node(listener)
+    command = [sys.executable, "-X", "faulthandler", "-m", "vineyard_nav.cli", "replay",
+               str(bag), "--loop", "--wait", "20", *flags]
     player = subprocess.Popen(
-        [sys.executable, "-m", "vineyard_nav.cli", "replay", str(bag), "--loop", "--wait", "20",
-         *flags], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+        as_a_background_job(command) if background else command,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     try:
         delivered = spin_until(
             executor, lambda: sum(1 for lane in lanes if lane.polygon.points) >= 5, timeout=60)
     finally:
-        player.send_signal(signal.SIGINT)
-        _, stderr = player.communicate(timeout=30)
+        stderr = _interrupt(player)
     assert delivered, stderr
     assert player.returncode == 0, stderr
     assert "stopped" in stderr

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vineyard_nav.paths import dds_environment
+from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
 NAVIGATION_NODES = (
     "row_detector", "nmpc_controller", "fallback_controller", "target_detector",
@@ -141,30 +142,21 @@ class NodeGraph:
                     process.wait(timeout=max(deadline - time.monotonic(), 0.01))
 
 
-class _StopRequested(Exception):  # noqa: N818 - a signal, not an error
-    pass
-
-
-def _raise_stop(signum, frame) -> None:
-    raise _StopRequested()
-
-
 def run(params_files: Sequence[Path], namespace: str = "", nodes: Sequence[str] = (
         NAVIGATION_NODES), respawn: bool = True) -> int:
     """Run until Ctrl-C / SIGTERM; the exit code is 0 on a requested stop."""
     graph = NodeGraph(params_files=params_files, namespace=namespace, nodes=nodes,
                       respawn=respawn)
-    previous = signal.signal(signal.SIGTERM, _raise_stop)
-    try:
-        graph.start()
-        print(f"[bringup] started {', '.join(nodes)}"
-              + (f" in /{namespace}" if namespace else ""), file=sys.stderr)
-        while True:
-            graph.watch()
-            time.sleep(0.2)
-    except (KeyboardInterrupt, _StopRequested):
-        print("[bringup] stopping", file=sys.stderr)
-    finally:
-        graph.stop()
-        signal.signal(signal.SIGTERM, previous)
+    with stop_on_interrupt_and_terminate():
+        try:
+            graph.start()
+            print(f"[bringup] started {', '.join(nodes)}"
+                  + (f" in /{namespace}" if namespace else ""), file=sys.stderr)
+            while True:
+                graph.watch()
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            print("[bringup] stopping", file=sys.stderr)
+        finally:
+            graph.stop()
     return 0

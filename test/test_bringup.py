@@ -85,3 +85,35 @@ def test_sigterm_raises_keyboard_interrupt_inside_and_the_old_handlers_come_back
         for number, handler in before.items():  # None: a C handler (rclpy's), not restorable
             signal.signal(number, fallback[number] if handler is None else handler)
 
+
+def test_sigterm_to_the_demo_stops_the_node_processes_it_started(ros_domain, tmp_path):
+    """SIGTERM's default action would end the demo and orphan its six node processes."""
+    demo = subprocess.Popen(
+        [sys.executable, "-m", "vineyard_nav.cli", "demo", "--output", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    # The slowest node to come up logs once its solver is built; the supervisor starts last.
+    logs = [tmp_path / "logs" / f"{name}.log" for name in ("nmpc_controller", "supervisor")]
+    nodes: list[int] = []
+    try:
+        deadline = time.monotonic() + 90.0
+        while time.monotonic() < deadline and not all(
+                log.exists() and log.stat().st_size for log in logs):
+            assert demo.poll() is None, demo.communicate()[1]
+            time.sleep(0.2)
+        nodes = _children(demo.pid)
+        assert len(nodes) == len(NAVIGATION_NODES)
+        demo.send_signal(signal.SIGTERM)
+        _, stderr = demo.communicate(timeout=30)
+        assert demo.returncode == 130, stderr
+        assert "vineyard-nav demo: stopped" in stderr
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and any(map(_alive, nodes)):
+            time.sleep(0.1)
+        assert not [pid for pid in nodes if _alive(pid)]
+    finally:
+        for pid in [demo.pid, *nodes]:
+            with contextlib.suppress(ProcessLookupError):
+                if _alive(pid):
+                    os.kill(pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            demo.communicate(timeout=5)

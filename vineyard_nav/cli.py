@@ -119,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as error:
         print(f"vineyard-nav {arguments.command}: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM where a command asked for it
+        print(f"vineyard-nav {arguments.command}: stopped", file=sys.stderr)
         return 130
 
 

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -33,40 +34,59 @@ def _alive(pid: int) -> bool:
     return "\nState:\tZ" not in status  # a zombie has exited; its parent has not reaped it
 
 
-@pytest.mark.parametrize(("stop", "background"), [
-    (signal.SIGINT, True), (signal.SIGTERM, False)], ids=["ctrl_c_background_job", "sigterm"])
-def test_bringup_starts_every_node_and_stops_them_all(stop, background, ros_context):
-    command = [sys.executable, "-m", "vineyard_nav.cli", "bringup", "--robot", "jackal"]
-    bringup = subprocess.Popen(as_a_background_job(command) if background else command,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=os.environ.copy())
-    observer = Node("bringup_observer", context=ros_context)
+@contextlib.contextmanager
+def _launched(command: list[str]) -> Iterator[tuple[subprocess.Popen, list[int]]]:
+    """The process and a list for the node pids it starts; on the way out anything of
+    them still running is killed, so a failing test leaves no node behind."""
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, env=os.environ.copy())
     nodes: list[int] = []
     try:
-        deadline = time.monotonic() + 90.0
-        while time.monotonic() < deadline and not set(NAVIGATION_NODES) <= set(
-                observer.get_node_names()):
-            assert bringup.poll() is None, bringup.communicate()[1]
-            time.sleep(0.2)
-        assert set(NAVIGATION_NODES) <= set(observer.get_node_names())
-        nodes = _children(bringup.pid)
-        assert len(nodes) == len(NAVIGATION_NODES)
-        bringup.send_signal(stop)
-        _, stderr = bringup.communicate(timeout=30)
-        assert bringup.returncode == 0, stderr
-        assert "[bringup] stopping" in stderr
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and any(map(_alive, nodes)):
-            time.sleep(0.1)
-        assert not [pid for pid in nodes if _alive(pid)]
+        yield process, nodes
     finally:
-        observer.destroy_node()
-        for pid in [bringup.pid, *nodes]:
+        for pid in [process.pid, *nodes]:
             with contextlib.suppress(ProcessLookupError):
                 if _alive(pid):
                     os.kill(pid, signal.SIGKILL)
         with contextlib.suppress(subprocess.TimeoutExpired):
-            bringup.communicate(timeout=5)
+            process.communicate(timeout=5)
+
+
+def _wait_until_up(process: subprocess.Popen, ready: Callable[[], bool]) -> None:
+    deadline = time.monotonic() + 90.0
+    while time.monotonic() < deadline and not ready():
+        assert process.poll() is None, process.communicate()[1]
+        time.sleep(0.2)
+    assert ready()
+
+
+def _stop(process: subprocess.Popen, stop: int, nodes: list[int], returncode: int) -> str:
+    """Signal the parent: it exits with returncode, and every node it started goes too."""
+    process.send_signal(stop)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == returncode, stderr
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(map(_alive, nodes)):
+        time.sleep(0.1)
+    assert not [pid for pid in nodes if _alive(pid)], stderr
+    return stderr
+
+
+@pytest.mark.parametrize(("stop", "background"), [
+    (signal.SIGINT, True), (signal.SIGTERM, False)], ids=["ctrl_c_background_job", "sigterm"])
+def test_bringup_starts_every_node_and_stops_them_all(stop, background, ros_context):
+    command = [sys.executable, "-m", "vineyard_nav.cli", "bringup", "--robot", "jackal"]
+    observer = Node("bringup_observer", context=ros_context)
+    try:
+        with _launched(as_a_background_job(command) if background else command) as (
+                bringup, nodes):
+            _wait_until_up(bringup, lambda: set(NAVIGATION_NODES) <= set(
+                observer.get_node_names()))
+            nodes += _children(bringup.pid)
+            assert len(nodes) == len(NAVIGATION_NODES)
+            assert "[bringup] stopping" in _stop(bringup, stop, nodes, returncode=0)
+    finally:
+        observer.destroy_node()
 
 
 def test_sigterm_raises_keyboard_interrupt_inside_and_the_old_handlers_come_back_after():
@@ -88,32 +108,12 @@ def test_sigterm_raises_keyboard_interrupt_inside_and_the_old_handlers_come_back
 
 def test_sigterm_to_the_demo_stops_the_node_processes_it_started(ros_domain, tmp_path):
     """SIGTERM's default action would end the demo and orphan its six node processes."""
-    demo = subprocess.Popen(
-        [sys.executable, "-m", "vineyard_nav.cli", "demo", "--output", str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     # The slowest node to come up logs once its solver is built; the supervisor starts last.
     logs = [tmp_path / "logs" / f"{name}.log" for name in ("nmpc_controller", "supervisor")]
-    nodes: list[int] = []
-    try:
-        deadline = time.monotonic() + 90.0
-        while time.monotonic() < deadline and not all(
-                log.exists() and log.stat().st_size for log in logs):
-            assert demo.poll() is None, demo.communicate()[1]
-            time.sleep(0.2)
-        nodes = _children(demo.pid)
+    with _launched([sys.executable, "-m", "vineyard_nav.cli", "demo", "--output",
+                    str(tmp_path)]) as (demo, nodes):
+        _wait_until_up(demo, lambda: all(log.exists() and log.stat().st_size for log in logs))
+        nodes += _children(demo.pid)
         assert len(nodes) == len(NAVIGATION_NODES)
-        demo.send_signal(signal.SIGTERM)
-        _, stderr = demo.communicate(timeout=30)
-        assert demo.returncode == 130, stderr
+        stderr = _stop(demo, signal.SIGTERM, nodes, returncode=130)
         assert "vineyard-nav demo: stopped" in stderr
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and any(map(_alive, nodes)):
-            time.sleep(0.1)
-        assert not [pid for pid in nodes if _alive(pid)]
-    finally:
-        for pid in [demo.pid, *nodes]:
-            with contextlib.suppress(ProcessLookupError):
-                if _alive(pid):
-                    os.kill(pid, signal.SIGKILL)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            demo.communicate(timeout=5)

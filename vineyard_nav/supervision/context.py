@@ -132,18 +132,16 @@ class SupervisorContext:
     def note_row_heading(self, angle: float | None, evidence: float) -> None:
         """The row's middle line angle in the rover frame [rad] of a two-sided fit, fitted
         on `evidence` metres of row; None when the frame gave no trusted direction."""
-        threshold = math.radians(self.config.recovery_heading_deg)
-        misaligned = (threshold > 0.0 and angle is not None and math.isfinite(angle)
-                      and evidence >= self.config.recovery_row_evidence
-                      and abs(angle) > threshold
-                      and self.travelled < self.config.recovery_heading_travel)
+        config = self.config
+        trusted = (angle is not None and math.isfinite(angle)
+                   and evidence >= config.recovery_row_evidence)
+        threshold = math.radians(config.recovery_heading_deg)
+        misaligned = (trusted and threshold > 0.0 and abs(angle) > threshold
+                      and self.travelled < config.recovery_heading_travel)
         self.misaligned_streak = self.misaligned_streak + 1 if misaligned else 0
-        if (not misaligned and angle is not None and math.isfinite(angle)
-                and evidence >= self.config.recovery_row_evidence):
+        if trusted and not misaligned:
             self.heading_checked = True
-        if (angle is not None and math.isfinite(angle)
-                and evidence >= self.config.recovery_row_evidence
-                and self.row_status is not None and self.row_status.has_lane):
+        if trusted and self.row_status is not None and self.row_status.has_lane:
             # Not a near-perpendicular frame's one border across the view.
             self.trusted_heading, self.trusted_heading_travelled = angle, self.travelled
 

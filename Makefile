@@ -26,7 +26,7 @@ $(STAMP): requirements/ros.txt requirements/core.txt requirements/dev.txt setup.
 venv: $(STAMP)
 
 test: system-deps $(STAMP)
-	$(VENV)/bin/ruff check vineyard_nav test
+	$(VENV)/bin/ruff check vineyard_nav test launch setup.py
 	$(PY) -m pytest -q test
 
 demo: system-deps $(STAMP)
@@ -36,7 +36,7 @@ bench: system-deps $(STAMP)
 	$(VENV)/bin/vineyard-nav bench all
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check vineyard_nav test
+	$(VENV)/bin/ruff check vineyard_nav test launch setup.py
 
 clean-venv:
 	rm -rf $(VENV)

@@ -17,6 +17,8 @@ import os
 import sys
 from pathlib import Path
 
+from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
+
 
 def _bringup(arguments: argparse.Namespace) -> int:
     from vineyard_nav.paths import config_file
@@ -115,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     arguments = build_parser().parse_args(argv)
     try:
-        return int(arguments.handler(arguments) or 0)
+        # Every command: Ctrl-C even when started as a background job, and SIGTERM runs the
+        # finally blocks that stop node processes (see stop_signals).
+        with stop_on_interrupt_and_terminate():
+            return int(arguments.handler(arguments) or 0)
     except FileNotFoundError as error:
         print(f"vineyard-nav {arguments.command}: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM where a command asked for it
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM
         print(f"vineyard-nav {arguments.command}: stopped", file=sys.stderr)
         return 130
 

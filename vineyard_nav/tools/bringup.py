@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vineyard_nav.paths import dds_environment
-from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
 NAVIGATION_NODES = (
     "row_detector", "nmpc_controller", "fallback_controller", "target_detector",
@@ -144,19 +143,19 @@ class NodeGraph:
 
 def run(params_files: Sequence[Path], namespace: str = "", nodes: Sequence[str] = (
         NAVIGATION_NODES), respawn: bool = True) -> int:
-    """Run until Ctrl-C / SIGTERM; the exit code is 0 on a requested stop."""
+    """Run until Ctrl-C (or SIGTERM: the CLI turns both into KeyboardInterrupt); the exit
+    code is 0 on a requested stop."""
     graph = NodeGraph(params_files=params_files, namespace=namespace, nodes=nodes,
                       respawn=respawn)
-    with stop_on_interrupt_and_terminate():
-        try:
-            graph.start()
-            print(f"[bringup] started {', '.join(nodes)}"
-                  + (f" in /{namespace}" if namespace else ""), file=sys.stderr)
-            while True:
-                graph.watch()
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            print("[bringup] stopping", file=sys.stderr)
-        finally:
-            graph.stop()
+    try:
+        graph.start()
+        print(f"[bringup] started {', '.join(nodes)}"
+              + (f" in /{namespace}" if namespace else ""), file=sys.stderr)
+        while True:
+            graph.watch()
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        print("[bringup] stopping", file=sys.stderr)
+    finally:
+        graph.stop()
     return 0

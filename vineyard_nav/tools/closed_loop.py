@@ -31,7 +31,6 @@ from vineyard_nav.paths import (
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
 from vineyard_nav.tools.ground_truth import ClearanceField
-from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
 # A fault schedule entry: at this many seconds after the rover first moves, set these
 # simulator parameters (e.g. {"fault_blackout": True}).
@@ -142,39 +141,36 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     executor = SingleThreadedExecutor(context=context)
     graph = None
     simulator = monitor = None
-    # SIGTERM too (a CI timeout, a service stop) ends the run through the finally below,
-    # which stops the node processes; the default action would leave them running.
-    with stop_on_interrupt_and_terminate():
-        try:
-            sim_yaml = config_file("sim")
-            # parameter_overrides beat the file's node-specific entries; "-p" would not.
-            simulator = SimulatorNode(
-                scenario=scenario, context=context, start=False,
-                cli_args=["--ros-args", "--params-file", str(sim_yaml)],
-                parameter_overrides=[Parameter("camera_rate", value=float(options.camera_rate))])
-            parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
-            for node, values in options.node_parameters.items():
-                parameters.setdefault(node, {}).update(values)
-            overrides = write_parameters(output / "parameters.yaml", parameters)
-            graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
-                              log_directory=output / "logs", environment=environment)
-            graph.start()
-            simulator.start()
-            monitor = GraphMonitor(context=context)
-            executor.add_node(simulator)
-            executor.add_node(monitor)
-            events = _spin(executor, simulator, monitor, graph, options)
-        finally:
-            if simulator is not None:
-                simulator.stop()
-            if graph is not None:
-                graph.stop()
-            diagnostics = dict(monitor.diagnostics) if monitor is not None else {}
-            for node in (simulator, monitor):
-                if node is not None:
-                    executor.remove_node(node)
-            executor.shutdown()
-            rclpy.try_shutdown(context=context)
+    try:
+        sim_yaml = config_file("sim")
+        # parameter_overrides beat the file's node-specific entries; "-p" would not.
+        simulator = SimulatorNode(
+            scenario=scenario, context=context, start=False,
+            cli_args=["--ros-args", "--params-file", str(sim_yaml)],
+            parameter_overrides=[Parameter("camera_rate", value=float(options.camera_rate))])
+        parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
+        for node, values in options.node_parameters.items():
+            parameters.setdefault(node, {}).update(values)
+        overrides = write_parameters(output / "parameters.yaml", parameters)
+        graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
+                          log_directory=output / "logs", environment=environment)
+        graph.start()
+        simulator.start()
+        monitor = GraphMonitor(context=context)
+        executor.add_node(simulator)
+        executor.add_node(monitor)
+        events = _spin(executor, simulator, monitor, graph, options)
+    finally:
+        if simulator is not None:
+            simulator.stop()
+        if graph is not None:
+            graph.stop()
+        diagnostics = dict(monitor.diagnostics) if monitor is not None else {}
+        for node in (simulator, monitor):
+            if node is not None:
+                executor.remove_node(node)
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
     result = _evaluate(scenario, simulator, diagnostics, events)
     _write(result, output)
     if simulator is not None:

@@ -56,7 +56,6 @@ from vineyard_nav.tools.bag_io import (
     topic_summaries,
 )
 from vineyard_nav.tools.prefetch import Prefetcher
-from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
 PROGRAM = "vineyard-nav replay"
 CAMERA_RATE = 30.0
@@ -531,24 +530,22 @@ def publish(bag: Path, options: PublishOptions, context=None) -> int:
         node = rclpy.create_node("bag_replay", context=context)
         published = [0]
         passes = 0
-        with stop_on_interrupt_and_terminate():
-            try:
-                publishers = _publishers(node, reader, source)
-                _wait_for_subscribers([publishers[t] for t in source.topics], options.wait)
-                stamps = (", re-stamped" if options.restamp else " with the recorded stamps "
-                          "(the row detector then needs max_frame_age 0)")
-                print(f"{PROGRAM}: playing {source.describe()} at {options.rate:g}x"
-                      f"{', looping' if options.loop else ''}{stamps}", file=sys.stderr,
-                      flush=True)
-                while passes == 0 or options.loop:
-                    _play_once(reader, publishers, options, published)
-                    passes += 1
-            except KeyboardInterrupt:
-                print(f"{PROGRAM}: stopped", file=sys.stderr)
-            finally:
-                node.destroy_node()
-                if own_context:
-                    rclpy.try_shutdown(context=context)
+        try:
+            publishers = _publishers(node, reader, source)
+            _wait_for_subscribers([publishers[topic] for topic in source.topics], options.wait)
+            stamps = (", re-stamped" if options.restamp else " with the recorded stamps (the "
+                      "row detector then needs max_frame_age 0)")
+            print(f"{PROGRAM}: playing {source.describe()} at {options.rate:g}x"
+                  f"{', looping' if options.loop else ''}{stamps}", file=sys.stderr, flush=True)
+            while passes == 0 or options.loop:
+                _play_once(reader, publishers, options, published)
+                passes += 1
+        except KeyboardInterrupt:
+            print(f"{PROGRAM}: stopped", file=sys.stderr)
+        finally:
+            node.destroy_node()
+            if own_context:
+                rclpy.try_shutdown(context=context)
         print(f"{PROGRAM}: published {published[0]} messages, {passes} complete "
               f"pass{'' if passes == 1 else 'es'}", file=sys.stderr)
     return 0

@@ -5,8 +5,10 @@ supervisors) with SIGINT ignored, and Python then keeps it ignored instead of ra
 KeyboardInterrupt; every process started from there inherits the same. A bag player or a
 bring-up started that way would ignore the SIGINT that rclpy nodes, `ros2 bag play` and our
 own bring-up use to stop things cleanly, and would have to be killed. rclpy installs its own
-handlers over an ignored SIGINT for the same reason; this does the same for the commands that
-do not run under rclpy's handlers.
+handlers over an ignored SIGINT for the same reason. The `vineyard-nav` command does the same
+around every subcommand, none of which runs under rclpy's handlers; SIGTERM then also runs
+the finally blocks that stop the node processes a bring-up or a closed-loop run started,
+where its default action would leave them running.
 """
 
 from __future__ import annotations

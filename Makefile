@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONUNBUFFERED := 1
 
-.PHONY: demo test lint bench eval clean-venv system-deps
+.PHONY: demo test test-fast lint bench eval clean-venv system-deps
 
 system-deps:
 	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
@@ -28,6 +28,10 @@ venv: $(STAMP)
 test: system-deps $(STAMP)
 	$(VENV)/bin/ruff check vineyard_nav test launch setup.py
 	$(PY) -m pytest -q test
+
+# Unit tests only (test/unit): the pure core and tools, no DDS.
+test-fast: system-deps $(STAMP)
+	$(PY) -m pytest -q -m unit test/unit
 
 demo: system-deps $(STAMP)
 	$(VENV)/bin/vineyard-nav demo

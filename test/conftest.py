@@ -1,4 +1,10 @@
-"""Shared fixtures: DDS stays on loopback, and every test gets its own ROS domain."""
+"""Shared fixtures: DDS stays on loopback, and every test gets its own ROS domain.
+
+Tests live in one folder per kind, and each test is marked with its folder's name:
+  unit/         pure core and tools, no DDS (make test-fast)
+  ros/          real nodes over DDS, one at a time or a few together
+  closed_loop/  the whole graph or the whole core driving the simulated rover
+"""
 
 from __future__ import annotations
 
@@ -8,13 +14,25 @@ import re
 import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+REPOSITORY = Path(__file__).resolve().parent.parent
+KINDS = ("unit", "ros", "closed_loop")
+
 _domains = itertools.count()
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """Mark every test with its kind, the folder it lives in."""
+    for item in items:
+        kind = Path(str(item.fspath)).parent.name
+        if kind in KINDS:
+            item.add_marker(getattr(pytest.mark, kind))
 
 
 def next_domain_id() -> int:

@@ -24,9 +24,9 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
-from test_targets import CRATE_SIZE, crate_at, scene
 
 from conftest import spin_until
+from target_scenes import CRATE_SIZE, crate_at, scene
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.paths import FASTDDS_PROFILE_VARIABLE, dds_environment
 from vineyard_nav.ros.messages import make_header, realsense_cloud

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import REPOSITORY
 from vineyard_nav.core.cloud_codec import FLOAT32, UINT16, FieldSpec, decode_cloud
 from vineyard_nav.tools.bag_io import TYPESTORE, open_bag
 from vineyard_nav.tools.cloud_cdr import (
@@ -20,7 +21,7 @@ from vineyard_nav.tools.cloud_cdr import (
 )
 from vineyard_nav.tools.record import RecordOptions, record
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
+BAGS = REPOSITORY / "bags"
 CLOUD_TOPICS = ("/camera/camera/depth/color/points", "/velodyne_points")
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import REPOSITORY
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.transforms import camera_to_base_matrix, rotation_from_quaternion
 from vineyard_nav.tools.bag_io import (
@@ -22,7 +23,7 @@ from vineyard_nav.tools.bag_io import (
 )
 from vineyard_nav.tools.record import RecordOptions, quaternion_from_rotation, record
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
+BAGS = REPOSITORY / "bags"
 SAMPLES = {
     "straight_cloud_mcap": ("mcap", "cloud", "realsense"),
     "misaligned_depth_db3": ("sqlite3", "depth", "16UC1"),

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from closed_loop import (
+from corridor_loop import (
     ArcCorridor,
     StraightCorridor,
     Trace,

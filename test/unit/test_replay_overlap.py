@@ -9,11 +9,12 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REPOSITORY
 from vineyard_nav.tools import bag_io
 from vineyard_nav.tools.prefetch import Prefetcher
 from vineyard_nav.tools.replay import run_offline
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
+BAGS = REPOSITORY / "bags"
 
 
 def _results(records: list[dict]) -> list[dict]:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REPOSITORY
 from vineyard_nav.tools.bag_io import open_bag
 from vineyard_nav.tools.mcap_chunks import (
     CHUNK_HEAD,
@@ -20,7 +21,7 @@ from vineyard_nav.tools.mcap_chunks import (
 )
 from vineyard_nav.tools.record import RecordOptions, record
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
+BAGS = REPOSITORY / "bags"
 
 
 @pytest.fixture(scope="module")

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import REPOSITORY
 from vineyard_nav.sim.meshes import Material
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.terrain import Terrain
 from vineyard_nav.sim.world import VineyardWorld
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
+SCENARIOS = REPOSITORY / "config" / "scenarios"
 REQUIRED = {
     "straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_right_lane",
     "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start",

@@ -17,7 +17,7 @@ import pytest
 from geometry_msgs.msg import PolygonStamped
 from rclpy.parameter import Parameter
 
-from conftest import as_a_background_job, spin_until
+from conftest import REPOSITORY, as_a_background_job, spin_until
 from vineyard_nav.cli import main as cli
 from vineyard_nav.tools.bag_io import BagWriter, InputError, open_bag
 from vineyard_nav.tools.replay import (
@@ -28,7 +28,7 @@ from vineyard_nav.tools.replay import (
     mount_parameters,
 )
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
+BAGS = REPOSITORY / "bags"
 CLOUD_BAG, DEPTH_BAG, LIDAR_BAG = (BAGS / name for name in (
     "straight_cloud_mcap", "misaligned_depth_db3", "gappy_velodyne_mcap"))
 CLOUD_TOPIC = "/camera/camera/depth/color/points"

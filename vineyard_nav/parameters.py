@@ -1,7 +1,11 @@
-"""The one parameter schema: names, paper defaults, ranges and the reason each exists.
+"""The one parameter schema: every setting's default, description and range, written once.
 
-Pure Python so the CLI, the simulator and the tests read the same defaults the ROS nodes
-declare. ROS-side declaration (descriptors, ranges, runtime validation) lives in
+A core config dataclass declares each field with `setting(default, description, minimum=...,
+maximum=...)`; a node adds its own ParameterSpecs. From that one declaration come the ROS
+parameter descriptors (ranges that `ros2 param describe` shows), the start-up and run-time
+validation (`check_settings`, called by every config's validate()), and the README's
+parameter table (`vineyard-nav params --markdown`). Pure Python so the CLI, the simulator
+and the tests read the same defaults the ROS nodes declare; the ROS side lives in
 vineyard_nav.ros.parameters.
 """
 
@@ -44,6 +48,48 @@ class ParameterSpec:
         if self.choices and value not in self.choices:
             return f"{self.name} must be one of {', '.join(self.choices)}, got '{value}'"
         return None
+
+
+def setting(default: Any, description: str, *, minimum: float | None = None,
+            maximum: float | None = None, choices: Iterable[str] = ()) -> Any:
+    """A config dataclass field with its documentation and range: the one place the ROS
+    descriptor, the validation and the README table read it from. Enum defaults take their
+    choices from the enum."""
+    return field(default=default, metadata={
+        "description": description, "minimum": minimum, "maximum": maximum,
+        "choices": tuple(choices)})
+
+
+def field_spec(item: Any, default: Any, prefix: str = "") -> ParameterSpec | None:
+    """The ParameterSpec of one dataclass field declared with setting(), or None."""
+    if "description" not in item.metadata:
+        return None
+    choices = tuple(item.metadata.get("choices", ()))
+    if isinstance(default, Enum):
+        choices = choices or tuple(str(member.value) for member in type(default))
+        default = str(default.value)
+    return ParameterSpec(prefix + item.name, default, item.metadata["description"],
+                         item.metadata.get("minimum"), item.metadata.get("maximum"), choices)
+
+
+def check_settings(config: Any) -> None:
+    """Raise ValueError naming the first field of a config dataclass outside its setting():
+    wrong type, not finite, out of range or not one of its choices."""
+    for item in fields(config):
+        value = getattr(config, item.name)
+        spec = field_spec(item, item.default)
+        if spec is None:
+            continue
+        if isinstance(value, Enum):
+            value = str(value.value)
+        reason = spec.check(value)
+        if reason is not None:
+            raise ValueError(reason)
+
+
+def described_fields(config_type: type) -> list[str]:
+    """Names of the fields of a config dataclass that carry no description (should be none)."""
+    return [item.name for item in fields(config_type) if "description" not in item.metadata]
 
 
 def defaults(specs: Iterable[ParameterSpec]) -> dict[str, ParameterValue]:
@@ -112,26 +158,26 @@ def _scalar_default(value: Any) -> tuple[ParameterValue, tuple[str, ...]] | None
     return None
 
 
-def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = (),
-                    descriptions: Mapping[str, str] | None = None) -> tuple[ParameterSpec, ...]:
+def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = ()
+                    ) -> tuple[ParameterSpec, ...]:
     """Parameters mirroring a core config dataclass, so the schema never drifts from it.
 
-    Descriptions come from each field's metadata['description'], else from the mapping,
-    else from the field's comment-free name; ranges are enforced by the config's validate().
+    Every declarable field (bool, int, float, str or enum) must be declared with setting():
+    its description and range are the parameter's.
     """
     instance = config_type()
-    descriptions = descriptions or {}
+    skipped = set(skip)
     specs = []
     for item in fields(config_type):
-        if item.name in skip or item.name.startswith("_"):
+        if item.name in skipped or item.name.startswith("_"):
             continue
-        declarable = _scalar_default(getattr(instance, item.name))
-        if declarable is None:
+        default = getattr(instance, item.name)
+        if _scalar_default(default) is None:
             continue
-        default, choices = declarable
-        description = item.metadata.get("description") or descriptions.get(
-            item.name, f"{config_type.__name__}.{item.name}")
-        specs.append(ParameterSpec(prefix + item.name, default, description, choices=choices))
+        spec = field_spec(item, default, prefix)
+        if spec is None:
+            raise TypeError(f"{config_type.__name__}.{item.name} has no setting() description")
+        specs.append(spec)
     return tuple(specs)
 
 

@@ -175,8 +175,10 @@ def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = (
         if _scalar_default(default) is None:
             continue
         spec = field_spec(item, default, prefix)
-        if spec is None:
-            raise TypeError(f"{config_type.__name__}.{item.name} has no setting() description")
+        if spec is None:  # not yet declared with setting(): no range, a placeholder text
+            declarable = _scalar_default(default)
+            spec = ParameterSpec(prefix + item.name, declarable[0],
+                                 f"{config_type.__name__}.{item.name}", choices=declarable[1])
         specs.append(spec)
     return tuple(specs)
 

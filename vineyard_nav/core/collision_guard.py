@@ -1,0 +1,508 @@
+"""The collision guard: every command checked against the raw sensor data before the wheels.
+
+The row follower's safety rests on the row fit; the guard's does not. In the role of Nav2's
+collision_monitor it takes the raw cloud (camera or lidar), levels it on its own ground
+plane, keeps what stands in the rover's height band (minus ground, and minus the low green
+vegetation the rover drives through when that is enabled), and checks each command's arc
+with the rover's footprint: a stop zone (the footprint plus the braking distance at the
+commanded speed plus a margin) where the command becomes a stop, and a slow-down zone ahead
+of it, scaled with speed, where the command is slowed. A sensor that cannot see (blind), or
+a view older than max_frame_age, stops the rover. The guard only ever lowers a command.
+
+Points the sensor loses up close (nearer than its minimum range, or beside the rover out of
+the field of view) are remembered and moved with the rover's motion until the rays show
+the space free again (see free_space), so creeping up to an obstacle does not make it
+vanish.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from vineyard_nav.core.free_space import objects_seen_through, seen_through
+from vineyard_nav.core.sensor_model import SensorModel
+from vineyard_nav.core.unicycle import to_frame
+from vineyard_nav.core.vegetation import excess_green
+from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
+from vineyard_nav.core.voxel_filter import (
+    CropBox,
+    GroundPlane,
+    GroundSearch,
+    estimate_ground,
+    ground_candidates,
+)
+from vineyard_nav.parameters import check_settings, setting
+
+Pose = tuple[float, float, float]
+
+
+class GuardState(StrEnum):
+    """What the guard did to the last command."""
+
+    CLEAR = "clear"  # passed as it was
+    SLOWING = "slowing"  # something in the slow-down zone: slowed
+    STOPPED = "stopped"  # something in the stop zone: zero
+    BLIND = "blind"  # the sensor cannot see: zero
+    STALE = "stale"  # no recent frame: zero
+
+
+@dataclass(frozen=True, slots=True)
+class CollisionGuardConfig:
+    """The footprint, the zones and what counts as an obstacle."""
+
+    rover_length: float = setting(
+        0.508, "Footprint length [m] (Jackal 0.508, Husky 0.99).", minimum=0.1, maximum=5.0)
+    rover_width: float = setting(
+        0.430, "Footprint width [m] (Jackal 0.430, Husky 0.67).", minimum=0.1, maximum=5.0)
+    footprint_offset: float = setting(
+        0.0, "x of the footprint's centre in base_link [m] (0 for Clearpath bases).",
+        minimum=-2.0, maximum=2.0)
+    stop_margin: float = setting(
+        0.05, "Margin [m] around the footprint and beyond the braking distance: an obstacle "
+        "point this close to the swept footprint stops the rover.", minimum=0.0, maximum=1.0)
+    side_margin: float = setting(
+        0.02, "Margin [m] beside the footprint: small, because canopy leaves brush the sides "
+        "of a rover in a narrow row without being obstacles.", minimum=0.0, maximum=0.5)
+    deceleration: float = setting(
+        0.8, "Braking the guard counts on [m/s^2], below the platform's (Jackal 1.5, Husky "
+        "1.0) so a stop fits on wet grass.", minimum=0.05, maximum=10.0)
+    reaction_time: float = setting(
+        0.2, "Time [s] from a frame to the wheels acting on its stop: the frame's age, the "
+        "command path and twist_mux; the rover keeps moving that long.",
+        minimum=0.0, maximum=2.0)
+    slowdown_time: float = setting(
+        1.0, "The slow-down zone extends this many seconds of travel at the commanded speed "
+        "beyond the stop zone [s].", minimum=0.0, maximum=10.0)
+    slowdown_margin: float = setting(
+        0.15, "Fixed extra length of the slow-down zone [m], so it exists at low speed too.",
+        minimum=0.0, maximum=5.0)
+    slowdown_ratio: float = setting(
+        0.5, "Share of the commanded speed kept while something is in the slow-down zone.",
+        minimum=0.0, maximum=1.0)
+    min_height: float = setting(
+        0.12, "Lowest height above the ground [m] that counts: ground roughness and short "
+        "grass are below it.", minimum=0.0, maximum=2.0)
+    max_height: float = setting(
+        0.6, "Highest height above the ground [m] that counts: the rover's body with its "
+        "sensor mast; the canopy above it (shoots hanging into the row) cannot touch it.",
+        minimum=0.1, maximum=5.0)
+    front_range: float = setting(
+        4.0, "How far ahead points are considered [m]; beyond the longest stop and slow-down "
+        "zone at full speed.", minimum=0.5, maximum=30.0)
+    rear_range: float = setting(
+        1.5, "How far behind base_link points are considered [m] (reversing, rotating).",
+        minimum=0.0, maximum=30.0)
+    lateral_range: float = setting(
+        2.0, "Half width of the considered area [m].", minimum=0.3, maximum=30.0)
+    voxel_size: float = setting(
+        0.05, "Cell size [m] the points are counted in.", minimum=0.01, maximum=0.5)
+    min_voxel_points: int = setting(
+        3, "Fewest points a cell needs to be an obstacle: a flying pixel at a depth edge "
+        "is one point, any real surface at camera or lidar density gives several.",
+        minimum=1, maximum=1000)
+    max_points: int = setting(
+        40_000, "The frame is thinned evenly to at most this many points [count]: at 848x480 "
+        "every tenth point still leaves two-centimetre spacing at 3 m.",
+        minimum=1000, maximum=2_000_000)
+    max_frame_age: float = setting(
+        0.35, "A view older than this [s] (no frame from the sensor, or frames refused) "
+        "stops the rover: never move without seeing.", minimum=0.05, maximum=5.0)
+    rotation_margin_deg: float = setting(
+        5.0, "Extra angle [deg] the footprint is swept through beyond its braking angle "
+        "when the rover turns on the spot.", minimum=0.0, maximum=90.0)
+    angular_deceleration: float = setting(
+        2.0, "Angular braking the guard counts on [rad/s^2].", minimum=0.05, maximum=50.0)
+    traversable_vegetation: bool = setting(
+        False, "Low green vegetation (weeds, tall grass) is not an obstacle: every cell of "
+        "its column has a mean excess-green index of at least vegetation_excess_green and "
+        "lies below vegetation_max_height, as in the row fitter.")
+    vegetation_excess_green: float = setting(
+        0.15, "ExG = 2g - r - b from which a cell is vegetation.", minimum=-1.0, maximum=2.0)
+    vegetation_max_height: float = setting(
+        0.5, "Vegetation reaching this height [m] is an obstacle even when green.",
+        minimum=0.0, maximum=3.0)
+    remember_range: float = setting(
+        1.5, "Obstacle points nearer than this to base_link [m] are remembered when they "
+        "leave the sensor's view, until the rays show the space free again.",
+        minimum=0.0, maximum=10.0)
+    remember_travel: float = setting(
+        3.0, "A remembered point is dropped after the rover has moved this far [m] since it "
+        "was seen: its position comes from dead reckoning and drifts.",
+        minimum=0.1, maximum=50.0)
+    ground_tolerance: float = setting(
+        0.05, "Inlier distance [m] of the guard's own ground plane fit.",
+        minimum=0.005, maximum=0.5)
+
+    def validate(self) -> None:
+        check_settings(self)
+        if self.max_height <= self.min_height:
+            raise ValueError("max_height must exceed min_height")
+
+    @property
+    def footprint_front(self) -> float:
+        return self.footprint_offset + 0.5 * self.rover_length
+
+    @property
+    def footprint_rear(self) -> float:
+        return self.footprint_offset - 0.5 * self.rover_length
+
+    def stopping_distance(self, speed: float) -> float:
+        """Distance [m] covered from a frame to standing still at `speed`."""
+        speed = abs(speed)
+        return speed * self.reaction_time + speed * speed / (2.0 * self.deceleration)
+
+    def stopping_speed(self, distance: float) -> float:
+        """The highest speed [m/s] that still stops within `distance`."""
+        if distance <= 0.0:
+            return 0.0
+        a, t = self.deceleration, self.reaction_time
+        return a * (math.sqrt(t * t + 2.0 * distance / a) - t)
+
+
+@dataclass(frozen=True, slots=True)
+class GuardView:
+    """One frame as the guard sees it: obstacle points (M, 3) in base_link at `stamp`."""
+
+    stamp: float
+    obstacles: np.ndarray
+    view: ViewCheck
+    ground: GroundPlane | None = None
+    points: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class GuardDecision:
+    """The command to send and why."""
+
+    linear: float
+    angular: float
+    state: GuardState
+    reason: str = ""
+    # Distance along the command's arc to the first contact [m] (inf: none within reach).
+    free_distance: float = math.inf
+    # Nearest obstacle point to the footprint, in base_link, and its distance [m].
+    nearest: tuple[float, float] | None = None
+    nearest_distance: float = math.inf
+
+    @property
+    def limited(self) -> bool:
+        return self.state is not GuardState.CLEAR
+
+
+@dataclass
+class _Memory:
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    travel: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class CollisionGuard:
+    """Builds a GuardView per sensor frame (`observe`) and limits commands (`limit`)."""
+
+    def __init__(self, config: CollisionGuardConfig | None = None,
+                 sensor: SensorModel | None = None,
+                 visibility: VisibilityConfig | None = None) -> None:
+        self.config = config or CollisionGuardConfig()
+        self.config.validate()
+        self.sensor = sensor
+        self.visibility = visibility or VisibilityConfig()
+        self.visibility.validate()
+        self.view: GuardView | None = None
+        self._memory = _Memory()
+        self._ground: GroundPlane | None = None
+        config = self.config
+        self._box = CropBox(-config.rear_range, config.front_range, -config.lateral_range,
+                            config.lateral_range, -1.0, 1.0)
+        self._search = GroundSearch(band=0.6, inlier_tolerance=config.ground_tolerance,
+                                    max_tilt=math.radians(12.0), max_offset=0.3,
+                                    min_inliers=60, sample_size=800, hypotheses=32)
+
+    def reset(self) -> None:
+        self.view = None
+        self._memory = _Memory()
+        self._ground = None
+
+    # Frames -------------------------------------------------------------------------------
+    def observe(self, points_sensor: np.ndarray, sensor_to_base: np.ndarray, stamp: float,
+                colours: np.ndarray | None = None, pixels: int | None = None,
+                motion: Pose | None = None) -> GuardView:
+        """Take one frame: (N, 3) points in the sensor frame (NaN or zero depth invalid),
+        the 4x4 sensor-to-base transform, optional PCL-packed colours, the organised
+        pixel count (None for an unorganised cloud) and the rover's motion since the
+        previous frame (None: unknown, the memory is cleared).
+
+        Coordinates travel as (3, N) float32 blocks, as in the row fitter: a (3, 3) @ (3, N)
+        product is ten times faster here than the same (N, 3) @ (3, 3) one.
+        """
+        config = self.config
+        points = np.asarray(points_sensor)
+        if points.ndim != 2 or points.shape[1] != 3 or not len(points):
+            points = np.zeros((0, 3), np.float32)
+        stride = max(1, len(points) // config.max_points)
+        sample = np.ascontiguousarray(points[::stride], dtype=np.float32)
+        matrix = np.asarray(sensor_to_base, dtype=np.float64)
+        ground = estimate_ground(ground_candidates(sample, matrix, self._box, self._search),
+                                 self._search, self._ground) if len(sample) else None
+        self._ground = ground
+        levelling = ground.levelling_matrix() if ground is not None else np.eye(4)
+        total = levelling @ matrix
+        levelled = total[:3, :3].astype(np.float32) @ sample.T
+        levelled += total[:3, 3].astype(np.float32)[:, None]
+        finite = np.isfinite(levelled).all(axis=0) & (np.abs(sample).sum(axis=1) > 0.0)
+        levelled = levelled[:, finite]
+        sample_colours = None
+        if colours is not None and len(colours) == len(points):
+            sample_colours = np.asarray(colours).reshape(-1)[::stride][finite]
+        valid = int(np.count_nonzero(finite)) * stride
+        view = check_view(levelled.T, self.sensor, self.visibility, pixels=pixels,
+                          stride=stride, valid_points=valid)
+        observed = self._obstacles(levelled, sample_colours)
+        frame_in_sensor = None
+        if self.sensor is not None and len(self._memory.points):
+            to_sensor = np.linalg.inv(self.sensor.sensor_to_base) @ matrix
+            frame_in_sensor = (to_sensor[:3, :3].astype(np.float32) @ sample[finite].T
+                               + to_sensor[:3, 3].astype(np.float32)[:, None]).T
+        obstacles = self._remember(observed, frame_in_sensor, levelling, motion)
+        if view.only_ground_missing and self._occluded_by(obstacles[len(observed):], view):
+            # The rays toward the ground end on an obstacle remembered in the blind zone:
+            # that obstacle stops the rover, and it is reported as such, not as blindness.
+            view = dataclasses.replace(view, blind=False,
+                                       reason="view occluded by a remembered obstacle")
+        self.view = GuardView(stamp, obstacles, view, ground, len(points))
+        return self.view
+
+    def _occluded_by(self, remembered: np.ndarray, view: ViewCheck) -> bool:
+        """Whether remembered points stand in the sight corridor toward the ground patch."""
+        if not len(remembered) or view.patch is None or self.sensor is None:
+            return False
+        x, y = remembered[:, 0], remembered[:, 1]
+        corridor = ((x >= float(self.sensor.position[0])) & (x <= view.patch[1])
+                    & (np.abs(y) <= self.visibility.ground_patch_half_width))
+        return bool(np.any(corridor))
+
+    def _obstacles(self, levelled: np.ndarray, colours: np.ndarray | None) -> np.ndarray:
+        """Voxel centres (M, 3) of the cells in the height band with enough points, from
+        (3, N) levelled points (z is height above the ground)."""
+        config = self.config
+        x, y, z = levelled[0], levelled[1], levelled[2]
+        band = x >= -config.rear_range
+        band &= x < config.front_range
+        band &= np.abs(y) < config.lateral_range
+        band &= z >= config.min_height
+        band &= z < config.max_height
+        inside = levelled[:, band]
+        if not inside.shape[1]:
+            return np.zeros((0, 3))
+        cells = np.floor(inside.T / config.voxel_size).astype(np.int64)
+        key = (cells[:, 0] << 40) ^ ((cells[:, 1] & 0xFFFFF) << 20) ^ (cells[:, 2] & 0xFFFFF)
+        unique, first, inverse, counts = np.unique(key, return_index=True,
+                                                   return_inverse=True, return_counts=True)
+        keep = counts >= config.min_voxel_points
+        centres = (cells[first] + 0.5) * config.voxel_size
+        if config.traversable_vegetation and colours is not None and len(colours) == len(band):
+            green = np.bincount(inverse, weights=excess_green(colours[band]),
+                                minlength=len(unique)) / np.maximum(counts, 1)
+            keep &= ~self._vegetation(cells[first], centres[:, 2], green)
+        return centres[keep]
+
+    def _vegetation(self, cells: np.ndarray, heights: np.ndarray,
+                    green: np.ndarray) -> np.ndarray:
+        """Cells of columns made only of low green cells."""
+        config = self.config
+        low_green = (green >= config.vegetation_excess_green) & (
+            heights < config.vegetation_max_height)
+        column = (cells[:, 0] << 32) ^ (cells[:, 1] & 0xFFFFFFFF)
+        columns, inverse = np.unique(column, return_inverse=True)
+        other = np.bincount(inverse, weights=~low_green, minlength=len(columns))
+        return other[inverse] == 0
+
+    def _remember(self, observed: np.ndarray, frame_in_sensor: np.ndarray | None,
+                  levelling: np.ndarray, motion: Pose | None) -> np.ndarray:
+        """The frame's obstacles plus remembered ones it cannot see and does not see past.
+
+        frame_in_sensor: the frame's valid points (N, 3) in the sensor's body frame, for the
+        rays through the remembered points (None when nothing is remembered).
+        """
+        config, memory = self.config, self._memory
+        if motion is None or self.sensor is None or config.remember_range <= 0.0:
+            memory = _Memory()
+        elif len(memory.points):
+            moved = np.column_stack([to_frame(memory.points[:, :2], motion),
+                                     memory.points[:, 2]])
+            travel = memory.travel + math.hypot(motion[0], motion[1])
+            unlevel = np.linalg.inv(levelling)
+            in_base = moved @ unlevel[:3, :3].T + unlevel[:3, 3]
+            keep = (travel <= config.remember_travel) & ~self.sensor.in_view(in_base)
+            keep &= ~self._inside_body(moved)
+            if frame_in_sensor is not None and np.any(keep):
+                through = seen_through(self.sensor.into_sensor(in_base), frame_in_sensor)
+                keep &= ~objects_seen_through(moved, through,
+                                              self.sensor.in_directions(in_base))
+            memory = _Memory(moved[keep], travel[keep])
+        near = observed[(np.hypot(observed[:, 0], observed[:, 1]) <= config.remember_range)
+                        & (np.abs(observed[:, 1]) <= self._memory_half_width)]
+        points = np.concatenate([near, memory.points])
+        travel = np.concatenate([np.zeros(len(near)), memory.travel])
+        # One point per cell, the freshest first: a rover standing still would otherwise
+        # add the same cells every frame.
+        cells = np.floor(points / config.voxel_size).astype(np.int64)
+        key = (cells[:, 0] << 40) ^ ((cells[:, 1] & 0xFFFFF) << 20) ^ (cells[:, 2] & 0xFFFFF)
+        first = np.sort(np.unique(key, return_index=True)[1])
+        self._memory = _Memory(points[first], travel[first])
+        return np.concatenate([observed, memory.points])
+
+    @property
+    def _memory_half_width(self) -> float:
+        """Points further to the side cannot be reached before they are seen again: the
+        footprint's turning circle plus a margin."""
+        config = self.config
+        corner = math.hypot(max(abs(config.footprint_front), abs(config.footprint_rear)),
+                            0.5 * config.rover_width)
+        return corner + config.stop_margin + 0.1
+
+    def _inside_body(self, points: np.ndarray) -> np.ndarray:
+        config = self.config
+        return ((points[:, 0] <= config.footprint_front) & (points[:, 0] >= config.footprint_rear)
+                & (np.abs(points[:, 1]) <= 0.5 * config.rover_width))
+
+    # Commands -----------------------------------------------------------------------------
+    def limit(self, linear: float, angular: float, now: float,
+              motion: Pose | None = None) -> GuardDecision:
+        """The command to send at `now` instead of (linear, angular).
+
+        motion: the rover's pose now in its frame at the view's stamp (from odometry or the
+        applied commands); None leaves the points where the view saw them.
+        """
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            return GuardDecision(0.0, 0.0, GuardState.STOPPED, "non-finite command")
+        view = self.view
+        if view is None or not 0.0 <= now - view.stamp <= self.config.max_frame_age:
+            age = "no frame yet" if view is None else f"view {now - view.stamp:.2f} s old"
+            return GuardDecision(0.0, 0.0, GuardState.STALE, age)
+        if view.view.blind:
+            return GuardDecision(0.0, 0.0, GuardState.BLIND, view.view.reason)
+        points = view.obstacles[:, :2]
+        if motion is not None and len(points):
+            points = to_frame(points, motion)
+        points = points[~self._inside_body(np.column_stack([points, np.zeros(len(points))]))]
+        nearest, nearest_distance = self._nearest(points)
+        if abs(linear) < 1e-3 and abs(angular) < 1e-3:
+            return GuardDecision(0.0, 0.0, GuardState.CLEAR, "", math.inf, nearest,
+                                 nearest_distance)
+        if linear < -1e-3 and self.sensor is not None and not self.sensor.sees_all_around:
+            return GuardDecision(0.0, 0.0, GuardState.STOPPED,
+                                 "the sensor cannot see behind the rover", 0.0, nearest,
+                                 nearest_distance)
+        if abs(linear) < 1e-3:
+            return self._rotation(angular, points, nearest, nearest_distance)
+        return self._translation(linear, angular, points, nearest, nearest_distance)
+
+    def _translation(self, linear: float, angular: float, points: np.ndarray,
+                     nearest, nearest_distance: float) -> GuardDecision:
+        """Stop zone: the braking distance at this speed plus the margin; inside it the
+        speed drops to what still stops short of the point (zero at the margin). Slow-down
+        zone: slowdown_time of travel beyond it; inside it the speed is scaled down."""
+        config = self.config
+        stop_zone = config.stopping_distance(linear) + config.stop_margin
+        slow_zone = stop_zone + config.slowdown_time * abs(linear) + config.slowdown_margin
+        free = first_contact(points, linear, angular, slow_zone, config)
+        reason = f"obstacle {free:.2f} m along the path"
+        if free <= stop_zone:
+            scale = config.stopping_speed(free - config.stop_margin) / abs(linear)
+        elif free < slow_zone:
+            scale = config.slowdown_ratio
+        else:
+            return GuardDecision(linear, angular, GuardState.CLEAR, "", free, nearest,
+                                 nearest_distance)
+        scale = min(scale, 1.0)
+        if scale * abs(linear) < 0.01:
+            return GuardDecision(0.0, 0.0, GuardState.STOPPED, reason, free, nearest,
+                                 nearest_distance)
+        return GuardDecision(linear * scale, angular * scale, GuardState.SLOWING, reason, free,
+                             nearest, nearest_distance)
+
+    def _rotation(self, angular: float, points: np.ndarray, nearest,
+                  nearest_distance: float) -> GuardDecision:
+        config = self.config
+        sweep = (abs(angular) * config.reaction_time
+                 + angular * angular / (2.0 * config.angular_deceleration)
+                 + math.radians(config.rotation_margin_deg))
+        if contact_turning(points, math.copysign(sweep, angular), config):
+            return GuardDecision(0.0, 0.0, GuardState.STOPPED,
+                                 "obstacle in the footprint's turning sweep", 0.0, nearest,
+                                 nearest_distance)
+        return GuardDecision(0.0, angular, GuardState.CLEAR, "", math.inf, nearest,
+                             nearest_distance)
+
+    def _nearest(self, points: np.ndarray) -> tuple[tuple[float, float] | None, float]:
+        """The obstacle point nearest the footprint rectangle and its distance."""
+        if not len(points):
+            return None, math.inf
+        config = self.config
+        dx = np.maximum(np.maximum(config.footprint_rear - points[:, 0],
+                                   points[:, 0] - config.footprint_front), 0.0)
+        dy = np.maximum(np.abs(points[:, 1]) - 0.5 * config.rover_width, 0.0)
+        distance = np.hypot(dx, dy)
+        index = int(np.argmin(distance))
+        return (float(points[index, 0]), float(points[index, 1])), float(distance[index])
+
+
+def arc_poses(linear: float, angular: float, distance: float, step: float) -> np.ndarray:
+    """(S, 3) poses of base_link along the constant command's arc, every `step` metres."""
+    count = max(1, math.ceil(distance / step))
+    s = np.linspace(0.0, distance, count + 1) * math.copysign(1.0, linear)
+    curvature = angular / linear
+    theta = curvature * s
+    if abs(curvature) < 1e-6:
+        x, y = s, 0.5 * curvature * s * s
+    else:
+        x, y = np.sin(theta) / curvature, (1.0 - np.cos(theta)) / curvature
+    return np.column_stack([x, y, theta])
+
+
+def _inside_footprint(points: np.ndarray, poses: np.ndarray, config: CollisionGuardConfig,
+                      front_margin: float, side_margin: float) -> np.ndarray:
+    """(S, M): whether each point lies in the expanded footprint at each pose."""
+    dx = points[None, :, 0] - poses[:, 0:1]
+    dy = points[None, :, 1] - poses[:, 1:2]
+    cosine, sine = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    forward = cosine * dx + sine * dy
+    left = -sine * dx + cosine * dy
+    return ((forward <= config.footprint_front + front_margin)
+            & (forward >= config.footprint_rear - front_margin)
+            & (np.abs(left) <= 0.5 * config.rover_width + side_margin))
+
+
+def first_contact(points: np.ndarray, linear: float, angular: float, reach: float,
+                  config: CollisionGuardConfig) -> float:
+    """Distance along the arc [m] at which the footprint (with the side margin) first
+    touches a point; inf when it does not within `reach`."""
+    if not len(points):
+        return math.inf
+    radius = reach + math.hypot(max(abs(config.footprint_front), abs(config.footprint_rear)),
+                                0.5 * config.rover_width) + config.side_margin
+    points = points[np.hypot(points[:, 0], points[:, 1]) <= radius]
+    if not len(points):
+        return math.inf
+    step = 0.5 * config.voxel_size
+    poses = arc_poses(linear, angular, reach, step)
+    inside = _inside_footprint(points, poses, config, 0.0, config.side_margin).any(axis=1)
+    hits = np.flatnonzero(inside)
+    if not len(hits):
+        return math.inf
+    return float(hits[0]) * reach / (len(poses) - 1)
+
+
+def contact_turning(points: np.ndarray, sweep: float, config: CollisionGuardConfig) -> bool:
+    """Whether the footprint (with the stop margin) touches a point while turning on the
+    spot through `sweep` radians."""
+    if not len(points):
+        return False
+    angles = np.linspace(0.0, sweep, max(2, math.ceil(abs(sweep) / math.radians(2.0)) + 1))
+    poses = np.column_stack([np.zeros_like(angles), np.zeros_like(angles), angles])
+    return bool(_inside_footprint(points, poses, config, config.stop_margin,
+                                  config.stop_margin).any())

@@ -61,6 +61,25 @@ class MotionHistory:
         self._times.clear()
         self._commands.clear()
 
+    @property
+    def earliest(self) -> float | None:
+        """Time of the oldest sample kept, or None when empty."""
+        return self._times[0] if self._times else None
+
+    def forward_distance(self, start: float, end: float) -> float:
+        """Path length driven forward between two times [m]: each sample's forward speed
+        until the next sample (or `end`), as in motion()."""
+        if end <= start or not self._times:
+            return 0.0
+        times = list(self._times)
+        total = 0.0
+        for index, begins in enumerate(times):
+            until = times[index + 1] if index + 1 < len(times) else end
+            low, high = max(begins, start), min(until, end)
+            if high > low:
+                total += max(self._commands[index][0], 0.0) * (high - low)
+        return total
+
     def motion(self, start: float, end: float) -> Pose:
         """Pose at `end` in the rover frame at `start` (zero motion before the first command)."""
         pose: Pose = (0.0, 0.0, 0.0)

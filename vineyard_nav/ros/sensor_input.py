@@ -1,0 +1,104 @@
+"""The depth sensor's frames as points: a PointCloud2, or a depth image with its CameraInfo.
+
+The row detector and the supervisor's collision guard both read the raw sensor, each on its
+own subscription (so neither depends on the other being alive), and both need the same
+decoding, the same refusal of bad frames and the same counts for the blind-view check. A
+frame that cannot be decoded is handed to `on_reject` with the reason, never raised.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+
+from vineyard_nav.core.cloud_codec import decode_cloud
+from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
+from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """One frame's valid points (N, 3) in the frame of `header` (optical or body)."""
+
+    header: Any
+    points: np.ndarray
+    # PCL-packed rgb per point (clouds with an rgb field, when asked for), else None.
+    colours: np.ndarray | None
+    # Pixels of an organised frame (depth image, ordered cloud), None for an unorganised one.
+    pixels: int | None
+    # rclpy's message info (DDS source timestamp), or an empty dict.
+    info: dict
+
+
+class SensorInput:
+    """One subscription (two for depth: the image and its CameraInfo) on a node.
+
+    values: the node's parameters; reads input, cloud_topic, depth_topic,
+    camera_info_topic, depth_stride, qos_reliability and qos_depth.
+    """
+
+    def __init__(self, node, values: dict[str, Any], on_frame: Callable[[SensorFrame], None],
+                 on_reject: Callable[[Any, str], None], colour: bool = False,
+                 callback_group=None) -> None:
+        self.node = node
+        self.on_frame = on_frame
+        self.on_reject = on_reject
+        self.colour = colour
+        self.kind = values["input"]
+        self.stride = int(values.get("depth_stride", 1))
+        self.camera_info: Intrinsics | None = None
+        self.projector: DepthProjector | None = None
+        qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
+        events = external_subscription_events()
+        if self.kind == "depth":
+            self.topic = values["depth_topic"]
+            node.create_subscription(Image, self.topic, self._on_depth, qos,
+                                     event_callbacks=events, callback_group=callback_group)
+            node.create_subscription(CameraInfo, values["camera_info_topic"],
+                                     self._on_camera_info, qos,
+                                     event_callbacks=external_subscription_events(),
+                                     callback_group=callback_group)
+        else:
+            self.topic = values["cloud_topic"]
+            node.create_subscription(PointCloud2, self.topic, self._on_cloud, qos,
+                                     event_callbacks=events, callback_group=callback_group)
+
+    def _on_cloud(self, message: PointCloud2, info: dict) -> None:
+        try:
+            cloud = decode_cloud(message, packed_colour=self.colour)
+        except ValueError as error:
+            self.on_reject(message.header, f"malformed cloud: {error}")
+            return
+        pixels = cloud.total_points if cloud.organised else None
+        self.on_frame(SensorFrame(message.header, cloud.xyz, cloud.packed_rgb, pixels,
+                                  info if isinstance(info, dict) else {}))
+
+    def _on_camera_info(self, message: CameraInfo) -> None:
+        try:
+            intrinsics = Intrinsics.from_camera_info(message)
+        except ValueError as error:
+            self.node.get_logger().warning(f"bad CameraInfo: {error}",
+                                           throttle_duration_sec=5.0)
+            return
+        if intrinsics != self.camera_info:
+            self.camera_info = intrinsics
+            self.projector = DepthProjector(intrinsics, stride=self.stride)
+
+    def _on_depth(self, message: Image, info: dict) -> None:
+        if self.projector is None:
+            self.on_reject(message.header, "no CameraInfo received yet for the depth image")
+            return
+        try:
+            points = self.projector.points(depth_image_metres(message))
+        except ValueError as error:
+            self.on_reject(message.header, f"malformed depth image: {error}")
+            return
+        intrinsics = self.projector.intrinsics
+        pixels = len(range(0, intrinsics.width, self.stride)) * len(
+            range(0, intrinsics.height, self.stride))
+        self.on_frame(SensorFrame(message.header, points, None, pixels,
+                                  info if isinstance(info, dict) else {}))

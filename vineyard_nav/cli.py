@@ -33,9 +33,9 @@ def _bringup(arguments: argparse.Namespace) -> int:
 
 
 def _bench(arguments: argparse.Namespace) -> int:
-    from vineyard_nav.tools import benchmarks
+    from vineyard_nav.tools.benchmarks.command import main
 
-    return benchmarks.main(arguments.what, as_json=arguments.json, quick=arguments.quick)
+    return main(arguments.what, as_json=arguments.json, quick=arguments.quick)
 
 
 def _demo(arguments: argparse.Namespace) -> int:
@@ -45,13 +45,13 @@ def _demo(arguments: argparse.Namespace) -> int:
 
 
 def _eval(arguments: argparse.Namespace) -> int:
-    from vineyard_nav.tools.evaluate import main
+    from vineyard_nav.tools.evaluation.evaluate import main
 
     return main(arguments)
 
 
 def _replay(arguments: argparse.Namespace) -> int:
-    from vineyard_nav.tools.replay import main
+    from vineyard_nav.tools.replay.command import main
 
     return main(arguments)
 

@@ -7,7 +7,7 @@ import pytest
 
 from conftest import assert_robot_commands_within_limits, next_domain_id
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
 
 SHORT_ROW = {"name": "short_straight", "seed": 4, "rover": "jackal", "lane_mode": "centre",
              "row": {"shape": "straight", "length": 8.0, "spacing": 1.5},

@@ -4,8 +4,8 @@ from test_closed_loop_dds import SHORT_ROW
 
 from conftest import next_domain_id
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
-from vineyard_nav.tools.faults import FaultCase, judge
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.evaluation.faults import FaultCase, judge
 
 BLACKOUT = FaultCase("camera blackout", "stop within 0.5 s, resume when data returns",
                      [(3.0, {"fault_blackout": True}), (5.0, {"fault_blackout": False})],

@@ -8,7 +8,7 @@ import pytest
 
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.lockstep import LockstepOptions, describe, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
 
 
 def short(name: str, length: float = 8.0) -> Scenario:

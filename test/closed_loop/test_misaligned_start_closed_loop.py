@@ -27,7 +27,11 @@ from conftest import (
 )
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import (
+    ClosedLoopOptions,
+    ClosedLoopResult,
+    run_closed_loop,
+)
 
 LENGTH = 8.0  # [m] of row
 DRIVING = ("fallback", "nmpc")  # the sources that steer the rover out of its start pose

@@ -13,7 +13,11 @@ import pytest
 
 from conftest import assert_robot_commands_within_limits, next_domain_id
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import (
+    ClosedLoopOptions,
+    ClosedLoopResult,
+    run_closed_loop,
+)
 
 BOX_ALONG, BOX_LATERAL, BOX_SIZE = 4.0, 0.3, 0.3
 SHORT_OBSTACLE_ROW = {

@@ -28,7 +28,11 @@ from conftest import (
     supervisor_transitions,
 )
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import (
+    ClosedLoopOptions,
+    ClosedLoopResult,
+    run_closed_loop,
+)
 
 ROW = {"name": "start_stop_straight", "seed": 4, "rover": "jackal", "lane_mode": "centre",
        "row": {"shape": "straight", "length": 8.0, "spacing": 1.5},

@@ -17,7 +17,11 @@ import pytest
 
 from conftest import assert_robot_commands_within_limits, next_domain_id
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, ClosedLoopResult, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import (
+    ClosedLoopOptions,
+    ClosedLoopResult,
+    run_closed_loop,
+)
 
 SHORT_TARGET_ROW = {
     "name": "short_target_box", "seed": 9, "rover": "jackal", "lane_mode": "centre",

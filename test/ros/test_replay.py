@@ -19,8 +19,8 @@ from rclpy.parameter import Parameter
 
 from conftest import REPOSITORY, as_a_background_job, spin_until
 from vineyard_nav.cli import main as cli
-from vineyard_nav.tools.bag_io import BagWriter, InputError, open_bag
-from vineyard_nav.tools.replay import (
+from vineyard_nav.tools.bags.bag_io import BagWriter, InputError, open_bag
+from vineyard_nav.tools.replay.command import (
     _restamped,
     bench_replay,
     format_bench,

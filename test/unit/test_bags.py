@@ -12,7 +12,7 @@ import pytest
 from conftest import REPOSITORY
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.transforms import camera_to_base_matrix, rotation_from_quaternion
-from vineyard_nav.tools.bag_io import (
+from vineyard_nav.tools.bags.bag_io import (
     InputError,
     chain_to_base,
     find_camera_source,
@@ -21,7 +21,7 @@ from vineyard_nav.tools.bag_io import (
     storage_of,
     topic_summaries,
 )
-from vineyard_nav.tools.record import RecordOptions, quaternion_from_rotation, record
+from vineyard_nav.tools.bags.record import RecordOptions, quaternion_from_rotation, record
 
 BAGS = REPOSITORY / "bags"
 SAMPLES = {

@@ -12,14 +12,14 @@ from hypothesis import strategies as st
 
 from conftest import REPOSITORY
 from vineyard_nav.core.cloud_codec import FLOAT32, UINT16, FieldSpec, decode_cloud
-from vineyard_nav.tools.bag_io import TYPESTORE, open_bag
-from vineyard_nav.tools.cloud_cdr import (
+from vineyard_nav.tools.bags.bag_io import TYPESTORE, open_bag
+from vineyard_nav.tools.bags.cloud_cdr import (
     POINTCLOUD2,
     cloud_xyz,
     parse_pointcloud2,
     standard_layout,
 )
-from vineyard_nav.tools.record import RecordOptions, record
+from vineyard_nav.tools.bags.record import RecordOptions, record
 
 BAGS = REPOSITORY / "bags"
 CLOUD_TOPICS = ("/camera/camera/depth/color/points", "/velodyne_points")

@@ -1,6 +1,6 @@
 """The fault table: stop columns only where a stop is expected."""
 
-from vineyard_nav.tools.faults import format_faults
+from vineyard_nav.tools.evaluation.faults import format_faults
 
 
 def row(expects_stop: bool) -> dict:

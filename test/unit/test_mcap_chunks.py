@@ -11,15 +11,15 @@ from pathlib import Path
 import pytest
 
 from conftest import REPOSITORY
-from vineyard_nav.tools.bag_io import open_bag
-from vineyard_nav.tools.mcap_chunks import (
+from vineyard_nav.tools.bags.bag_io import open_bag
+from vineyard_nav.tools.bags.mcap_chunks import (
     CHUNK_HEAD,
     CRC_AT,
     FOOTER_BYTES,
     ChunkReader,
     McapError,
 )
-from vineyard_nav.tools.record import RecordOptions, record
+from vineyard_nav.tools.bags.record import RecordOptions, record
 
 BAGS = REPOSITORY / "bags"
 
@@ -123,7 +123,7 @@ def test_chunk_checksums_are_checked_as_rosbags_checks_them(recorded, tmp_path):
 def test_overlapping_chunks_are_left_to_rosbags(recorded, tmp_path, monkeypatch):
     chunks = ChunkReader.open(storage(recorded), ["/camera/camera/depth/color/points"])
     first, second = chunks.chunks[:2]
-    from vineyard_nav.tools import mcap_chunks
+    from vineyard_nav.tools.bags import mcap_chunks
 
     original = mcap_chunks.ChunkReader._chunk_index
 

@@ -405,7 +405,7 @@ def test_naive_setup_solves_the_same_problem():
 
 
 def test_bench_runs_and_formats_a_table():
-    from vineyard_nav.tools import bench_nmpc
+    from vineyard_nav.tools.benchmarks import bench_nmpc
 
     result = bench_nmpc.run(horizons=(10,), obstacle_counts=(5,), steps=8)
     (row,) = result["rows"]

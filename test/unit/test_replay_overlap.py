@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from conftest import REPOSITORY
-from vineyard_nav.tools import bag_io
-from vineyard_nav.tools.prefetch import Prefetcher
-from vineyard_nav.tools.replay import run_offline
+from vineyard_nav.tools.bags import bag_io
+from vineyard_nav.tools.replay.command import run_offline
+from vineyard_nav.tools.replay.prefetch import Prefetcher
 
 BAGS = REPOSITORY / "bags"
 

@@ -704,7 +704,7 @@ def test_any_plausible_row_fits(angle, offset, half_width, seed):
 
 # Bench -----------------------------------------------------------------------------------
 def test_bench_reports_both_pipelines_on_its_synthetic_frame():
-    from vineyard_nav.tools import bench_perception
+    from vineyard_nav.tools.benchmarks import bench_perception
 
     frame = bench_perception.synthetic_frame(424, 240, seed=0)
     assert frame.shape == (424 * 240, 3) and frame.dtype == np.float32

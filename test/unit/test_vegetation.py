@@ -10,7 +10,7 @@ from vineyard_nav.core.row_fitting import RowFitter, RowFitterConfig
 from vineyard_nav.core.vegetation import excess_green, traversable, vegetation_voxels
 from vineyard_nav.ros.messages import realsense_cloud
 from vineyard_nav.sim.simulation import Simulation
-from vineyard_nav.tools.closed_loop import resolve_scenario
+from vineyard_nav.tools.evaluation.closed_loop import resolve_scenario
 
 WEED_GREEN, GREY, ORANGE, BROWN = (80, 125, 45), (140, 140, 140), (255, 140, 0), (110, 90, 70)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
-from vineyard_nav.tools.table import format_table
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.evaluation.table import format_table
 
 
 def _progress_bar():

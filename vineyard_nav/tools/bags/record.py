@@ -1,6 +1,6 @@
 """Record the built-in simulator into a ROS 2 bag, with the ground truth the bag alone lacks.
 
-    python -m vineyard_nav.tools.record --scenario straight_1p5 --frames 30 \
+    python -m vineyard_nav.tools.bags.record --scenario straight_1p5 --frames 30 \
         --output bags/straight_cloud [--storage mcap|sqlite3] [--cloud] [--depth] [--lidar] \
         [--resolution 424x240]
 
@@ -36,7 +36,7 @@ from vineyard_nav.sim.lidar import Lidar, LidarModel, LidarScan
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.sim.world import VineyardWorld
-from vineyard_nav.tools.bag_io import TYPESTORE, BagWriter, InputError, qos
+from vineyard_nav.tools.bags.bag_io import TYPESTORE, BagWriter, InputError, qos
 
 CLOUD_TOPIC = "/camera/camera/depth/color/points"
 DEPTH_TOPIC = "/camera/camera/depth/image_rect_raw"
@@ -331,7 +331,7 @@ def _resolution(text: str) -> tuple[int, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m vineyard_nav.tools.record",
+    parser = argparse.ArgumentParser(prog="python -m vineyard_nav.tools.bags.record",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="straight_1p5", help="name or YAML path")
     parser.add_argument("--frames", type=int, default=30)

@@ -14,7 +14,11 @@ from typing import Any
 
 import psutil
 
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, resolve_scenario, run_closed_loop
+from vineyard_nav.tools.evaluation.closed_loop import (
+    ClosedLoopOptions,
+    resolve_scenario,
+    run_closed_loop,
+)
 
 
 def soak_scenario(minutes: float, speed: float = 0.4):

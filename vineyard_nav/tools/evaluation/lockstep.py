@@ -32,7 +32,7 @@ from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
 from vineyard_nav.supervision.tree import Supervisor
-from vineyard_nav.tools.closed_loop import ground_truth_log, resolve_scenario
+from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
 
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
 

@@ -10,8 +10,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from vineyard_nav.tools.closed_loop import ClosedLoopOptions, run_closed_loop
-from vineyard_nav.tools.table import format_table
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.evaluation.table import format_table
 
 SUITE = ("straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_right_lane",
          "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start")
@@ -26,7 +26,7 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
         for name, seed in bar:
             bar.set_postfix_str(f"{name} seed {seed}")
             if lockstep:
-                from vineyard_nav.tools.lockstep import LockstepOptions, run_lockstep
+                from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
 
                 result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
             else:
@@ -39,7 +39,7 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
 
 
 def run_faults(output: Path, scenario: str = "straight_1p5") -> list[dict[str, Any]]:
-    from vineyard_nav.tools.faults import FAULT_CASES, judge
+    from vineyard_nav.tools.evaluation.faults import FAULT_CASES, judge
 
     rows = []
     with tqdm(FAULT_CASES, desc="faults", unit="case") as bar:
@@ -59,14 +59,14 @@ def main(arguments: argparse.Namespace) -> int:
     output: Path = arguments.output
     output.mkdir(parents=True, exist_ok=True)
     if arguments.suite == "faults" and arguments.soak > 0:
-        from vineyard_nav.tools.soak import format_soak, run_soak
+        from vineyard_nav.tools.evaluation.soak import format_soak, run_soak
 
         samples = run_soak(arguments.soak, output / "soak")
         print(format_soak(samples))
         (output / "soak.json").write_text(json.dumps(samples, indent=2, default=float))
         return 0
     if arguments.suite == "faults":
-        from vineyard_nav.tools.faults import format_faults
+        from vineyard_nav.tools.evaluation.faults import format_faults
 
         rows = run_faults(output)
         print(format_faults(rows))

@@ -20,7 +20,7 @@ def _limit_threads() -> None:
 def perception(quick: bool) -> tuple[dict[str, Any], str]:
     from vineyard_nav.core.row_fitting import RowFitterConfig
     from vineyard_nav.sim.frames import realistic_row_frame
-    from vineyard_nav.tools import bench_perception
+    from vineyard_nav.tools.benchmarks import bench_perception
 
     frames: dict[str, list] = {}
     camera_to_base = None
@@ -37,7 +37,7 @@ def perception(quick: bool) -> tuple[dict[str, Any], str]:
 
 
 def nmpc(quick: bool) -> tuple[dict[str, Any], str]:
-    from vineyard_nav.tools import bench_nmpc
+    from vineyard_nav.tools.benchmarks import bench_nmpc
 
     if quick:
         result = bench_nmpc.run(horizons=(20,), obstacle_counts=(0, 100))
@@ -47,7 +47,7 @@ def nmpc(quick: bool) -> tuple[dict[str, Any], str]:
 
 
 def replay(quick: bool) -> tuple[dict[str, Any], str]:
-    from vineyard_nav.tools.replay import bench_replay, format_bench
+    from vineyard_nav.tools.replay.command import bench_replay, format_bench
 
     result = bench_replay(quick=quick)
     return result, format_bench(result)

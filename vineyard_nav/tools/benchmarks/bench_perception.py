@@ -4,8 +4,8 @@ Both read the same optical-frame frames and include the camera transform. The li
 (Open3D voxel_down_sample and remove_statistical_outlier of the whole cloud, then the crop)
 shares every later step, so the line difference isolates what the reordering changes.
 
-Standalone: `python -m vineyard_nav.tools.bench_perception [--json] [--repeats N]` measures
-synthetic D455-like frames; `vineyard-nav bench perception` feeds simulator frames.
+Standalone: `python -m vineyard_nav.tools.benchmarks.bench_perception [--json] [--repeats N]`
+measures synthetic D455-like frames; `vineyard-nav bench perception` feeds simulator frames.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ from vineyard_nav.core.transforms import (
     transform_points,
 )
 from vineyard_nav.parameters import check_all, defaults
-from vineyard_nav.tools.bag_io import (
+from vineyard_nav.tools.bags.bag_io import (
     TF_MESSAGE,
     BadFrame,
     CameraSource,
@@ -55,7 +55,7 @@ from vineyard_nav.tools.bag_io import (
     storage_of,
     topic_summaries,
 )
-from vineyard_nav.tools.prefetch import Prefetcher
+from vineyard_nav.tools.replay.prefetch import Prefetcher
 
 PROGRAM = "vineyard-nav replay"
 CAMERA_RATE = 30.0
@@ -415,14 +415,14 @@ def write_outputs(run: OfflineRun, output: Path, plots: bool, settings: Settings
         + yaml.safe_dump({"/**": {"ros__parameters": run.summary["camera_parameters"]}}))
     files = [csv_path, json_path, summary_path, parameters_path]
     if plots:
-        from vineyard_nav.tools import replay_plots
+        from vineyard_nav.tools.replay.plots import plot_timeline, plot_top_view
 
         title = f"{run.source.topic} ({run.source.layout})"
-        files.append(replay_plots.plot_timeline(output / "timeline.png", run.records, title))
+        files.append(plot_timeline(output / "timeline.png", run.records, title))
         if run.snapshot is not None:
             from vineyard_nav.nodes.row_detector import fitter_config
 
-            files.append(replay_plots.plot_top_view(
+            files.append(plot_top_view(
                 output / "top_view.png", run.snapshot, fitter_config(settings.detector),
                 title))
     return files
@@ -620,7 +620,7 @@ def bench_replay(quick: bool = False, bags: list[Path] | None = None,
                  frames: int | None = None) -> dict[str, Any]:
     """Offline frames per second on RealSense-cloud bags recorded here (uncompressed, so the
     figure is the pipeline's, not zstd's), plus any given bags."""
-    from vineyard_nav.tools.record import RecordOptions, record
+    from vineyard_nav.tools.bags.record import RecordOptions, record
 
     frames = frames or (8 if quick else 30)
     rows = []

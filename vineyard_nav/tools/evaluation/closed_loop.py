@@ -30,7 +30,7 @@ from vineyard_nav.paths import (
 )
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
-from vineyard_nav.tools.ground_truth import ClearanceField
+from vineyard_nav.tools.evaluation.ground_truth import ClearanceField
 
 # A fault schedule entry: at this many seconds after the rover first moves, set these
 # simulator parameters (e.g. {"fault_blackout": True}).
@@ -121,7 +121,7 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
     from rclpy.parameter import Parameter
 
     from vineyard_nav.sim.node import SimulatorNode
-    from vineyard_nav.tools.monitor import GraphMonitor
+    from vineyard_nav.tools.evaluation.monitor import GraphMonitor
 
     scenario = resolve_scenario(options.scenario, options.seed)
     output = options.output or Path("output") / "runs" / f"{scenario.name}_{options.seed}"
@@ -362,7 +362,7 @@ def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
 
 
 def _write(result: ClosedLoopResult, output: Path) -> None:
-    from vineyard_nav.tools.plots import plot_run
+    from vineyard_nav.tools.evaluation.plots import plot_run
 
     metrics = {k: v for k, v in result.metrics.items()}
     document = {"scenario": result.scenario.name, "seed": result.scenario.seed,

@@ -34,8 +34,8 @@ from rosbags.typesys import Stores, get_typestore
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
 from vineyard_nav.core.transforms import rotation_from_quaternion
-from vineyard_nav.tools.cloud_cdr import cloud_xyz, parse_pointcloud2, standard_layout
-from vineyard_nav.tools.mcap_chunks import ChunkReader
+from vineyard_nav.tools.bags.cloud_cdr import cloud_xyz, parse_pointcloud2, standard_layout
+from vineyard_nav.tools.bags.mcap_chunks import ChunkReader
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 IMAGE = "sensor_msgs/msg/Image"
@@ -371,7 +371,7 @@ def chain_to_base(transforms: dict[str, tuple[str, np.ndarray]], base_frame: str
     return None
 
 
-# Ground-truth sidecar (bags made by vineyard_nav.tools.record) ------------------------------
+# Ground-truth sidecar (bags made by vineyard_nav.tools.bags.record) -------------------------
 def read_ground_truth(directory: Path) -> dict[float, dict[str, Any]] | None:
     """Truth frames by stamp (microseconds), or None when the bag has no sidecar."""
     path = directory / "ground_truth.json"

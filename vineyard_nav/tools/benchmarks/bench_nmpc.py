@@ -6,7 +6,7 @@ The naive setup is the same formulation built as do-mpc builds it: MX graph with
 cold start, every obstacle point constrained at every stage. The trajectory difference shows
 that the speed-up does not come from solving a different problem.
 
-Run with `python -m vineyard_nav.tools.bench_nmpc [--json]`.
+Run with `python -m vineyard_nav.tools.benchmarks.bench_nmpc [--json]`.
 """
 
 from __future__ import annotations

@@ -20,13 +20,10 @@ from rclpy.parameter import Parameter
 from conftest import REPOSITORY, as_a_background_job, spin_until
 from vineyard_nav.cli import main as cli
 from vineyard_nav.tools.bags.bag_io import BagWriter, InputError, open_bag
-from vineyard_nav.tools.replay.command import (
-    _restamped,
-    bench_replay,
-    format_bench,
-    load_parameter_file,
-    mount_parameters,
-)
+from vineyard_nav.tools.benchmarks.bench_replay import bench_replay, format_bench
+from vineyard_nav.tools.replay.extrinsics import mount_parameters
+from vineyard_nav.tools.replay.publish import _restamped
+from vineyard_nav.tools.replay.settings import load_parameter_file
 
 BAGS = REPOSITORY / "bags"
 CLOUD_BAG, DEPTH_BAG, LIDAR_BAG = (BAGS / name for name in (

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import REPOSITORY
 from vineyard_nav.tools.bags import bag_io
-from vineyard_nav.tools.replay.command import run_offline
+from vineyard_nav.tools.replay.offline import run_offline
 from vineyard_nav.tools.replay.prefetch import Prefetcher
 
 BAGS = REPOSITORY / "bags"

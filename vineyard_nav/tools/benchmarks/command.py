@@ -47,7 +47,7 @@ def nmpc(quick: bool) -> tuple[dict[str, Any], str]:
 
 
 def replay(quick: bool) -> tuple[dict[str, Any], str]:
-    from vineyard_nav.tools.replay.command import bench_replay, format_bench
+    from vineyard_nav.tools.benchmarks.bench_replay import bench_replay, format_bench
 
     result = bench_replay(quick=quick)
     return result, format_bench(result)

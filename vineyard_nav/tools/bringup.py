@@ -32,10 +32,9 @@ MODULES = {
     "supervisor": "vineyard_nav.nodes.supervisor",
     "simulator": "vineyard_nav.sim.node",
 }
-# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and should
-# yield to the row detector and the NMPC when they compete for the cores. (Measured alone it
-# moved target_box's cloud-to-command p95 only from 76 to 72 ms, within this machine's
-# noise; the shared-memory profile, 72 to 40 ms, did most.)
+# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and yields
+# to the row detector and the NMPC when they compete for the cores, trading its own latency
+# for theirs (`vineyard-nav eval --scenarios target_box`, column cloud-to-cmd p95).
 NICENESS = {"target_detector": 5}
 
 

@@ -1,9 +1,9 @@
 """A recorded sensor_msgs/PointCloud2's CDR bytes to its points, without rosbags' detours.
 
 rosbags' generic deserialiser copies the whole message (it slices off the 4-byte CDR header)
-and walks it field by field: about 5 ms for a 7 MB 848x480 RealSense cloud. The standard
-message has a fixed layout, so parse_pointcloud2 reads it with a few struct calls (under
-0.1 ms) and hands the data back as a zero-copy numpy view into the raw buffer. It is
+and walks it field by field, which for a 7 MB 848x480 RealSense cloud costs milliseconds a
+frame. The standard message has a fixed layout, so parse_pointcloud2 reads it with a few
+struct calls and hands the data back as a zero-copy numpy view into the raw buffer. It is
 deliberately narrow: little-endian CDR of the standard definition only. For anything else
 (big-endian, a bag whose PointCloud2 definition differs, truncated or trailing bytes, bad
 strings) it returns None and the caller uses rosbags, so malformed messages still fail with
@@ -11,9 +11,9 @@ rosbags' own reasons. The result has the attributes decode_cloud and replay read
 
 cloud_xyz then takes the points out for the common layout (x, y, z float32 at 0/4/8, as
 RealSense, Velodyne and most drivers send them) with one 12-byte block copy per point and an
-all-finite test over the whole array: exactly decode_cloud's xyz, in about 2.5 ms where
-decode_cloud takes about 14 on a 848x480 frame (it copies three float columns and tests the
-rows one by one).
+all-finite test over the whole array: exactly decode_cloud's xyz, several times faster than
+decode_cloud, which copies three float columns and tests the rows one by one
+(`vineyard-nav bench replay`, column read, measures the whole read).
 """
 
 from __future__ import annotations

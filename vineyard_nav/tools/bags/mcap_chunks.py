@@ -1,18 +1,19 @@
 """Messages straight out of an indexed MCAP file's chunks, without a copy per message.
 
 rosbags' MCAP reader copies every message three times on its way out (the chunk, the record,
-its payload), each copy holding the GIL; for a 7 MB 848x480 cloud that was about 9 ms of CPU
-a frame. This reader maps the file and hands out memoryviews into the mapping (into the
-decompressed chunk for compressed ones), checking each chunk's CRC as rosbags does: the only
-copy left of an uncompressed cloud is the x, y, z the row fitter gets. The mapping lives as
-long as any view into it (it is never closed explicitly); a file truncated while being
-replayed would fault, as any memory-mapped reader would.
+its payload), each copy holding the GIL: milliseconds of CPU a frame for a 7 MB 848x480
+cloud (`vineyard-nav bench replay`, column read, measures the whole read). This reader maps
+the file and hands out memoryviews into the mapping (into the decompressed chunk for
+compressed ones), checking each chunk's CRC as rosbags does: the only copy left of an
+uncompressed cloud is the x, y, z the row fitter gets. The mapping lives as long as any view
+into it (it is never closed explicitly); a file truncated while being replayed would fault,
+as any memory-mapped reader would.
 
 It yields what rosbags would, in the same order: the wanted channels' messages within each
 chunk's time range, sorted by log time inside a chunk, chunk after chunk. It only takes files
 where that order is certain (a summary with chunk indexes, chunks that do not overlap in time,
 a compression rosbags knows); for anything else ChunkReader.open returns None and the caller
-reads through rosbags, so unusual or damaged files behave exactly as before.
+reads through rosbags, so unusual or damaged files behave exactly as with rosbags alone.
 """
 
 from __future__ import annotations

@@ -63,9 +63,9 @@ def run_offline(bag: Path, topic: str | None = None, params: Path | None = None,
 
     With overlap, reading and the row fit run in a second thread a frame or two ahead of the
     NMPC, so the two use both cores (the same results, in the same order, as the sequential
-    loop without it). Measured on the quiet 2-core machine at 848x480: about 60 frames/s
-    sequential, 80 overlapped; a third thread (reading apart from the fit) was no faster and
-    used more CPU, the GIL being what the threads then wait for.
+    loop without it). Reading and fitting share one thread: a third would add CPU and no
+    speed, the threads then waiting on the GIL. `vineyard-nav bench replay` measures the
+    frames per second.
     """
     from tqdm import tqdm
 

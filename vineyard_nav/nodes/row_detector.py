@@ -25,12 +25,10 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from rclpy.time import Time
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
+from sensor_msgs.msg import PointCloud2, TimeReference
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from vineyard_nav.core.cloud_codec import decode_cloud
-from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import MotionHistory
 from vineyard_nav.core.row_fitting import (
@@ -60,12 +58,11 @@ from vineyard_nav.ros.node_tools import (
     GraphNode,
     applied_command,
     command_qos,
-    external_subscription_events,
     run_node,
-    sensor_qos,
     stamp_seconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.ros.sensor_input import SensorFrame, SensorInput
 
 SHARED = {"safety_margin", "lane_mode"}
 FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
@@ -108,7 +105,6 @@ class RowDetector(GraphNode):
         self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(self._configure)
         values = self.parameters.values
-        qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
         self.lane_publisher = self.create_publisher(PolygonStamped, "row/lane", command_qos())
         self.borders_publisher = self.create_publisher(PolygonStamped, "row/borders",
                                                        command_qos())
@@ -122,8 +118,6 @@ class RowDetector(GraphNode):
                                  command_qos())
         self.markers_publisher = self.create_publisher(MarkerArray, "row/markers", 1)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.camera_info: Intrinsics | None = None
-        self.projector: DepthProjector | None = None
         self.total_times = RollingTimes()
         self.transport_times = RollingTimes()  # publication to arrival [ms]
         self.frames = 0
@@ -136,17 +130,9 @@ class RowDetector(GraphNode):
         self.last_command_time = float("-inf")
         self.memory_stamp: float | None = None
         self._configure(values)
-        if values["input"] == "depth":
-            self.create_subscription(Image, values["depth_topic"], self._on_depth, qos,
-                                     event_callbacks=external_subscription_events())
-            self.create_subscription(CameraInfo, values["camera_info_topic"],
-                                     self._on_camera_info, qos,
-                                     event_callbacks=external_subscription_events())
-            source = values["depth_topic"]
-        else:
-            self.create_subscription(PointCloud2, values["cloud_topic"], self._on_cloud, qos,
-                                     event_callbacks=external_subscription_events())
-            source = values["cloud_topic"]
+        self.sensor = SensorInput(self, values, self._on_frame, self._reject,
+                                  colour=values["traversable_vegetation"])
+        source = self.sensor.topic
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f"row detector on {source} ({values['qos_reliability']}, depth "
@@ -168,45 +154,15 @@ class RowDetector(GraphNode):
             self.last_command_time = applied[0]
 
     # Inputs -------------------------------------------------------------------------------
-    def _on_cloud(self, message: PointCloud2, info: dict) -> None:
-        if not self._accept(message.header):
+    def _on_frame(self, frame: SensorFrame) -> None:
+        if not self._accept(frame.header):
             return
-        self._note_arrival(message.header, info)
-        try:
-            cloud = decode_cloud(message, packed_colour=self.fitter.config.traversable_vegetation)
-        except ValueError as error:
-            self._reject(message.header, f"malformed cloud: {error}")
-            return
-        if self.fitter.config.traversable_vegetation and cloud.packed_rgb is None:
+        self._note_arrival(frame.header, frame.info)
+        if self.fitter.config.traversable_vegetation and frame.colours is None:
             self.get_logger().warning(
-                "traversable_vegetation needs a coloured cloud (rgb field); this one has none, "
-                "so every obstacle point is kept", throttle_duration_sec=10.0)
-        self._process(cloud.xyz, message.header, cloud.packed_rgb)
-
-    def _on_camera_info(self, message: CameraInfo) -> None:
-        try:
-            intrinsics = Intrinsics.from_camera_info(message)
-        except ValueError as error:
-            self.get_logger().warning(f"bad CameraInfo: {error}", throttle_duration_sec=5.0)
-            return
-        if intrinsics != self.camera_info:
-            self.camera_info = intrinsics
-            self.projector = DepthProjector(intrinsics,
-                                            stride=self.parameters.values["depth_stride"])
-
-    def _on_depth(self, message: Image, info: dict) -> None:
-        if not self._accept(message.header):
-            return
-        self._note_arrival(message.header, info)
-        if self.projector is None:
-            self._reject(message.header, "no CameraInfo received yet for the depth image")
-            return
-        try:
-            points = self.projector.points(depth_image_metres(message))
-        except ValueError as error:
-            self._reject(message.header, f"malformed depth image: {error}")
-            return
-        self._process(points, message.header)
+                "traversable_vegetation needs a coloured cloud (rgb field); this input has "
+                "none, so every obstacle point is kept", throttle_duration_sec=10.0)
+        self._process(frame.points, frame.header, frame.colours)
 
     def _accept(self, header) -> bool:
         expected = self.parameters.values["camera_frame"]

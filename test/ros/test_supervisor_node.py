@@ -1,17 +1,27 @@
-"""The supervisor node through real DDS: forwarding, clamping, stop/start, emergency stop."""
+"""The supervisor node through real DDS: forwarding, clamping, the collision guard on the
+raw cloud, stop/start (silent when no mission runs), emergency stops."""
 
 import time
 
 import pytest
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
 from conftest import spin_until
 from vineyard_nav.core.geometry import Lane, Line
-from vineyard_nav.nodes.supervisor import SupervisorNode, clamp_command
-from vineyard_nav.ros.messages import lane_to_polygon, make_header, make_twist_stamped
+from vineyard_nav.nodes.supervisor import SupervisorNode
+from vineyard_nav.ros.messages import (
+    lane_to_polygon,
+    make_header,
+    make_twist_stamped,
+    realsense_cloud,
+)
+from vineyard_nav.sim.frames import realistic_row_frame
+
+CAMERA_TOPIC = "/camera/camera/depth/color/points"
 
 STRAIGHT_ROW = Lane(Line(0.0, 0.75), Line(0.0, -0.75))  # along the rover's heading
 
@@ -35,12 +45,21 @@ class Rig:
         self.borders = self.peer.create_publisher(PolygonStamped, "row/borders", 10)
         self.nmpc = self.peer.create_publisher(TwistStamped, "nmpc/cmd_vel", 10)
         self.estop = self.peer.create_publisher(Bool, "emergency_stop", 10)
+        self.platform_estop = self.peer.create_publisher(Bool, "platform/emergency_stop", 10)
+        self.camera = self.peer.create_publisher(PointCloud2, CAMERA_TOPIC, 10)
+        self.points, self.rgb, _ = realistic_row_frame()
 
-    def drive(self, seconds: float, linear=0.3, angular=0.1, status="ok"):
+    def drive(self, seconds: float, linear=0.3, angular=0.1, status="ok", camera=True):
+        """Row frames at 15 Hz: the camera's cloud (an open row ahead), the row detector's
+        status and borders, the NMPC's command."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
+            now = self.peer.get_clock().now().to_msg()
+            if camera:
+                self.camera.publish(realsense_cloud(
+                    self.points, self.rgb, make_header("camera_depth_optical_frame", now)))
             self.status.publish(String(data=status))
-            header = make_header("base_link", self.peer.get_clock().now().to_msg())
+            header = make_header("base_link", now)
             self.borders.publish(lane_to_polygon(STRAIGHT_ROW, header))
             self.nmpc.publish(make_twist_stamped(linear, angular, header))
             spin_until(self.executor, lambda: False, timeout=1 / 15)
@@ -53,18 +72,11 @@ class Rig:
         return future.result()
 
 
-def test_clamp_command_never_exceeds_limits_or_passes_nan():
-    values = {"min_linear_speed": 0.0, "max_linear_speed": 0.4, "max_angular_speed": 0.5}
-    assert clamp_command(3.0, -9.0, values) == (0.4, -0.5)
-    assert clamp_command(-1.0, 0.2, values) == (0.0, 0.2)
-    assert clamp_command(float("nan"), 0.2, values) == (0.0, 0.0)
-
-
 def test_forwards_clamped_nmpc_command_only_when_started(executor, ros_context):
     rig = Rig(executor, ros_context, max_linear_speed=0.4)
     assert spin_until(executor, lambda: rig.peer.count_publishers("cmd_vel") > 0)
     rig.drive(0.5, linear=0.9)
-    assert rig.commands and all(c.linear.x == 0.0 for c in rig.commands)  # idle: zeros
+    assert not rig.commands  # idle: silent, so other cmd_vel publishers can drive
     assert rig.call("start").success
     rig.commands.clear()
     rig.drive(0.6, linear=0.9)
@@ -76,9 +88,50 @@ def test_forwards_clamped_nmpc_command_only_when_started(executor, ros_context):
     rig.drive(0.3, status="ok")
     assert rig.call("stop").success
     rig.commands.clear()
-    rig.drive(0.3)
-    assert rig.commands and all(c.linear.x == 0.0 for c in rig.commands)
+    rig.drive(0.6)
+    # A few zeros so the robot stops, then silence.
+    assert 1 <= len(rig.commands) <= 5
+    assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in rig.commands)
     assert "idle" in rig.states and "traverse row" in rig.states
+
+
+def test_without_a_camera_view_the_guard_sends_zero(executor, ros_context):
+    """The row detector and NMPC still report a row, but the guard has no frame of its
+    own: never move without seeing."""
+    rig = Rig(executor, ros_context, autostart=True)
+    assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
+    rig.drive(0.6, camera=False)
+    assert rig.commands and all(c.linear.x == 0.0 for c in rig.commands)
+    rig.drive(0.6)
+    assert rig.commands[-1].linear.x > 0
+
+
+def test_an_empty_cloud_is_blind_and_stops_the_rover(executor, ros_context):
+    rig = Rig(executor, ros_context, autostart=True)
+    assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
+    rig.drive(0.5)
+    assert rig.commands[-1].linear.x > 0
+    rig.points, rig.rgb = rig.points[:0], rig.rgb[:0]
+    rig.commands.clear()
+    rig.drive(0.5)
+    assert rig.commands[-1].linear.x == 0.0
+    assert rig.supervisor.forwarder.last_decision.state.value == "blind"
+
+
+def test_the_platform_emergency_stop_latches_like_ours(executor, ros_context):
+    rig = Rig(executor, ros_context, autostart=True)
+    assert spin_until(executor, lambda: rig.peer.count_subscribers(
+        "platform/emergency_stop") > 0)
+    rig.drive(0.5)
+    assert rig.commands[-1].linear.x > 0
+    rig.platform_estop.publish(Bool(data=True))
+    assert spin_until(executor, lambda: rig.supervisor.state.emergency_stop, timeout=2.0)
+    spin_until(executor, lambda: False, timeout=0.2)  # commands already in flight
+    assert rig.commands[-1].linear.x == 0.0  # the stop zeros went out
+    rig.commands.clear()
+    rig.drive(0.5)
+    assert all(c.linear.x == 0.0 for c in rig.commands)  # and then silence
+    assert rig.supervisor.state.emergency_stop
 
 
 def test_emergency_stop_latches_and_stale_input_zeroes(executor, ros_context):
@@ -97,7 +150,7 @@ def test_emergency_stop_latches_and_stale_input_zeroes(executor, ros_context):
     rig.estop.publish(Bool(data=False))  # releasing the topic does not restart
     rig.commands.clear()
     rig.drive(0.4)
-    assert all(c.linear.x == 0.0 for c in rig.commands)
+    assert all(c.linear.x == 0.0 for c in rig.commands)  # a few zeros, then silence
     rig.call("start")
     rig.drive(0.4)
     assert rig.commands[-1].linear.x > 0

@@ -239,3 +239,29 @@ def test_the_first_contact_follows_the_arc():
     # Turning hard left, the point straight ahead is swept past by the right side only
     # much later (or not at all within 0.5 m).
     assert first_contact(straight_ahead, 0.4, 1.6, 0.5, config) == math.inf
+
+
+def test_the_forwarder_clamps_guards_counts_and_reports_blocked():
+    from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
+
+    limits = CommandLimits(0.0, 0.4, 0.5)
+    assert limits.clamp(3.0, -9.0) == (0.4, -0.5)
+    assert limits.clamp(-1.0, 0.2) == (0.0, 0.2)
+    assert limits.clamp(float("nan"), 0.2) == (0.0, 0.0)
+    guard = CollisionGuard(JACKAL)
+    forwarder = CommandForwarder(limits, guard, blocked_after=1.0)
+    guard.view = _view(np.zeros((0, 2)))
+    sent = forwarder.forward(0.9, 0.1, now=0.0)
+    assert (sent.linear, sent.angular) == (0.4, 0.1) and not sent.blocked
+    forwarder.forward(0.4, 0.0, now=0.1)
+    assert forwarder.travelled == pytest.approx(0.04, abs=1e-9)
+    crate = np.array([[0.30, 0.0], [0.30, 0.1]])  # 5 cm in front of the bumper
+    for step in range(12):
+        guard.view = _view(crate)
+        guard.view = dataclasses.replace(guard.view, stamp=0.2 + 0.1 * step)
+        sent = forwarder.forward(0.4, 0.0, now=0.2 + 0.1 * step)
+        assert sent.linear == 0.0
+    assert sent.blocked and sent.guard.state is GuardState.STOPPED
+    guard.view = dataclasses.replace(_view(np.zeros((0, 2))), stamp=1.5)
+    sent = forwarder.forward(0.4, 0.0, now=1.5)
+    assert sent.linear == 0.4 and not sent.blocked

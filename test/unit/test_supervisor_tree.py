@@ -284,3 +284,19 @@ def test_without_a_row_width_the_configured_exit_distance_is_used(clock):
     context.note_row_width(Lane(Line(0.0, 0.05), Line(0.0, -0.05)))  # implausible: ignored
     assert context.row_width is None
     assert context.exit_distance() == context.config.exit_distance
+
+
+def test_a_blind_sensor_holds_instead_of_coasting_and_resumes_when_it_sees(clock):
+    """After real travel an empty view is a row end (coast); a blind one is a fault: zero
+    at once, for as long as it lasts, then the NMPC again without a start call."""
+    clock.supervisor.context.travelled = 5.0
+    for _ in range(3):
+        clock.frame()
+    decision = clock.frame(RowStatus.BLIND, sources=(Source.NMPC, Source.FALLBACK))
+    assert decision.behaviour == "sensor blind" and decision.source is Source.NONE
+    for _ in range(45):  # 3 s blind
+        decision = clock.frame(RowStatus.BLIND, sources=(Source.NMPC, Source.FALLBACK))
+        assert decision.source is Source.NONE
+    assert not clock.supervisor.context.mission_complete
+    assert clock.frame().source is Source.NMPC
+    assert clock.frame(RowStatus.EMPTY_VIEW).source is Source.COAST

@@ -188,6 +188,9 @@ class GuardDecision:
     # Nearest obstacle point to the footprint, in base_link, and its distance [m].
     nearest: tuple[float, float] | None = None
     nearest_distance: float = math.inf
+    # Free distance straight ahead of the footprint [m] (inf: nothing within reach): what
+    # stands in the rover's way whatever the command.
+    ahead: float = math.inf
 
     @property
     def limited(self) -> bool:
@@ -390,6 +393,12 @@ class CollisionGuard:
             points = to_frame(points, motion)
         points = points[~self._inside_body(np.column_stack([points, np.zeros(len(points))]))]
         nearest, nearest_distance = self._nearest(points)
+        decision = self._decide(linear, angular, points, nearest, nearest_distance)
+        ahead = first_contact(points, 1.0, 0.0, self.config.front_range, self.config)
+        return dataclasses.replace(decision, ahead=ahead)
+
+    def _decide(self, linear: float, angular: float, points: np.ndarray, nearest,
+                nearest_distance: float) -> GuardDecision:
         if abs(linear) < 1e-3 and abs(angular) < 1e-3:
             return GuardDecision(0.0, 0.0, GuardState.CLEAR, "", math.inf, nearest,
                                  nearest_distance)

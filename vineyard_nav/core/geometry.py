@@ -30,6 +30,9 @@ class RowStatus(StrEnum):
     NO_ROW = "no_row"
     NEAR_PERPENDICULAR = "near_perpendicular"
     INVALID_INPUT = "invalid_input"
+    # The sensor cannot see (covered, blanked, or something nearer than its minimum range
+    # fills the view): a fault that stops the rover, unlike an empty view at a row end.
+    BLIND = "blind"
 
     @property
     def has_lane(self) -> bool:

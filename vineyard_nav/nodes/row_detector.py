@@ -62,25 +62,18 @@ from vineyard_nav.ros.node_tools import (
     stamp_seconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
-from vineyard_nav.ros.sensor_input import SensorFrame, SensorInput
+from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 
 SHARED = {"safety_margin", "lane_mode"}
 FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
 MEMORY_PREFIX = "obstacle_memory_"
 MEMORY = dataclass_specs(ObstacleMemoryConfig, prefix=MEMORY_PREFIX)
 NODE = (
-    ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo.",
-                  choices=("cloud", "depth")),
-    ParameterSpec("cloud_topic", "/camera/camera/depth/color/points", "PointCloud2 input."),
-    ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image input."),
-    ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info",
-                  "CameraInfo of the depth image."),
-    ParameterSpec("depth_stride", 1, "Use every n-th depth pixel (1 = all).", 1, 8),
     ParameterSpec("max_frame_age", 1.0,
                   "Frames stamped further than this from now [s] are refused; 0 disables "
                   "(for bags replayed without re-stamping).", 0.0, 3600.0),
 )
-SPECS = (*ROBOT, *CAMERA, *QOS, *FITTER, *MEMORY, *NODE)
+SPECS = (*ROBOT, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *NODE)
 
 
 def fitter_config(values: dict[str, Any]) -> RowFitterConfig:

@@ -1,9 +1,13 @@
 """supervisor: the behaviour tree, and the one voice that reaches the robot's cmd_vel.
 
 Controllers publish geometry_msgs/TwistStamped on their own topics, stamped with the camera
-frame they were computed from; the supervisor forwards the active one (clamped to the robot
-limits, as Twist or TwistStamped) the moment it arrives, and otherwise publishes at
-publish_rate so twist_mux's 0.5 s timeout never fires while we are in charge.
+frame they were computed from; the supervisor forwards the active one the moment it
+arrives, clamped to the robot limits and through the collision guard (which reads the raw
+sensor on its own subscription, so a crash or a bad fit elsewhere cannot switch it off), as
+Twist or TwistStamped, and otherwise publishes at publish_rate so twist_mux's 0.5 s timeout
+never fires while a mission runs. When no mission runs (idle, done, stopped, e-stopped) it
+sends a few zeros and then falls silent, so other cmd_vel publishers and twist_mux inputs
+take over.
 
 Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
 capture stamp (what the rover lives with: the sensor's own processing, transport and us), and
@@ -18,16 +22,30 @@ import time
 from collections import OrderedDict
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
+from geometry_msgs.msg import PointStamped, PolygonStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
-from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.core.odometry import Odometer, OdometryConfig
+from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
+from vineyard_nav.core.transforms import is_optical_frame
+from vineyard_nav.core.visibility import VisibilityConfig
+from vineyard_nav.parameters import (
+    CAMERA,
+    ROBOT,
+    ParameterSpec,
+    build_config,
+    camera_mount,
+    dataclass_specs,
+)
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import (
     make_header,
@@ -37,6 +55,7 @@ from vineyard_nav.ros.messages import (
     polygon_to_lane,
 )
 from vineyard_nav.ros.node_tools import (
+    QOS,
     GraphNode,
     command_qos,
     external_publisher_events,
@@ -47,7 +66,9 @@ from vineyard_nav.ros.node_tools import (
     stamp_seconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
 
 NODE = (
@@ -61,8 +82,28 @@ NODE = (
                   10.0, 100.0),
     ParameterSpec("row_detector_node", "row_detector",
                   "Node whose lane_mode follows this node's lane_mode."),
+    ParameterSpec("odom_topic", "",
+                  "nav_msgs/Odometry of the base (Clearpath Jazzy: platform/odom/filtered): "
+                  "the distance travelled and the guard's motion come from it while it is "
+                  "fresh and sane; empty, or when it stalls, from the commands sent."),
+    ParameterSpec("platform_emergency_stop_topic", "platform/emergency_stop",
+                  "The base's own e-stop (std_msgs/Bool, Clearpath twist_mux lock), watched "
+                  "like emergency_stop; empty to ignore."),
+    ParameterSpec("stop_zeros", 5,
+                  "Zero commands sent when a mission stops, before falling silent so other "
+                  "cmd_vel publishers take over.", 1, 100),
+    ParameterSpec("blocked_after", 1.0,
+                  "Standing still this long [s] in front of an obstacle, with a controller "
+                  "in charge, is reported as blocked.", 0.1, 60.0),
 )
-SPECS = (*ROBOT, *dataclass_specs(SupervisorConfig), *NODE)
+GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX, ODOMETRY_PREFIX = (
+    "guard_", "sensor_", "view_", "odometry_")
+GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
+SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
+VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
+ODOMETRY = dataclass_specs(OdometryConfig, prefix=ODOMETRY_PREFIX)
+SPECS = (*ROBOT, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig), *GUARD,
+         *SENSOR, *VIEW, *ODOMETRY, *NODE)
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
 
@@ -71,24 +112,51 @@ def supervisor_config(values: dict[str, Any]) -> SupervisorConfig:
     return build_config(SupervisorConfig, values)
 
 
-def clamp_command(linear: float, angular: float, values: dict[str, Any]) -> tuple[float, float]:
-    """Never NaN, never beyond the configured limits."""
-    if not (math.isfinite(linear) and math.isfinite(angular)):
-        return 0.0, 0.0
-    linear = min(max(linear, values["min_linear_speed"]), values["max_linear_speed"])
-    limit = values["max_angular_speed"]
-    return linear, min(max(angular, -limit), limit)
+def _validate(values: dict[str, Any]) -> None:
+    supervisor_config(values)
+    build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX)
+    build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
+    build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
+    build_config(OdometryConfig, values, prefix=ODOMETRY_PREFIX)
+
+
+def command_limits(values: dict[str, Any]) -> CommandLimits:
+    return CommandLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+                         float(values["max_angular_speed"]))
+
+
+def sensor_to_base(values: dict[str, Any], frame_id: str) -> np.ndarray:
+    """The sensor frame's 4x4 transform into base_link from the camera_* mount."""
+    if frame_id == values["base_frame"]:
+        return np.eye(4)
+    return camera_mount(values).matrix(optical=is_optical_frame(frame_id))
+
+
+def collision_guard(values: dict[str, Any]) -> CollisionGuard:
+    """The guard with the sensor's geometry (body axes) from the mount parameters."""
+    body = camera_mount(values).matrix(optical=False)
+    sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX), body)
+    return CollisionGuard(build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX),
+                          sensor, build_config(VisibilityConfig, values, prefix=VIEW_PREFIX))
 
 
 class SupervisorNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("supervisor", **node_options)
-        self.parameters = ParameterSet(self, SPECS, supervisor_config)
+        self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(self._on_parameters)
         values = self.parameters.values
         self.state = SupervisorContext(config=supervisor_config(values),
                                          mission=Mission(values["mission"]))
         self.supervisor = Supervisor(self.state)
+        self.odometer = Odometer(build_config(OdometryConfig, values, prefix=ODOMETRY_PREFIX))
+        self.guard = collision_guard(values)
+        self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
+                                          blocked_after=values["blocked_after"])
+        self.last_guard_state: str | None = None
+        self.last_view_stamp: float | None = None
+        self.zeros_left = 0
+        self.blocked_reported = False
         self.lane_mode = values["lane_mode"]
         self.started_at = time.monotonic()
         if values["cmd_vel_stamped"]:
@@ -102,6 +170,8 @@ class SupervisorNode(GraphNode):
         self.applied_publisher = self.create_publisher(TwistStamped, "supervisor/command",
                                                        command_qos())
         self.state_publisher = self.create_publisher(String, "supervisor/state", latched_qos())
+        self.guard_state_publisher = self.create_publisher(String, "guard/state", latched_qos())
+        self.guard_nearest_publisher = self.create_publisher(PointStamped, "guard/nearest", 1)
         self.mission_publisher = self.create_publisher(String, "supervisor/mission",
                                                        latched_qos())
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -118,12 +188,20 @@ class SupervisorNode(GraphNode):
         self.create_subscription(String, "approach/state", self._on_approach_state,
                                  command_qos())
         # Volatile and reliable: compatible with volatile and transient-local publishers.
-        self.create_subscription(Bool, "emergency_stop", self._on_emergency_stop, 10,
-                                 event_callbacks=external_subscription_events())
+        for topic in ("emergency_stop", values["platform_emergency_stop_topic"]):
+            if topic:
+                self.create_subscription(Bool, topic, self._on_emergency_stop, 10,
+                                         event_callbacks=external_subscription_events())
+        # The guard reads the raw sensor itself: it must not depend on the row detector.
+        self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
+                                  colour=values[GUARD_PREFIX + "traversable_vegetation"])
+        if values["odom_topic"]:
+            self.create_subscription(Odometry, values["odom_topic"], self._on_odometry, 10,
+                                     event_callbacks=external_subscription_events())
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.lane_client = self.create_client(
-            SetParameters, f"/{values['row_detector_node']}/set_parameters")
+            SetParameters, f"{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
         self.pipeline_latency = RollingTimes(size=3000)
         self.publications: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> [s]
@@ -137,9 +215,11 @@ class SupervisorNode(GraphNode):
         self.mission_publisher.publish(String(data=self.state.mission.value))
         self._tick()
         kind = "TwistStamped" if values["cmd_vel_stamped"] else "Twist"
+        odometry = values["odom_topic"] or "none (the commands sent)"
         self.get_logger().info(
             f"supervisor up: mission {self.state.mission}, commands on "
-            f"{values['cmd_vel_topic']} ({kind}), autostart {values['autostart']}")
+            f"{values['cmd_vel_topic']} ({kind}) through the collision guard on "
+            f"{self.sensor.topic}, odometry {odometry}, autostart {values['autostart']}")
 
     def _now(self) -> float:
         return time.monotonic() - self.started_at
@@ -195,6 +275,43 @@ class SupervisorNode(GraphNode):
             if published is not None and 0.0 <= now - published < 10.0:
                 self.pipeline_latency.add((now - published) * 1e3)
 
+    def _ros_now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_sensor_frame(self, frame: SensorFrame) -> None:
+        """The guard's own view of the raw sensor (whatever the row detector makes of it)."""
+        values = self.parameters.values
+        expected = values["camera_frame"]
+        frame_id = frame.header.frame_id
+        if expected and frame_id not in (expected, values["base_frame"]):
+            self._on_sensor_reject(frame.header, f"frame '{frame_id}' is not camera_frame "
+                                                 f"'{expected}'")
+            return
+        stamp = stamp_seconds(frame.header.stamp)
+        motion = None
+        if self.last_view_stamp is not None and 0.0 <= stamp - self.last_view_stamp < 1.0:
+            motion = self.odometer.motion(self.last_view_stamp, stamp)
+        self.last_view_stamp = stamp
+        try:
+            self.guard.observe(frame.points, sensor_to_base(values, frame_id), stamp,
+                               frame.colours, frame.pixels, motion)
+        except Exception as error:  # a bug costs one frame: the view goes stale, we stop
+            self.get_logger().error(f"collision guard failed on a frame "
+                                    f"({type(error).__name__}: {error})",
+                                    throttle_duration_sec=2.0)
+
+    def _on_sensor_reject(self, header, reason: str) -> None:
+        self.get_logger().warning(f"collision guard: frame refused, {reason}",
+                                  throttle_duration_sec=2.0)
+
+    def _on_odometry(self, message: Odometry) -> None:
+        twist = message.twist.twist
+        stamp = stamp_seconds(message.header.stamp) or self._ros_now()
+        reason = self.odometer.add_odometry(stamp, twist.linear.x, twist.angular.z)
+        if reason is not None:
+            self.get_logger().warning(f"{reason}: ignored, motion from the commands sent",
+                                      throttle_duration_sec=5.0)
+
     def _on_aligned(self, message: Bool) -> None:
         self.state.fallback_aligned = bool(message.data)
 
@@ -210,6 +327,7 @@ class SupervisorNode(GraphNode):
 
     def _on_start(self, request, response):
         self.state.start()
+        self.forwarder.restart()
         response.success, response.message = True, "started"
         self._tick()
         return response
@@ -248,8 +366,17 @@ class SupervisorNode(GraphNode):
             self.state_publisher.publish(String(data=decision.behaviour))
         return decision, changed
 
+    def _mission_running(self) -> bool:
+        state = self.state
+        return state.started and not state.mission_complete and not state.emergency_stop
+
     def _on_timer(self) -> None:
         decision, _ = self._tick()
+        if not self._mission_running():
+            # Silent once the few stop zeros are out, so other publishers take over.
+            if self.zeros_left > 0:
+                self._send(0.0, 0.0)
+            return
         period = 1.0 / self.parameters.values["publish_rate"]
         if self._now() - self.last_sent < 0.9 * period:
             return
@@ -265,21 +392,51 @@ class SupervisorNode(GraphNode):
 
     def _send(self, linear: float, angular: float) -> None:
         values = self.parameters.values
-        if self.state.decision.source is Source.NONE:
-            linear, angular = 0.0, 0.0
-        linear, angular = clamp_command(linear, angular, values)
+        running = self._mission_running()
+        if running:
+            self.zeros_left = values["stop_zeros"]
+        elif self.zeros_left <= 0:
+            return
+        else:
+            self.zeros_left -= 1
+        driving = running and self.state.decision.source is not Source.NONE
+        forwarded = self.forwarder.forward(linear, angular, self._ros_now(), driving=driving)
+        self.state.travelled = self.forwarder.travelled
+        self._note_guard(forwarded)
         now = self._now()
-        if self.last_sent > float("-inf"):
-            self.state.travelled += max(self.last_linear, 0.0) * min(now - self.last_sent, 0.2)
-        self.last_sent, self.last_linear = now, linear
+        self.last_sent, self.last_linear = now, forwarded.linear
         self.forwarded += 1
         header = make_header(values["base_frame"], self.get_clock().now().to_msg())
-        stamped = make_twist_stamped(linear, angular, header)
+        stamped = make_twist_stamped(forwarded.linear, forwarded.angular, header)
         if values["cmd_vel_stamped"]:
             self.command_publisher.publish(stamped)
         else:
-            self.command_publisher.publish(make_twist(linear, angular))
+            self.command_publisher.publish(make_twist(forwarded.linear, forwarded.angular))
         self.applied_publisher.publish(stamped)
+
+    def _note_guard(self, forwarded: Forwarded) -> None:
+        """guard/state on every change, and blocked in supervisor/state and the log."""
+        guard = forwarded.guard
+        if guard.state.value != self.last_guard_state:
+            self.last_guard_state = guard.state.value
+            self.guard_state_publisher.publish(String(data=guard.state.value))
+            if guard.limited:
+                self.get_logger().info(f"collision guard {guard.state.value}: {guard.reason}")
+        if guard.nearest is not None and self.guard_nearest_publisher.get_subscription_count():
+            point = PointStamped()
+            point.header = make_header(self.parameters.values["base_frame"],
+                                       self.get_clock().now().to_msg())
+            point.point.x, point.point.y = guard.nearest
+            self.guard_nearest_publisher.publish(point)
+        if forwarded.blocked != self.blocked_reported:
+            self.blocked_reported = forwarded.blocked
+            if forwarded.blocked:
+                self.get_logger().warning(f"blocked: {guard.reason or 'obstacle ahead'}; "
+                                          "waiting for the way to clear")
+                self.state_publisher.publish(String(data="blocked"))
+            else:
+                self.get_logger().info("the way is clear again")
+                self.state_publisher.publish(String(data=self.state.decision.behaviour))
 
     def _publish_diagnostics(self) -> None:
         median, p95 = self.latency.summary()
@@ -296,7 +453,26 @@ class SupervisorNode(GraphNode):
                 "latency_median_ms": median, "latency_p95_ms": p95,
                 "pipeline_latency_median_ms": pipeline_median,
                 "pipeline_latency_p95_ms": pipeline_p95,
+                **self._guard_diagnostics(),
             }))
+
+    def _guard_diagnostics(self) -> dict[str, object]:
+        last = self.forwarder.last_decision
+        view = self.guard.view
+        now = self._ros_now()
+        return {
+            "guard_state": last.state.value if last is not None else "none",
+            "guard_reason": last.reason if last is not None else "",
+            "guard_free_distance_m": last.free_distance if last is not None else math.inf,
+            "guard_nearest_m": last.nearest_distance if last is not None else math.inf,
+            "guard_view_age_s": now - view.stamp if view is not None else math.inf,
+            "guard_view_blind": view.view.blind if view is not None else True,
+            "guard_obstacle_points": len(view.obstacles) if view is not None else 0,
+            "blocked": self.forwarder.blocked,
+            "motion_source": ("odometry" if self.odometer.odometry_fresh(now)
+                              else "commands"),
+            "odometry_rejected": self.odometer.rejected,
+        }
 
 
 def main(args: list[str] | None = None) -> None:

@@ -17,7 +17,19 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
+from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
+
+# The parameters of every node that reads the raw sensor (with the QOS ones of node_tools).
+SENSOR_INPUT = (
+    ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo.",
+                  choices=("cloud", "depth")),
+    ParameterSpec("cloud_topic", "/camera/camera/depth/color/points", "PointCloud2 input."),
+    ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image input."),
+    ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info",
+                  "CameraInfo of the depth image."),
+    ParameterSpec("depth_stride", 1, "Use every n-th depth pixel (1 = all).", 1, 8),
+)
 
 
 @dataclass(frozen=True, slots=True)

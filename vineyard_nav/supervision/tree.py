@@ -5,6 +5,7 @@
   |- idle               not started, or stopped
   |- mission complete   end of row confirmed
   |- no data            camera / row estimate stale
+  |- sensor blind       the row detector's view is blind: hold until it sees again
   |- exit row           after travel, coast through a lost view; complete at the row end
   |- recover alignment  fallback P-controller until aligned
   |- approach target    the target-approach controller while it works
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import py_trees
 
+from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.supervision.behaviours import (
     Check,
     Drive,
@@ -44,6 +46,8 @@ def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
         _guarded("no data", context, lambda c: c.row_is_stale(),
                  lambda c: "no camera frame / row estimate within "
                            f"{c.config.input_timeout:.2f} s"),
+        _guarded("sensor blind", context, lambda c: c.row_status is RowStatus.BLIND,
+                 lambda c: "the sensor cannot see; holding until the view returns"),
         ExitRow(context),
         Recover(context),
         py_trees.composites.Sequence("approach", memory=False, children=[

@@ -37,6 +37,13 @@
     rover_width: 0.67
 /**/supervisor:
   ros__parameters:
+    # The collision guard reads the camera itself, with the Husky's footprint.
+    cloud_topic: sensors/camera_0/points
+    depth_topic: sensors/camera_0/depth/image
+    camera_info_topic: sensors/camera_0/depth/camera_info
+    guard_rover_length: 0.99
+    guard_rover_width: 0.67
+    odom_topic: platform/odom/filtered      # the EKF odometry of a Clearpath Jazzy base
     cmd_vel_topic: cmd_vel     # /a200_0000/cmd_vel through twist_mux (0.5 s timeout)
     cmd_vel_stamped: true      # Clearpath Jazzy takes TwistStamped
     publish_rate: 20.0

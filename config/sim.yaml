@@ -32,6 +32,9 @@
     cmd_vel_stamped: false
     publish_rate: 20.0
     autostart: true
+    # The collision guard reads the same camera; the simulated weeds are driven through.
+    cloud_topic: /camera/camera/depth/color/points
+    guard_traversable_vegetation: true
 /**/simulator:
   ros__parameters:
     cmd_vel_topic: /cmd_vel

@@ -97,8 +97,9 @@ def scenario_parameters(scenario: Scenario, camera_mount) -> dict[str, dict[str,
     if scenario.rover == "husky":
         parameters["/**/nmpc_controller"] = {  # as config/husky.yaml
             "footprint_circles": 3, "footprint_length": 0.99, "obstacle_clearance": 0.40}
+        parameters["/**/supervisor"] = {"guard_rover_length": 0.99, "guard_rover_width": 0.67}
     if scenario.targets:
-        parameters["/**/supervisor"] = {"mission": "traverse_and_approach"}
+        parameters.setdefault("/**/supervisor", {})["mission"] = "traverse_and_approach"
     return parameters
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from vineyard_nav.core.cloud_codec import pack_rgb
+from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
@@ -28,9 +29,12 @@ from vineyard_nav.core.row_fitting import (
     RowFitterConfig,
 )
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
+from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
+from vineyard_nav.core.transforms import OPTICAL_TO_BODY
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
 
@@ -90,6 +94,25 @@ class _Stack:
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
+        # The supervisor's collision guard on its own view of the camera, as the node runs it.
+        husky = scenario.rover == "husky"
+        body = self.camera_to_base.copy()
+        body[:3, :3] = body[:3, :3] @ OPTICAL_TO_BODY.T
+        self.guard = CollisionGuard(
+            CollisionGuardConfig(rover_length=0.99 if husky else 0.508,
+                                 rover_width=0.67 if husky else 0.43,
+                                 traversable_vegetation=True),  # as config/sim.yaml
+            SensorModel(SensorModelConfig(), body))
+        self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
+        self.guard_stamp: float | None = None
+        self.guard_states: dict[str, int] = {}
+
+    def observe(self, points, rgb, stamp: float) -> None:
+        """The guard's view of one frame, moved by the motion since the last one."""
+        motion = (self.forwarder.odometer.motion(self.guard_stamp, stamp)
+                  if self.guard_stamp is not None else None)
+        self.guard_stamp = stamp
+        self.guard.observe(points, self.camera_to_base, stamp, pack_rgb(rgb), motion=motion)
 
     def fit(self, points, rgb, stamp: float) -> RowFitResult:
         """What the row detector node does with one frame: fit, then add remembered points."""
@@ -131,21 +154,25 @@ class _Stack:
         self.context.note_command(Source.NMPC, *answer.command, now)
 
     def command(self, now: float) -> tuple[float, float]:
-        """The supervisor's forward: the active source's fresh command, else zero."""
+        """The supervisor's forward: the active source's fresh command (else zero) through
+        the same clamp, guard and odometer as the node."""
         decision, _ = self.supervisor.tick(now)
+        wanted = (0.0, 0.0)
         if decision.source is Source.COAST:
-            return self.context.config.exit_speed, 0.0
-        if decision.source is Source.NONE:
-            return 0.0, 0.0
-        command = self.context.fresh_command(decision.source)
-        if command is None:
-            return 0.0, 0.0
-        return min(max(command.linear, 0.0), 0.4), min(max(command.angular, -0.5), 0.5)
+            wanted = (self.context.config.exit_speed, 0.0)
+        elif decision.source is not Source.NONE:
+            command = self.context.fresh_command(decision.source)
+            if command is not None:
+                wanted = (command.linear, command.angular)
+        sent = self.forwarder.forward(*wanted, now, driving=decision.source is not Source.NONE)
+        self.context.travelled = self.forwarder.travelled
+        state = "blocked" if sent.blocked else sent.guard.state.value
+        self.guard_states[state] = self.guard_states.get(state, 0) + 1
+        return sent.linear, sent.angular
 
     def drive(self, linear: float, angular: float, dt: float) -> None:
-        """Dead reckoning of the fallback and the supervisor's odometer, per physics step."""
+        """Dead reckoning of the fallback, per physics step."""
         self.fallback.advance(angular, dt)
-        self.context.travelled += max(linear, 0.0) * dt
 
 
 def run_lockstep(options: LockstepOptions) -> LockstepResult:
@@ -165,6 +192,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
             frame = simulation.capture()
+            stack.observe(frame.points, frame.rgb, now)
             pending.append((now + options.latency, now, stack.fit(frame.points, frame.rgb, now)))
         fresh = False
         while pending and pending[0][0] <= now + 1e-9:
@@ -189,6 +217,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
             break
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
+    metrics["guard_states"] = dict(stack.guard_states)
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
 
 

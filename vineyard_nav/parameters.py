@@ -123,6 +123,18 @@ ROBOT = (
                   choices=("centre", "left", "right")),
 )
 
+# Every node that dead-reckons (the row detector's obstacle memory, the NMPC's delay
+# compensation and lane tracking, the supervisor's distance travelled and collision guard).
+MOTION = (
+    ParameterSpec("odom_topic", "",
+                  "nav_msgs/Odometry of the base (Clearpath Jazzy: platform/odom/filtered): "
+                  "the rover's motion comes from it while it is fresh and sane; empty, or "
+                  "while it is stalled or broken, from the commands sent."),
+    ParameterSpec("odometry_timeout", 0.25,
+                  "Odometry older than this [s] is stalled: the commands sent stand in.",
+                  0.02, 5.0),
+)
+
 CAMERA = (
     ParameterSpec("camera_x", 0.25, "Camera body x in base_link [m].", -5.0, 5.0),
     ParameterSpec("camera_y", 0.0, "Camera body y in base_link [m].", -5.0, 5.0),
@@ -135,6 +147,13 @@ CAMERA = (
                   "Frame the cloud must carry; empty accepts any. Frames ending in "
                   "'optical_frame' get the optical rotation (z forward, x right, y down)."),
 )
+
+
+def odometer(values: Mapping[str, Any]):
+    """The Odometer the MOTION parameters describe."""
+    from vineyard_nav.core.odometry import Odometer, OdometryConfig
+
+    return Odometer(OdometryConfig(timeout=float(values["odometry_timeout"])))
 
 
 def camera_mount(values: Mapping[str, Any]):

@@ -17,10 +17,10 @@ from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import (
     LaneTracker,
     LaneTrackerConfig,
-    MotionHistory,
     lane_in_frame,
 )
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult
+from vineyard_nav.core.odometry import Odometer
 from vineyard_nav.core.unicycle import to_frame
 
 # A frame older than this is not moved by dead reckoning: the history would be a guess.
@@ -47,7 +47,7 @@ class RowFollower:
         self.compensate_delay = compensate_delay
         self.lane_tracker = LaneTracker(tracker)
         self.border_tracker = LaneTracker(tracker)
-        self.motion = MotionHistory()
+        self.motion = Odometer()
         self.applied: tuple[float, float] = (0.0, 0.0)
         self.tracked_time: float | None = None
         self.last_step: float | None = None
@@ -59,7 +59,11 @@ class RowFollower:
     def note_applied(self, time: float, linear: float, angular: float) -> None:
         """A command the robot was really sent at `time` (the supervisor's stamp)."""
         self.applied = (linear, angular)
-        self.motion.add(time, linear, angular)
+        self.motion.add_command(time, linear, angular)
+
+    def note_odometry(self, time: float, linear: float, angular: float) -> str | None:
+        """The base's measured body twist at `time`; the reason it was refused, or None."""
+        return self.motion.add_odometry(time, linear, angular)
 
     def reset(self, keep_tracks: bool = False) -> None:
         """Forget the plan, and the tracked lines unless keep_tracks.

@@ -20,10 +20,16 @@ from nav_msgs.msg import Path
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcResult, VelocityLimits
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
-from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.parameters import MOTION, ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
-from vineyard_nav.ros.node_tools import GraphNode, applied_command, command_qos, run_node
+from vineyard_nav.ros.node_tools import (
+    GraphNode,
+    applied_command,
+    command_qos,
+    run_node,
+    subscribe_odometry,
+)
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
@@ -35,7 +41,8 @@ NODE = (
                   "commands, so the plan starts where the rover is, not where it was."),
 )
 TRACKER = dataclass_specs(LaneTrackerConfig, prefix="lane_tracking_")
-SPECS = (*ROBOT, *dataclass_specs(NmpcConfig, skip={"limits", "safety_margin", "warm_up"}),
+SPECS = (*ROBOT, *MOTION,
+         *dataclass_specs(NmpcConfig, skip={"limits", "safety_margin", "warm_up"}),
          *TRACKER, *NODE)
 
 
@@ -55,6 +62,16 @@ def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
         "limits": limits, "safety_margin": float(values["safety_margin"])})
 
 
+class _FollowerOdometry:
+    """Odometry into whichever RowFollower the node has now (a parameter change rebuilds it)."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+
+    def add_odometry(self, time: float, linear: float, angular: float) -> str | None:
+        return self.node.follower.note_odometry(time, linear, angular)
+
+
 class NmpcControllerNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("nmpc_controller", **node_options)
@@ -67,6 +84,7 @@ class NmpcControllerNode(GraphNode):
         subscribe_row_frames(self, self._control)
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
+        subscribe_odometry(self, self.parameters.values["odom_topic"], _FollowerOdometry(self))
         self.last_frame_time = float("-inf")
         self.stale_reported = False
         self.solve_times = RollingTimes()

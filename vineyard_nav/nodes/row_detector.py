@@ -30,7 +30,6 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
-from vineyard_nav.core.lane_tracking import MotionHistory
 from vineyard_nav.core.row_fitting import (
     ObstacleMemory,
     ObstacleMemoryConfig,
@@ -44,11 +43,13 @@ from vineyard_nav.core.transforms import (
 )
 from vineyard_nav.parameters import (
     CAMERA,
+    MOTION,
     ROBOT,
     ParameterSpec,
     build_config,
     camera_mount,
     dataclass_specs,
+    odometer,
 )
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.markers import row_markers
@@ -60,6 +61,7 @@ from vineyard_nav.ros.node_tools import (
     command_qos,
     run_node,
     stamp_seconds,
+    subscribe_odometry,
 )
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
@@ -73,7 +75,7 @@ NODE = (
                   "Frames stamped further than this from now [s] are refused; 0 disables "
                   "(for bags replayed without re-stamping).", 0.0, 3600.0),
 )
-SPECS = (*ROBOT, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *NODE)
+SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *NODE)
 
 
 def fitter_config(values: dict[str, Any]) -> RowFitterConfig:
@@ -119,7 +121,8 @@ class RowDetector(GraphNode):
         self.last_result: RowFitResult | None = None
         self.last_status: RowStatus | None = None
         self.last_stamp: float | None = None
-        self.motion = MotionHistory()
+        self.odometer = odometer(values)
+        subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.last_command_time = float("-inf")
         self.memory_stamp: float | None = None
         self._configure(values)
@@ -143,7 +146,7 @@ class RowDetector(GraphNode):
     def _on_applied(self, message: TwistStamped) -> None:
         applied = applied_command(self, message)
         if applied is not None:
-            self.motion.add(*applied)
+            self.odometer.add_command(*applied)
             self.last_command_time = applied[0]
 
     # Inputs -------------------------------------------------------------------------------
@@ -229,8 +232,10 @@ class RowDetector(GraphNode):
         """The frame's obstacle points plus those the camera lost sight of up close."""
         timeout = self.memory.config.command_timeout
         motion = None
-        if self.memory_stamp is not None and stamp - self.last_command_time <= timeout:
-            motion = self.motion.motion(self.memory_stamp, stamp)
+        known = (stamp - self.last_command_time <= timeout
+                 or self.odometer.odometry_fresh(stamp))
+        if self.memory_stamp is not None and known:
+            motion = self.odometer.motion(self.memory_stamp, stamp)
         self.memory_stamp = stamp
         return self.memory.remembered(result, motion)
 

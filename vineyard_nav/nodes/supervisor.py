@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Twist, TwistStamped
-from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
@@ -34,17 +33,18 @@ from std_srvs.srv import Trigger
 
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
-from vineyard_nav.core.odometry import Odometer, OdometryConfig
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.transforms import is_optical_frame
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
     CAMERA,
+    MOTION,
     ROBOT,
     ParameterSpec,
     build_config,
     camera_mount,
     dataclass_specs,
+    odometer,
 )
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import (
@@ -64,6 +64,7 @@ from vineyard_nav.ros.node_tools import (
     run_node,
     stamp_nanoseconds,
     stamp_seconds,
+    subscribe_odometry,
 )
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
@@ -82,10 +83,6 @@ NODE = (
                   10.0, 100.0),
     ParameterSpec("row_detector_node", "row_detector",
                   "Node whose lane_mode follows this node's lane_mode."),
-    ParameterSpec("odom_topic", "",
-                  "nav_msgs/Odometry of the base (Clearpath Jazzy: platform/odom/filtered): "
-                  "the distance travelled and the guard's motion come from it while it is "
-                  "fresh and sane; empty, or when it stalls, from the commands sent."),
     ParameterSpec("platform_emergency_stop_topic", "platform/emergency_stop",
                   "The base's own e-stop (std_msgs/Bool, Clearpath twist_mux lock), watched "
                   "like emergency_stop; empty to ignore."),
@@ -96,14 +93,12 @@ NODE = (
                   "Standing still this long [s] in front of an obstacle, with a controller "
                   "in charge, is reported as blocked.", 0.1, 60.0),
 )
-GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX, ODOMETRY_PREFIX = (
-    "guard_", "sensor_", "view_", "odometry_")
+GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
-ODOMETRY = dataclass_specs(OdometryConfig, prefix=ODOMETRY_PREFIX)
-SPECS = (*ROBOT, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig), *GUARD,
-         *SENSOR, *VIEW, *ODOMETRY, *NODE)
+SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
+         *GUARD, *SENSOR, *VIEW, *NODE)
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
 
@@ -117,7 +112,6 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX)
     build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
-    build_config(OdometryConfig, values, prefix=ODOMETRY_PREFIX)
 
 
 def command_limits(values: dict[str, Any]) -> CommandLimits:
@@ -149,7 +143,7 @@ class SupervisorNode(GraphNode):
         self.state = SupervisorContext(config=supervisor_config(values),
                                          mission=Mission(values["mission"]))
         self.supervisor = Supervisor(self.state)
-        self.odometer = Odometer(build_config(OdometryConfig, values, prefix=ODOMETRY_PREFIX))
+        self.odometer = odometer(values)
         self.guard = collision_guard(values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
                                           blocked_after=values["blocked_after"])
@@ -195,9 +189,7 @@ class SupervisorNode(GraphNode):
         # The guard reads the raw sensor itself: it must not depend on the row detector.
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
                                   colour=values[GUARD_PREFIX + "traversable_vegetation"])
-        if values["odom_topic"]:
-            self.create_subscription(Odometry, values["odom_topic"], self._on_odometry, 10,
-                                     event_callbacks=external_subscription_events())
+        subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.lane_client = self.create_client(
@@ -303,14 +295,6 @@ class SupervisorNode(GraphNode):
     def _on_sensor_reject(self, header, reason: str) -> None:
         self.get_logger().warning(f"collision guard: frame refused, {reason}",
                                   throttle_duration_sec=2.0)
-
-    def _on_odometry(self, message: Odometry) -> None:
-        twist = message.twist.twist
-        stamp = stamp_seconds(message.header.stamp) or self._ros_now()
-        reason = self.odometer.add_odometry(stamp, twist.linear.x, twist.angular.z)
-        if reason is not None:
-            self.get_logger().warning(f"{reason}: ignored, motion from the commands sent",
-                                      throttle_duration_sec=5.0)
 
     def _on_aligned(self, message: Bool) -> None:
         self.state.fallback_aligned = bool(message.data)

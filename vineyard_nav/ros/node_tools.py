@@ -107,6 +107,25 @@ def applied_command(node: Node, message) -> tuple[float, float, float] | None:
             linear, angular)
 
 
+def subscribe_odometry(node: Node, topic: str, odometer) -> None:
+    """Feed a nav_msgs/Odometry topic's body twists into an Odometer (nothing when topic is
+    empty); a message with NaN or an absurd speed is logged and ignored."""
+    if not topic:
+        return
+    from nav_msgs.msg import Odometry
+
+    def on_odometry(message: Odometry) -> None:
+        twist = message.twist.twist
+        stamp = stamp_seconds(message.header.stamp) or node.get_clock().now().nanoseconds * 1e-9
+        reason = odometer.add_odometry(stamp, twist.linear.x, twist.angular.z)
+        if reason is not None:
+            node.get_logger().warning(f"{reason} on {topic}: ignored, motion from the commands "
+                                      "sent", throttle_duration_sec=5.0)
+
+    node.create_subscription(Odometry, topic, on_odometry, 10,
+                             event_callbacks=external_subscription_events())
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
     """The ros2/examples main: spin until Ctrl-C or shutdown, then clean up in order."""
     rclpy.init(args=args)

@@ -10,6 +10,7 @@
     max_angular_speed: 0.5     # the paper's omega_max; the platform does 1.0 rad/s
     safety_margin: 0.4         # the paper's R for the Husky
     lane_mode: centre
+    odom_topic: platform/odom/filtered   # the EKF odometry of a Clearpath Jazzy base
     camera_x: 0.35
     camera_y: 0.0
     camera_z: 0.60
@@ -43,7 +44,6 @@
     camera_info_topic: sensors/camera_0/depth/camera_info
     guard_rover_length: 0.99
     guard_rover_width: 0.67
-    odom_topic: platform/odom/filtered      # the EKF odometry of a Clearpath Jazzy base
     cmd_vel_topic: cmd_vel     # /a200_0000/cmd_vel through twist_mux (0.5 s timeout)
     cmd_vel_stamped: true      # Clearpath Jazzy takes TwistStamped
     publish_rate: 20.0

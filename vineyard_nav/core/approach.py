@@ -34,8 +34,15 @@ import numpy as np
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.lane_tracking import lane_in_frame
 from vineyard_nav.core.nmpc import VelocityLimits
+from vineyard_nav.core.pose import (
+    ORIGIN_POSE,
+    clamp,
+    integrate_pose,
+    point_to_frame,
+    to_frame,
+    wrap_angle,
+)
 from vineyard_nav.core.targets import TargetDetection
-from vineyard_nav.core.unicycle import to_frame
 
 
 class ApproachState(StrEnum):
@@ -444,7 +451,7 @@ class TargetApproach:
         self._target_id += 1
         self.state = ApproachState.APPROACHING
         linear, _ = _command_pair(applied_command)
-        self._last_command = (_clip(linear, 0.0, self.config.maximum_linear_speed), 0.0)
+        self._last_command = (clamp(linear, 0.0, self.config.maximum_linear_speed), 0.0)
         self._reset_planner()
 
     def _abort(self) -> None:
@@ -558,7 +565,7 @@ class TargetApproach:
         """The row lines stay in view when the target does not: a drift-free heading cue."""
         track = self._track
         assert track is not None
-        error = _wrapped(lane.middle.angle - track.row_heading)
+        error = wrap_angle(lane.middle.angle - track.row_heading)
         track.row_heading += self.config.lane_heading_gain * error
 
     # ------------------------------------------------------------ dead reckoning
@@ -590,25 +597,25 @@ class TargetApproach:
                           previous[1] + blend * (angular - previous[1]))
         if elapsed <= 0.0:
             return
-        dx, dy, dtheta = _arc_motion(self._velocity[0], self._velocity[1], elapsed)
-        distance = math.hypot(dx, dy)
+        motion = integrate_pose(ORIGIN_POSE, self._velocity[0], self._velocity[1], elapsed)
+        distance = math.hypot(motion[0], motion[1])
         track = self._track
         if track is not None:
-            track.x, track.y = _into_new_frame(track.x, track.y, dx, dy, dtheta)
-            track.row_heading = _wrapped(track.row_heading - dtheta)
+            track.x, track.y = point_to_frame(track.x, track.y, motion)
+            track.row_heading = wrap_angle(track.row_heading - motion[2])
             track.variance += self.config.dead_reckoning_noise**2 * distance
             if not self._fully_visible(track):
                 track.blind_distance += distance
         if self._candidate is not None:
             candidate = self._candidate
-            candidate.x, candidate.y = _into_new_frame(candidate.x, candidate.y, dx, dy, dtheta)
+            candidate.x, candidate.y = point_to_frame(candidate.x, candidate.y, motion)
         for visited in self._visited:
-            visited[0], visited[1] = _into_new_frame(visited[0], visited[1], dx, dy, dtheta)
+            visited[0], visited[1] = point_to_frame(visited[0], visited[1], motion)
             visited[2] += distance
         self._visited = [v for v in self._visited
                         if v[2] <= self.config.visited_forget_distance]
         if self._corridor is not None:
-            self._corridor = _corridor_in_frame(self._corridor, (dx, dy, dtheta))
+            self._corridor = _corridor_in_frame(self._corridor, motion)
 
     # ---------------------------------------------------------------- corridor
     def _accept_corridor(self, corridor: RowCorridor | None, now: float) -> bool:
@@ -693,7 +700,7 @@ class TargetApproach:
     def _planner_can_drive(self, now: float, heading: float) -> bool:
         """A planner, a recent row view, and a stop line the planner's lane can express."""
         return (self.planner is not None and self._fresh_corridor(now) is not None
-                and abs(_wrapped(heading)) < _MAXIMUM_PLANNER_HEADING)
+                and abs(wrap_angle(heading)) < _MAXIMUM_PLANNER_HEADING)
 
     def _planned_command(self, now: float, goal: tuple[float, float, float], along: float,
                          elapsed: float, applied: tuple[float, float]) -> tuple[float, float]:
@@ -756,9 +763,9 @@ class TargetApproach:
         """
         config = self.config
         linear = self._profile_speed(along, elapsed)
-        error = _clip(lateral, -config.maximum_lateral_error, config.maximum_lateral_error)
+        error = clamp(lateral, -config.maximum_lateral_error, config.maximum_lateral_error)
         curvature = -config.lateral_gain * error - config.heading_gain * math.sin(heading_error)
-        curvature = _clip(curvature, -config.maximum_curvature, config.maximum_curvature)
+        curvature = clamp(curvature, -config.maximum_curvature, config.maximum_curvature)
         angular = linear * curvature
         if abs(angular) > config.maximum_angular_speed:
             # Keep the path, not the speed: slow down until the turn rate fits.
@@ -793,7 +800,7 @@ class TargetApproach:
         previous = self._last_command[0]
         step = max(elapsed, 0.0)
         # Twice the profile's braking: the profile itself is met, a jump of the goal is not.
-        return _clip(speed, previous - 2.0 * config.deceleration * step,
+        return clamp(speed, previous - 2.0 * config.deceleration * step,
                      previous + config.acceleration * step)
 
     def _leaves_view_at(self) -> float:
@@ -842,7 +849,7 @@ class TargetApproach:
             elapsed = _finite_or_none(dt) or 0.0
         else:
             elapsed = now - previous if previous is not None else 0.0
-        return _clip(elapsed, 0.0, _MAXIMUM_STEP)
+        return clamp(elapsed, 0.0, _MAXIMUM_STEP)
 
 
 # ------------------------------------------------------------------- stop pose
@@ -864,7 +871,7 @@ def stop_stand_off(nominal: float, target_half_width: float, rover_half_width: f
         return stand_off, StopPose.NOMINAL if stand_off == nominal else StopPose.CLAMPED
     high = far_gap - rover_half_width - margin
     if low <= high:
-        stand_off = _clip(nominal, low, high)
+        stand_off = clamp(nominal, low, high)
         return stand_off, StopPose.NOMINAL if stand_off == nominal else StopPose.CLAMPED
     floor = target_half_width + rover_half_width + minimum_target_gap
     return max(0.5 * (low + high), floor), StopPose.INFEASIBLE
@@ -933,7 +940,7 @@ def _usable(detection: TargetDetection, minimum_confidence: float) -> bool:
 
 def _plausible_extent(extent: float) -> float:
     """A detected box size, bounded so one odd detection cannot push the stop pose away."""
-    return _clip(extent, 0.1, 1.0)
+    return clamp(extent, 0.1, 1.0)
 
 
 def _goal_errors(goal_x: float, goal_y: float, heading: float) -> tuple[float, float, float]:
@@ -942,31 +949,7 @@ def _goal_errors(goal_x: float, goal_y: float, heading: float) -> tuple[float, f
     cosine, sine = math.cos(heading), math.sin(heading)
     along = goal_x * cosine + goal_y * sine
     lateral = goal_x * sine - goal_y * cosine
-    return along, lateral, _wrapped(-heading)
-
-
-def _arc_motion(linear: float, angular: float, duration: float) -> tuple[float, float, float]:
-    """Exact unicycle displacement under a constant command (no special case at omega = 0)."""
-    turn = angular * duration
-    half = 0.5 * turn
-    sinc = math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0
-    chord = linear * duration * sinc
-    return chord * math.cos(half), chord * math.sin(half), turn
-
-
-def _into_new_frame(x: float, y: float, dx: float, dy: float, dtheta: float
-                    ) -> tuple[float, float]:
-    cosine, sine = math.cos(dtheta), math.sin(dtheta)
-    shifted_x, shifted_y = x - dx, y - dy
-    return cosine * shifted_x + sine * shifted_y, -sine * shifted_x + cosine * shifted_y
-
-
-def _wrapped(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
-
-
-def _clip(value: float, low: float, high: float) -> float:
-    return min(max(value, low), high)
+    return along, lateral, wrap_angle(-heading)
 
 
 def _command_pair(command: Sequence[float] | None) -> tuple[float, float]:
@@ -995,7 +978,7 @@ def _finite_or_zero(value: float) -> float:
 def _finite_command(linear: float, angular: float, config: TargetApproachConfig
                     ) -> tuple[float, float]:
     """The last line of defence: finite and inside (v_max, omega_max), forward only."""
-    linear = _clip(_finite_or_zero(linear), 0.0, config.maximum_linear_speed)
-    angular = _clip(_finite_or_zero(angular), -config.maximum_angular_speed,
+    linear = clamp(_finite_or_zero(linear), 0.0, config.maximum_linear_speed)
+    angular = clamp(_finite_or_zero(angular), -config.maximum_angular_speed,
                     config.maximum_angular_speed)
     return linear, angular

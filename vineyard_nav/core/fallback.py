@@ -12,11 +12,7 @@ import math
 from dataclasses import dataclass, fields
 
 from vineyard_nav.core.geometry import Line
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle in (-pi, pi]."""
-    return math.atan2(math.sin(angle), math.cos(angle))
+from vineyard_nav.core.pose import clamp, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,7 +125,7 @@ class FallbackController:
         config = self.config
         error = self._heading_error
         limit = config.angular_velocity_max
-        angular = max(-limit, min(limit, config.gain * error))
+        angular = clamp(config.gain * error, -limit, limit)
         linear = config.creep_velocity if abs(error) <= config.creep_error_max else 0.0
         self._update_aligned(abs(error))
         self._last_angular = angular

@@ -15,12 +15,8 @@ from bisect import bisect_right
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
 from vineyard_nav.core.geometry import Lane, Line
-from vineyard_nav.core.unicycle import integrate_pose, to_frame
-
-Pose = tuple[float, float, float]
+from vineyard_nav.core.pose import ORIGIN_POSE, Pose, compose, integrate_pose, point_to_frame
 
 
 def line_in_frame(line: Line, pose: Pose) -> Line:
@@ -29,9 +25,9 @@ def line_in_frame(line: Line, pose: Pose) -> Line:
     angle = math.atan(line.slope) - theta
     if abs(angle) >= 0.5 * math.pi - 1e-3:
         angle = math.copysign(0.5 * math.pi - 1e-3, angle)
-    point = to_frame(np.array([[0.0, line.intercept]]), pose)[0]
+    forward, left = point_to_frame(0.0, line.intercept, pose)
     slope = math.tan(angle)
-    return Line(slope, float(point[1] - slope * point[0]))
+    return Line(slope, float(left - slope * forward))
 
 
 def lane_in_frame(lane: Lane, pose: Pose) -> Lane:
@@ -63,7 +59,7 @@ class MotionHistory:
 
     def motion(self, start: float, end: float) -> Pose:
         """Pose at `end` in the rover frame at `start` (zero motion before the first command)."""
-        pose: Pose = (0.0, 0.0, 0.0)
+        pose: Pose = ORIGIN_POSE
         if end <= start or not self._times:
             return pose
         times = list(self._times)
@@ -76,18 +72,10 @@ class MotionHistory:
             until = times[index + 1] if index + 1 < len(times) else end
             until = min(until, end)
             linear, angular = self._commands[index]
-            pose = _compose(pose, integrate_pose((0.0, 0.0, 0.0), linear, angular,
-                                                 until - cursor))
+            pose = compose(pose, integrate_pose(ORIGIN_POSE, linear, angular, until - cursor))
             cursor = until
             index += 1
         return pose
-
-
-def _compose(first: Pose, second: Pose) -> Pose:
-    x, y, theta = first
-    cosine, sine = math.cos(theta), math.sin(theta)
-    return (x + cosine * second[0] - sine * second[1],
-            y + sine * second[0] + cosine * second[1], theta + second[2])
 
 
 @dataclass(frozen=True, slots=True)

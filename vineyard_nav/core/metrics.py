@@ -14,9 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+from vineyard_nav.core.pose import wrap_angles
 
 
 @dataclass
@@ -68,7 +66,7 @@ def paper_metrics(log: RunLog) -> dict[str, float]:
         return {key: float("nan") for key in (
             "clearance_time", "cumulative_heading_average", "v_avg", "omega_std", "mae", "mse")}
     offset = np.asarray(log.paper_offset, dtype=float)
-    bearing = wrap_angle(np.arctan2(log.goal[1] - log.y, log.goal[0] - log.x) - log.yaw)
+    bearing = wrap_angles(np.arctan2(log.goal[1] - log.y, log.goal[0] - log.x) - log.yaw)
     return {
         "clearance_time": float(log.time[-1] - log.time[0]),
         "cumulative_heading_average": float(np.mean(bearing)),
@@ -84,7 +82,7 @@ def cleaner_metrics(log: RunLog) -> dict[str, float]:
     if len(log.time) == 0:
         return {}
     perpendicular = np.asarray(log.perpendicular_offset, dtype=float)
-    heading = np.asarray(wrap_angle(log.heading_error), dtype=float)
+    heading = wrap_angles(log.heading_error)
     return {
         "perpendicular_mae": float(np.mean(np.abs(perpendicular))),
         "perpendicular_mse": float(np.mean(perpendicular**2)),

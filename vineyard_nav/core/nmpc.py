@@ -19,16 +19,17 @@ import casadi as ca
 import numpy as np
 
 from vineyard_nav.core.geometry import Lane, Line
-from vineyard_nav.core.unicycle import (
-    CONTROL_SIZE,
-    ORIGIN_STATE,
-    STATE_SIZE,
-    discrete_model,
+from vineyard_nav.core.pose import (
+    ORIGIN_POSE,
+    clamp,
+    half_angle_state,
     heading_of,
     integrate_pose,
+    pose_of_state,
     rotate_half_angle,
     to_frame,
 )
+from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE, discrete_model
 
 # Unused obstacle slots sit this far behind the rover: out of reach of any plan, yet close
 # enough that their constraint gradients (2 * distance) do not distort IPOPT's scaling.
@@ -87,9 +88,8 @@ class VelocityLimits:
         return None
 
     def clip(self, linear: float, angular: float) -> tuple[float, float]:
-        linear = min(max(linear, self.linear_min), self.linear_max)
-        angular = min(max(angular, -self.angular_max), self.angular_max)
-        return linear, angular
+        return (clamp(linear, self.linear_min, self.linear_max),
+                clamp(angular, -self.angular_max, self.angular_max))
 
     @property
     def linear_reach(self) -> float:
@@ -756,11 +756,11 @@ class NmpcController:
         if status not in CAPPED_STATUSES or not np.all(np.isfinite(plan.controls)):
             return None
         dt = self.config.time_step
-        pose = (0.0, 0.0, 0.0)
+        pose = ORIGIN_POSE
         states = [ORIGIN_STATE]
         for linear, angular in plan.controls:
             pose = integrate_pose(pose, float(linear), float(angular), dt)
-            states.append((pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)))
+            states.append(half_angle_state(pose))
         rolled = replace(plan, states=np.array(states, dtype=float))
         if self._violates(rolled, points, radii):
             return None
@@ -966,7 +966,7 @@ class NmpcController:
         shift = round(elapsed / config.time_step)
         if plan.age + shift > config.horizon:
             return None
-        pose = integrate_pose((0.0, 0.0, 0.0), float(applied[0]), float(applied[1]), elapsed)
+        pose = integrate_pose(ORIGIN_POSE, float(applied[0]), float(applied[1]), elapsed)
         states = self._extended_states(plan, shift)
         moved = np.empty_like(states)
         moved[:, 0:2] = to_frame(states[:, 0:2], pose)
@@ -988,14 +988,12 @@ class NmpcController:
     def _extended_states(self, plan: _Plan, shift: int) -> np.ndarray:
         """States from stage `shift` on, extended past the horizon with the last control."""
         horizon, dt = self.config.horizon, self.config.time_step
-        tail = plan.states[-1]
-        theta = 2.0 * math.atan2(tail[3], tail[2])
-        pose = (float(tail[0]), float(tail[1]), theta)
+        pose = pose_of_state(plan.states[-1])
         linear, angular = (float(value) for value in plan.controls[-1])
         extra = []
         for _ in range(shift):
             pose = integrate_pose(pose, linear, angular, dt)
-            extra.append([pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)])
+            extra.append(half_angle_state(pose))
         states = np.vstack([plan.states, *extra]) if extra else plan.states
         return states[shift : shift + horizon + 1]
 
@@ -1006,11 +1004,11 @@ class NmpcController:
         linear, angular = limits.clip(float(applied[0]), float(applied[1]))
         if abs(linear) < 0.05:
             linear = 0.5 * limits.linear_max
-        pose = (0.0, 0.0, 0.0)
+        pose = ORIGIN_POSE
         states = [ORIGIN_STATE]
         for _ in range(horizon):
             pose = integrate_pose(pose, linear, angular, config.time_step)
-            states.append((pose[0], pose[1], math.cos(pose[2] / 2), math.sin(pose[2] / 2)))
+            states.append(half_angle_state(pose))
         return _Plan(
             states=np.array(states),
             controls=np.tile([linear, angular], (horizon, 1)),

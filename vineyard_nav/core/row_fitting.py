@@ -45,6 +45,7 @@ from vineyard_nav.core.occupancy import (
     row_direction,
 )
 from vineyard_nav.core.occupancy import fit_border as _fit_border
+from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.core.vegetation import traversable, vegetation_voxels
 from vineyard_nav.core.voxel_filter import (
@@ -742,7 +743,7 @@ class ObstacleMemory:
             self.reset()
             return observed
         config = self.config
-        moved = _into_pose(self.points, motion)
+        moved = to_frame(self.points, motion)
         travel = self._travel + math.hypot(motion[0], motion[1])
         keep = ((moved[:, 0] >= -config.forget_behind)
                 & (np.abs(moved[:, 1]) <= config.lateral_reach)
@@ -779,14 +780,6 @@ class ObstacleMemory:
         counts = {**result.stage_counts,
                   "remembered_obstacles": len(obstacles) - len(result.obstacle_points)}
         return replace(result, obstacle_points=obstacles, stage_counts=counts)
-
-
-def _into_pose(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """(K, 3) points of a frame expressed in the frame of a pose given in it."""
-    x, y, theta = pose
-    cosine, sine = math.cos(theta), math.sin(theta)
-    dx, dy = points[:, 0] - x, points[:, 1] - y
-    return np.column_stack([cosine * dx + sine * dy, -sine * dx + cosine * dy, points[:, 2]])
 
 
 # The paper's literal order, for comparison ---------------------------------------------------

@@ -21,7 +21,7 @@ from vineyard_nav.core.lane_tracking import (
     lane_in_frame,
 )
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult
-from vineyard_nav.core.unicycle import to_frame
+from vineyard_nav.core.pose import to_frame
 
 # A frame older than this is not moved by dead reckoning: the history would be a guess.
 MAX_COMPENSATED_DELAY = 1.0

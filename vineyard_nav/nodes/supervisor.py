@@ -27,6 +27,7 @@ from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.pose import clamp
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import (
@@ -75,9 +76,9 @@ def clamp_command(linear: float, angular: float, values: dict[str, Any]) -> tupl
     """Never NaN, never beyond the configured limits."""
     if not (math.isfinite(linear) and math.isfinite(angular)):
         return 0.0, 0.0
-    linear = min(max(linear, values["min_linear_speed"]), values["max_linear_speed"])
     limit = values["max_angular_speed"]
-    return linear, min(max(angular, -limit), limit)
+    return (clamp(linear, values["min_linear_speed"], values["max_linear_speed"]),
+            clamp(angular, -limit, limit))
 
 
 class SupervisorNode(GraphNode):

@@ -32,8 +32,8 @@ from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
 from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
+from vineyard_nav.core.pose import point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
-from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
 from vineyard_nav.ros.node_tools import (
@@ -193,7 +193,7 @@ class TargetApproachNode(GraphNode):
             if motion is None:
                 continue
             x, y, z = detection.position
-            (x, y), = to_frame(np.array([[x, y]]), motion)
+            x, y = point_to_frame(x, y, motion)
             moved.append(replace(detection, position=(float(x), float(y), z)))
         return moved
 

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin, lane_for_mode
-from vineyard_nav.core.nmpc import NmpcController, NmpcResult, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcResult, VelocityLimits
+from vineyard_nav.core.nmpc_controller import NmpcController
 
 Pose = tuple[float, float, float]
 # Depth range over which the simulated fitter sees the borders (metres ahead).

@@ -23,7 +23,8 @@ from vineyard_nav.core.approach import (
     stop_stand_off,
 )
 from vineyard_nav.core.geometry import Lane, Line
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.targets import TargetDetection
 
 DT = 0.05  # 20 Hz control

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -17,15 +18,11 @@ from corridor_loop import (
     run,
     world_to_rover,
 )
-from vineyard_nav.core import nmpc
+from vineyard_nav.core import nmpc_config
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin
-from vineyard_nav.core.nmpc import (
-    FallbackKind,
-    NmpcConfig,
-    NmpcController,
-    VelocityLimits,
-    naive_config,
-)
+from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, VelocityLimits, naive_config
+from vineyard_nav.core.nmpc_controller import NmpcController
+from vineyard_nav.core.nmpc_problem import alignment_cost, lane_cost
 
 # A generous wall-time cap: on two shared cores a busy moment must not turn an optimum into
 # the shifted plan and make a closed-loop assertion flaky. The cap itself is tested below.
@@ -200,15 +197,15 @@ NAN = float("nan")
 @pytest.mark.parametrize(
     ("arguments", "status"),
     [
-        ({"lane": Lane(Line(NAN, 0.5), Line(0.0, -0.5))}, nmpc.INVALID_LANE),
-        ({"row_borders": Lane(Line(0.0, NAN), Line(0.0, -0.9))}, nmpc.INVALID_ROW_BORDERS),
-        ({"obstacles": np.array([[1.0, NAN]])}, nmpc.INVALID_OBSTACLES),
-        ({"obstacles": np.ones((3, 3))}, nmpc.INVALID_OBSTACLES),
-        ({"previous_command": (NAN, 0.0)}, nmpc.INVALID_PREVIOUS_COMMAND),
-        ({"elapsed": NAN}, nmpc.INVALID_ELAPSED),
-        ({"limits": VelocityLimits(0.1, 0.5, 0.5)}, nmpc.INVALID_LIMITS),
-        ({"limits": VelocityLimits(0.0, NAN, 0.5)}, nmpc.INVALID_LIMITS),
-        ({"limits": (0.0, 0.5, 0.5)}, nmpc.INVALID_LIMITS),
+        ({"lane": Lane(Line(NAN, 0.5), Line(0.0, -0.5))}, nmpc_config.INVALID_LANE),
+        ({"row_borders": Lane(Line(0.0, NAN), Line(0.0, -0.9))}, nmpc_config.INVALID_ROW_BORDERS),
+        ({"obstacles": np.array([[1.0, NAN]])}, nmpc_config.INVALID_OBSTACLES),
+        ({"obstacles": np.ones((3, 3))}, nmpc_config.INVALID_OBSTACLES),
+        ({"previous_command": (NAN, 0.0)}, nmpc_config.INVALID_PREVIOUS_COMMAND),
+        ({"elapsed": NAN}, nmpc_config.INVALID_ELAPSED),
+        ({"limits": VelocityLimits(0.1, 0.5, 0.5)}, nmpc_config.INVALID_LIMITS),
+        ({"limits": VelocityLimits(0.0, NAN, 0.5)}, nmpc_config.INVALID_LIMITS),
+        ({"limits": (0.0, 0.5, 0.5)}, nmpc_config.INVALID_LIMITS),
     ],
 )
 def test_invalid_inputs_give_a_stop_naming_the_problem(controller, arguments, status):
@@ -303,8 +300,8 @@ def test_capped_iterate_into_an_obstacle_is_refused(controller, monkeypatch):
         def __call__(self, **arguments):  # an iterate that drives straight at full speed
             output = self.solver(**arguments)
             x = np.array(output["x"]).reshape(-1)
-            x[controller._control_index[:, 0]] = LIMITS.linear_max
-            x[controller._control_index[:, 1]] = 0.0
+            x[controller._layout.control_index[:, 0]] = LIMITS.linear_max
+            x[controller._layout.control_index[:, 1]] = 0.0
             output["x"] = ca.DM(x)
             return output
 
@@ -336,7 +333,7 @@ def evaluate(function, theta: float, slope: float = 0.0, y: float = 0.0) -> floa
 
 
 def test_alignment_cost_is_smooth_with_one_minimum_at_alignment():
-    cost = NmpcController._alignment_cost
+    cost = alignment_cost
     for slope in (0.0, 0.5, -3.0):
         thetas = np.linspace(-math.pi, math.pi, 721)
         values = np.array([evaluate(cost, theta, slope) for theta in thetas])
@@ -349,7 +346,7 @@ def test_alignment_cost_is_smooth_with_one_minimum_at_alignment():
 
 
 def test_lane_cost_is_zero_on_the_centre_and_one_on_the_lines(shared):
-    cost = shared._lane_cost
+    cost = partial(lane_cost, minimum_width=shared.config.minimum_lane_width)
     assert evaluate(cost, 0.0, y=0.0) == pytest.approx(0.0)
     assert evaluate(cost, 0.0, y=0.5) == pytest.approx(1.0)
     assert evaluate(cost, 0.0, y=-0.5) == pytest.approx(1.0)

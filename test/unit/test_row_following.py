@@ -7,7 +7,7 @@ from std_msgs.msg import Header
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.lane_tracking import LaneTracker, LaneTrackerConfig
-from vineyard_nav.core.nmpc import NmpcConfig
+from vineyard_nav.core.nmpc_config import NmpcConfig
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.ros.messages import lane_to_polygon, polygon_extent, polygon_to_lane
 

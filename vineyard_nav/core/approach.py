@@ -33,7 +33,7 @@ import numpy as np
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.lane_tracking import lane_in_frame
-from vineyard_nav.core.nmpc import VelocityLimits
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.pose import (
     ORIGIN_POSE,
     clamp,

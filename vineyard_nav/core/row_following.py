@@ -20,7 +20,8 @@ from vineyard_nav.core.lane_tracking import (
     MotionHistory,
     lane_in_frame,
 )
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, NmpcResult
+from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
+from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.pose import to_frame
 
 # A frame older than this is not moved by dead reckoning: the history would be a guess.

@@ -18,7 +18,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcResult, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult, VelocityLimits
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array

@@ -31,7 +31,8 @@ from vineyard_nav.core.approach import (
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.pose import point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
 from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs

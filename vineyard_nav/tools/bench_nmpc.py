@@ -19,7 +19,8 @@ import time
 import numpy as np
 
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin, lane_for_mode
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, naive_config
+from vineyard_nav.core.nmpc_config import NmpcConfig, naive_config
+from vineyard_nav.core.nmpc_controller import NmpcController
 
 ROW_WIDTH = 2.2
 ROW_LENGTH = 40.0

@@ -19,7 +19,7 @@ from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
 from vineyard_nav.core.metrics import run_metrics
-from vineyard_nav.core.nmpc import NmpcConfig, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.row_fitting import (
     ObstacleMemory,
     ObstacleMemoryConfig,

@@ -28,7 +28,7 @@ import numpy as np
 import yaml
 
 from vineyard_nav.core.geometry import Lane
-from vineyard_nav.core.nmpc import NmpcController
+from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.row_fitting import RowFitResult, RowFitter
 from vineyard_nav.core.transforms import (
     OPTICAL_TO_BODY,

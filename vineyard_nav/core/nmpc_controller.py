@@ -1,0 +1,495 @@
+"""Position-agnostic NMPC of the paper: follow the lane seen by the camera, avoid obstacle points.
+
+Every solve lives in the CURRENT rover frame (x forward, y left), rover at the origin heading
+along x; nothing is localised. The problem (core.nmpc_problem) is built once and all per-step
+data enter as parameters or bounds, so a step is one warm-started IPOPT call (or FATROP,
+behind a config switch) plus a little numpy. Whatever happens inside, `step` returns a finite
+command within the current limits: the optimum, the iterate of a capped solve whose rollout
+is safe, the previous plan shifted by the time since it was an optimum, or a stop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vineyard_nav.core.geometry import Lane, Line
+from vineyard_nav.core.nmpc_config import (
+    CAPPED_STATUSES,
+    INVALID_ELAPSED,
+    INVALID_LANE,
+    INVALID_LIMITS,
+    INVALID_OBSTACLES,
+    INVALID_PREVIOUS_COMMAND,
+    INVALID_ROW_BORDERS,
+    NON_FINITE_SOLUTION,
+    OBSTACLE_VIOLATION,
+    SOLVER_EXCEPTION,
+    FallbackKind,
+    NmpcConfig,
+    NmpcResult,
+    VelocityLimits,
+)
+from vineyard_nav.core.nmpc_problem import (
+    build_problem,
+    circle_centres,
+    fixed_parameters,
+    obstacle_radii,
+    select_obstacles,
+    squared_distances,
+)
+from vineyard_nav.core.pose import (
+    ORIGIN_POSE,
+    half_angle_state,
+    heading_of,
+    integrate_pose,
+    pose_of_state,
+    rotate_half_angle,
+    to_frame,
+)
+from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE
+
+# Slack allowed on an obstacle distance before a solution counts as colliding (metres).
+OBSTACLE_TOLERANCE = 1e-3
+
+@dataclass(slots=True)
+class _Plan:
+    """A primal-dual iterate in the rover frame of one step, ready to warm start the next."""
+
+    states: np.ndarray  # (N + 1, 4)
+    controls: np.ndarray  # (N, 2)
+    slacks: np.ndarray  # (N,)
+    state_duals: np.ndarray  # (N + 1, 4) bound multipliers
+    control_duals: np.ndarray  # (N, 2)
+    slack_duals: np.ndarray  # (N,)
+    constraint_duals: np.ndarray  # (N, stride of one stage's constraints)
+    # Steps since this plan was an optimum (0: fresh).
+    age: int = 0
+
+
+class NmpcController:
+    """The paper's NMPC, built once; call `step` at every control period."""
+
+    def __init__(self, config: NmpcConfig | None = None) -> None:
+        self.config = config or NmpcConfig()
+        self.config.validate()
+        problem = build_problem(self.config)
+        self._layout = problem.layout
+        self._cold_solver = problem.cold_solver
+        self._warm_solver = problem.warm_solver
+        self._standstill_solver = problem.standstill_solver
+        self.reset()
+        if self.config.warm_up:
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Solve once on a typical row so that the first real step is not the slow one."""
+        lane = Lane(Line(0.0, 0.6), Line(0.0, -0.6))
+        borders = Lane(Line(0.0, 0.9), Line(0.0, -0.9))
+        obstacles = np.array([[1.5, 0.3], [2.0, -0.7], [3.0, 0.8]])
+        self.step(lane, borders, obstacles)
+        self.step(lane, borders, obstacles)
+        self.reset()
+
+    # ------------------------------------------------------------------ public API
+
+    def reset(self) -> None:
+        """Forget the warm start and the fallback plan (e.g. after another controller drove)."""
+        self._plan: _Plan | None = None
+        self._previous_solution: _Plan | None = None
+        self._last_command = (0.0, 0.0)
+
+    @property
+    def last_command(self) -> tuple[float, float]:
+        return self._last_command
+
+    def step(
+        self,
+        lane: Lane,
+        row_borders: Lane | None = None,
+        obstacles: np.ndarray | None = None,
+        previous_command: tuple[float, float] | None = None,
+        elapsed: float | None = None,
+        limits: VelocityLimits | None = None,
+    ) -> NmpcResult:
+        """One control step in the current rover frame.
+
+        lane: the (already margin-shifted) lines the cost centres on, chosen by lane mode.
+        row_borders: raw row borders for the keep-in constraint, or None to drop it.
+        obstacles: (M, 2) points, any M. previous_command: the command applied since the
+        last step (default: the one returned last); elapsed: for how long (default dt).
+        limits: velocity limits for this step (default: the configured ones).
+        """
+        started = time.perf_counter()
+        limits = self.config.limits if limits is None else limits
+        problem = self._input_problem(lane, row_borders, obstacles, previous_command, elapsed)
+        if not isinstance(limits, VelocityLimits) or limits.problem():
+            problem = INVALID_LIMITS
+            limits = VelocityLimits(0.0, 0.0, 0.0)
+        if problem:
+            self._plan = None
+            return self._finish(self._stop(problem, 0), limits, started)
+        applied = self._last_command if previous_command is None else previous_command
+        elapsed = self.config.time_step if elapsed is None else float(elapsed)
+        points = self._reachable(np.asarray(obstacles if obstacles is not None else []), limits)
+        previous_plan, self._plan = self._plan, None
+        try:
+            self._plan = self._shifted_plan(previous_plan, applied, elapsed)
+            result = self._solve(lane, row_borders, points, applied, limits)
+        except Exception as error:  # never raise into the control loop
+            result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
+        return self._finish(result, limits, started)
+
+    # ------------------------------------------------------------------ one step
+
+    def _input_problem(self, lane, row_borders, obstacles, previous_command, elapsed):
+        """Name the first unusable input, or None; such inputs give a stop, never a raise."""
+        if not isinstance(lane, Lane) or not lane.is_finite():
+            return INVALID_LANE
+        if row_borders is not None and (
+            not isinstance(row_borders, Lane) or not row_borders.is_finite()
+        ):
+            return INVALID_ROW_BORDERS
+        if obstacles is not None:
+            try:
+                points = np.asarray(obstacles, dtype=float)
+            except (TypeError, ValueError):
+                return INVALID_OBSTACLES
+            if points.size and (points.ndim != 2 or points.shape[1] != 2):
+                return INVALID_OBSTACLES
+            if not np.all(np.isfinite(points)):
+                return INVALID_OBSTACLES
+        if previous_command is not None:
+            try:
+                values = [float(value) for value in previous_command]
+            except (TypeError, ValueError):
+                return INVALID_PREVIOUS_COMMAND
+            if len(values) != 2 or not all(map(math.isfinite, values)):
+                return INVALID_PREVIOUS_COMMAND
+        if elapsed is not None:
+            try:
+                usable = math.isfinite(float(elapsed)) and float(elapsed) >= 0.0
+            except (TypeError, ValueError):
+                usable = False
+            if not usable:
+                return INVALID_ELAPSED
+        return None
+
+    def _reachable(self, points: np.ndarray, limits: VelocityLimits) -> np.ndarray:
+        """Drop points no plan can come within R of (only in our selective setup)."""
+        points = points.reshape(-1, 2).astype(float)
+        if not self.config.select_obstacles or not len(points):
+            return points
+        reach = self._reach(limits)
+        return points[np.einsum("ij,ij->i", points, points) <= reach**2]
+
+    def _reach(self, limits: VelocityLimits) -> float:
+        """How far from base_link a point can matter to any plan of this horizon [m]."""
+        config = self.config
+        return (
+            limits.linear_reach * config.horizon * config.time_step
+            + config.obstacle_radius
+            + max(abs(offset) for offset in config.circle_offsets)
+            + config.obstacle_reach_margin
+        )
+
+    def _solve(self, lane, row_borders, points, applied, limits) -> NmpcResult:
+        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
+        config = self.config
+        warm = self._plan is not None and config.warm_start
+        guess = self._plan if warm else self._previous_solution
+        if guess is None:
+            guess = self._cold_guess(applied, limits)
+        radii = obstacle_radii(self.config, points)
+        selection = select_obstacles(config, points, radii, guess.states[1:])
+        lane_weight = self.lane_weight_for(lane, points, limits)
+        fixed = fixed_parameters(lane, row_borders, lane_weight, applied)
+        solution, status, success, iterations = self._call_solver(
+            guess, fixed, selection, limits, warm
+        )
+        if success and config.recheck_obstacles and self._violates(solution, points, radii):
+            selection = select_obstacles(
+                config, points, radii, guess.states[1:], solution.states[1:]
+            )
+            solution, status, success, more = self._call_solver(
+                solution, fixed, selection, limits, True
+            )
+            iterations += more
+            if success and self._violates(solution, points, radii):
+                success, status = False, OBSTACLE_VIOLATION
+        if not success:
+            capped = self._capped_iterate(solution, status, points, radii, row_borders)
+            if capped is not None:
+                self._plan = capped
+                return self._answer(capped, status, iterations, FallbackKind.CAPPED_ITERATE)
+            return self._fall_back(status, iterations, points, radii)
+        self._plan = self._previous_solution = solution
+        return self._answer(solution, status, iterations)
+
+    def lane_weight_for(self, lane: Lane, points: np.ndarray,
+                        limits: VelocityLimits | None = None) -> float:
+        """K_lane for this step: obstacle_lane_weight while a point intrudes on the lane.
+
+        The centrality paraboloid charges a detour at every stage of the horizon, the travel
+        term rewards it only once: with K_lane = 1 a rover facing a box that leaves room to
+        pass on one side prefers to park in front of it (a local optimum it never leaves).
+        While something stands in the lane (within the obstacle radius of it, ahead of the
+        rear footprint circle) centrality yields, and the keep-in-row constraint still holds
+        the rover R inside the row.
+        """
+        config = self.config
+        if not len(points) or config.obstacle_lane_weight >= config.lane_weight:
+            return config.lane_weight
+        x, y = points[:, 0], points[:, 1]
+        reach = config.obstacle_radius
+        horizon_reach = self._reach(limits or config.limits)  # whatever the selection
+        ahead = (x > min(config.circle_offsets) - reach) & (x * x + y * y <= horizon_reach**2)
+        inside = (y < lane.left.slope * x + lane.left.intercept + reach) & (
+            y > lane.right.slope * x + lane.right.intercept - reach)
+        if np.any(ahead & inside):
+            return config.obstacle_lane_weight
+        return config.lane_weight
+
+    def _capped_iterate(self, plan: _Plan, status: str, points, radii,
+                        row_borders: Lane | None) -> _Plan | None:
+        """The iterate IPOPT stopped at, if its controls really drive a safe trajectory.
+
+        On a busy machine the wall-time cap cuts warm solves that are one or two iterations
+        from the optimum; stopping the rover then (or replaying an older plan) is worse
+        than using that iterate. Its controls are within the bounds (interior point), but
+        its states need not satisfy the dynamics yet: roll the controls out through the
+        model and accept only if the rollout keeps R from every point and inside the row.
+        """
+        if status not in CAPPED_STATUSES or not np.all(np.isfinite(plan.controls)):
+            return None
+        dt = self.config.time_step
+        pose = ORIGIN_POSE
+        states = [ORIGIN_STATE]
+        for linear, angular in plan.controls:
+            pose = integrate_pose(pose, float(linear), float(angular), dt)
+            states.append(half_angle_state(pose))
+        rolled = replace(plan, states=np.array(states, dtype=float))
+        if self._violates(rolled, points, radii):
+            return None
+        if row_borders is not None and not self._inside_row(rolled.states, row_borders):
+            return None
+        return rolled
+
+    def _inside_row(self, states: np.ndarray, borders: Lane) -> bool:
+        """Every predicted position at least R inside both raw row borders (or not worse
+        than where the rover already is, so a rover brushing a border can leave it)."""
+        margin = self.config.safety_margin
+        x, y = states[:, 0], states[:, 1]
+        left = (borders.left.slope * x + borders.left.intercept - y) / math.hypot(
+            1.0, borders.left.slope)
+        right = (y - borders.right.slope * x - borders.right.intercept) / math.hypot(
+            1.0, borders.right.slope)
+        need_left = min(margin, float(left[0])) - OBSTACLE_TOLERANCE
+        need_right = min(margin, float(right[0])) - OBSTACLE_TOLERANCE
+        return bool(np.all(left[1:] >= need_left) and np.all(right[1:] >= need_right))
+
+
+    def _violates(self, plan: _Plan, points: np.ndarray, radii: np.ndarray) -> bool:
+        """Whether a plan comes closer than allowed to any point, selected or not."""
+        if not len(points) or self.config.obstacles_per_stage == 0:
+            return False
+        centres = circle_centres(plan.states[1:], self.config.circle_offsets)
+        distances = squared_distances(centres, points)
+        allowed = np.maximum(np.sqrt(radii) - OBSTACLE_TOLERANCE, 0.0) ** 2
+        return bool(np.any(distances < allowed[None, :]))
+
+
+    def _call_solver(self, guess: _Plan, fixed, selection, limits, warm: bool):
+        """One solver call from a plan; returns (plan, status, success, iterations)."""
+        layout = self._layout
+        lower, upper = layout.bounds(limits)
+        primal = np.zeros(layout.decision_size)
+        primal[layout.state_index] = guess.states
+        primal[layout.control_index] = guess.controls
+        primal[layout.slack_index] = np.maximum(guess.slacks, 0.0)
+        if layout.previous_index is not None:
+            primal[layout.previous_index] = np.vstack((fixed[-CONTROL_SIZE:], guess.controls))
+        primal = np.clip(primal, lower, upper)
+        arguments = {
+            "x0": primal,
+            "p": np.concatenate((fixed, selection)),
+            "lbx": lower,
+            "ubx": upper,
+            "lbg": layout.lower_constraints,
+            "ubg": layout.upper_constraints,
+        }
+        if warm:
+            solver = self._warm_solver
+        elif max(abs(value) for value in self._last_command) < 1e-3:
+            solver = self._standstill_solver  # at rest: no hurry, and cold solves are slow
+        else:
+            solver = self._cold_solver
+        if warm:
+            bound_duals = np.zeros(layout.decision_size)
+            bound_duals[layout.state_index] = guess.state_duals
+            bound_duals[layout.control_index] = guess.control_duals
+            bound_duals[layout.slack_index] = guess.slack_duals
+            constraint_duals = np.zeros(layout.lower_constraints.size)
+            constraint_duals[layout.constraint_index] = guess.constraint_duals
+            arguments["lam_x0"] = bound_duals
+            arguments["lam_g0"] = constraint_duals
+        output = solver(**arguments)
+        stats = solver.stats()
+        plan = self._plan_from(output)
+        finite = all(
+            np.all(np.isfinite(part))
+            for part in (plan.states, plan.controls, plan.constraint_duals)
+        )
+        status = str(stats.get("return_status", "unknown"))
+        if self.config.solver == "fatrop":
+            # FATROP reports a bare return flag; prefix casadi's unified status to name it.
+            status = f"{stats.get('unified_return_status', 'fatrop')}:{status}"
+        success = bool(stats.get("success", False)) and finite
+        return plan, status if finite else NON_FINITE_SOLUTION, success, int(
+            stats.get("iter_count", 0)
+        )
+
+    def _plan_from(self, output: dict) -> _Plan:
+        layout = self._layout
+        primal = np.asarray(output["x"]).ravel()
+        bound_duals = np.asarray(output["lam_x"]).ravel()
+        constraint_duals = np.asarray(output["lam_g"]).ravel()
+        return _Plan(
+            states=primal[layout.state_index],
+            controls=primal[layout.control_index],
+            slacks=primal[layout.slack_index],
+            state_duals=bound_duals[layout.state_index],
+            control_duals=bound_duals[layout.control_index],
+            slack_duals=bound_duals[layout.slack_index],
+            constraint_duals=constraint_duals[layout.constraint_index],
+        )
+
+    # ------------------------------------------------------------------ warm start
+
+    def _shifted_plan(self, plan: _Plan | None, applied, elapsed: float) -> _Plan | None:
+        """The last plan moved into the new rover frame and shifted by the elapsed steps.
+
+        The rover moved by the applied command for `elapsed` seconds; the old plan's states
+        are re-expressed relative to that pose, stages shift by round(elapsed / dt), and the
+        tail repeats the last control. Duals shift with their stages.
+        """
+        config = self.config
+        if plan is None:
+            return None
+        shift = round(elapsed / config.time_step)
+        if plan.age + shift > config.horizon:
+            return None
+        pose = integrate_pose(ORIGIN_POSE, float(applied[0]), float(applied[1]), elapsed)
+        states = self._extended_states(plan, shift)
+        moved = np.empty_like(states)
+        moved[:, 0:2] = to_frame(states[:, 0:2], pose)
+        moved[:, 2:4] = rotate_half_angle(states[:, 2:4], pose[2])
+        moved[0] = ORIGIN_STATE
+        keep = np.minimum(np.arange(config.horizon) + shift, config.horizon - 1)
+        keep_states = np.minimum(np.arange(config.horizon + 1) + shift, config.horizon)
+        return _Plan(
+            states=moved,
+            controls=plan.controls[keep],
+            slacks=plan.slacks[keep],
+            state_duals=plan.state_duals[keep_states],
+            control_duals=plan.control_duals[keep],
+            slack_duals=plan.slack_duals[keep],
+            constraint_duals=plan.constraint_duals[keep],
+            age=plan.age + shift,
+        )
+
+    def _extended_states(self, plan: _Plan, shift: int) -> np.ndarray:
+        """States from stage `shift` on, extended past the horizon with the last control."""
+        horizon, dt = self.config.horizon, self.config.time_step
+        pose = pose_of_state(plan.states[-1])
+        linear, angular = (float(value) for value in plan.controls[-1])
+        extra = []
+        for _ in range(shift):
+            pose = integrate_pose(pose, linear, angular, dt)
+            extra.append(half_angle_state(pose))
+        states = np.vstack([plan.states, *extra]) if extra else plan.states
+        return states[shift : shift + horizon + 1]
+
+    def _cold_guess(self, applied, limits: VelocityLimits) -> _Plan:
+        """A constant-command rollout: cruise at half speed if the rover stands still."""
+        config = self.config
+        horizon = config.horizon
+        linear, angular = limits.clip(float(applied[0]), float(applied[1]))
+        if abs(linear) < 0.05:
+            linear = 0.5 * limits.linear_max
+        pose = ORIGIN_POSE
+        states = [ORIGIN_STATE]
+        for _ in range(horizon):
+            pose = integrate_pose(pose, linear, angular, config.time_step)
+            states.append(half_angle_state(pose))
+        return _Plan(
+            states=np.array(states),
+            controls=np.tile([linear, angular], (horizon, 1)),
+            slacks=np.zeros(horizon),
+            state_duals=np.zeros((horizon + 1, STATE_SIZE)),
+            control_duals=np.zeros((horizon, CONTROL_SIZE)),
+            slack_duals=np.zeros(horizon),
+            constraint_duals=np.zeros((horizon, self._layout.constraint_stride)),
+        )
+
+    # ------------------------------------------------------------------ answers
+
+    def _answer(self, plan: _Plan, status: str, iterations: int,
+                fallback: FallbackKind = FallbackKind.NONE) -> NmpcResult:
+        """The plan's first control; a fallback answer is never a success."""
+        linear, angular = (float(value) for value in plan.controls[0])
+        return NmpcResult(
+            command=(linear, angular),
+            trajectory=self._trajectory(plan.states),
+            status=status,
+            success=fallback is FallbackKind.NONE,
+            iterations=iterations,
+            solve_time=0.0,
+            fallback=fallback,
+        )
+
+    def _fall_back(self, status, iterations, points, radii=None) -> NmpcResult:
+        """The shifted previous plan while it is young and collision-free, else a stop."""
+        plan = self._plan
+        if radii is None:
+            radii = obstacle_radii(self.config, points)
+        usable = (
+            plan is not None
+            and plan.age <= self.config.fallback_plan_steps
+            and not self._violates(plan, points, radii)
+        )
+        if not usable:
+            self._plan = None
+            return self._stop(status, iterations)
+        return self._answer(plan, status, iterations, FallbackKind.SHIFTED_PLAN)
+
+    def _stop(self, status: str, iterations: int) -> NmpcResult:
+        trajectory = np.zeros((self.config.horizon + 1, 3))
+        return NmpcResult(
+            command=(0.0, 0.0),
+            trajectory=trajectory,
+            status=status,
+            success=False,
+            iterations=iterations,
+            solve_time=0.0,
+            fallback=FallbackKind.STOP,
+        )
+
+    @staticmethod
+    def _trajectory(states: np.ndarray) -> np.ndarray:
+        return np.column_stack((states[:, 0], states[:, 1], heading_of(states[:, 2:4])))
+
+    def _finish(self, result: NmpcResult, limits: VelocityLimits, started: float) -> NmpcResult:
+        """Last line of defence: a finite command within the limits, whatever came before."""
+        linear, angular = result.command
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            self._plan = None
+            result = self._stop(NON_FINITE_SOLUTION, result.iterations)
+            linear, angular = result.command
+        command = limits.clip(linear, angular)
+        self._last_command = command
+        return replace(result, command=command, solve_time=time.perf_counter() - started)
+

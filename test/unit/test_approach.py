@@ -13,15 +13,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vineyard_nav.core.approach import (
+from vineyard_nav.core.approach import TargetApproach
+from vineyard_nav.core.approach_config import (
     ApproachOutput,
     ApproachState,
     RowCorridor,
     StopPose,
-    TargetApproach,
     TargetApproachConfig,
-    stop_stand_off,
 )
+from vineyard_nav.core.approach_geometry import stop_stand_off
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.nmpc_controller import NmpcController

@@ -21,11 +21,11 @@ from geometry_msgs.msg import PointStamped, TwistStamped
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from vineyard_nav.core.approach import (
+from vineyard_nav.core.approach import TargetApproach
+from vineyard_nav.core.approach_config import (
     ApproachOutput,
     RowCorridor,
     StopPose,
-    TargetApproach,
     TargetApproachConfig,
 )
 from vineyard_nav.core.cloud_codec import structured_view

@@ -17,9 +17,8 @@ from hypothesis import strategies as st
 
 from synthetic_rows import Box, Vineyard, sky_only, true_borders, vineyard_cloud
 from vineyard_nav.core.geometry import LaneMode, Line, RowStatus, middle_line
+from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
-    ObstacleMemory,
-    ObstacleMemoryConfig,
     RowFitResult,
     RowFitter,
     RowFitterConfig,

@@ -33,9 +33,8 @@ from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import MotionHistory
+from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
-    ObstacleMemory,
-    ObstacleMemoryConfig,
     RowFitResult,
     RowFitter,
     RowFitterConfig,

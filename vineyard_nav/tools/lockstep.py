@@ -20,9 +20,8 @@ from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
-    ObstacleMemory,
-    ObstacleMemoryConfig,
     RowFitResult,
     RowFitter,
     RowFitterConfig,

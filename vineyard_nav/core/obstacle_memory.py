@@ -1,0 +1,164 @@
+"""Obstacle points the camera no longer sees, kept while the rover passes them.
+
+A D455 measures nothing nearer than about 0.4 m, and a rover parked at the safety margin R
+from a box has the box inside that range: without memory the obstacle vanishes from
+row/obstacles and the NMPC drives on into it. The memory moves remembered points with the
+rover's own commands (no localisation) and drops them once the camera should see them again,
+once they are behind the rover, or once the dead-reckoned travel makes them a guess.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from vineyard_nav.core.pose import to_frame
+from vineyard_nav.core.row_fitting import RowFitResult
+
+
+def _field(default, description: str):
+    return field(default=default, metadata={"description": description})
+
+
+def _require(name: str, condition: bool, reason: str) -> None:
+    if not condition:
+        raise ValueError(f"{name} {reason}")
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleMemoryConfig:
+    """What ObstacleMemory keeps, and the camera frustum that decides what it cannot see."""
+
+    enabled: bool = _field(
+        True, "Keep obstacle points that left the camera's view because the rover came too "
+        "close (inside the minimum range, or beside the rover out of the field of view), "
+        "moved with the commands actually sent, until the rover has passed them.")
+    horizontal_fov_deg: float = _field(
+        87.0, "Horizontal field of view of the depth camera [deg] (D455: 87).")
+    vertical_fov_deg: float = _field(
+        58.0, "Vertical field of view of the depth camera [deg] (D455: 58).")
+    min_range: float = _field(
+        0.4, "Minimum depth [m] the camera measures (the simulated D455: 0.4; check the "
+        "real camera's min-Z at the resolution used); nearer surfaces give no points at "
+        "all, so an obstacle close ahead simply vanishes.")
+    remember_within: float = _field(
+        1.5, "Obstacle points nearer than this ahead of base_link [m] are remembered; "
+        "farther ones will be seen again on the way in.")
+    forget_behind: float = _field(
+        0.6, "A remembered point this far behind base_link [m] has been passed and is dropped "
+        "(beyond the tail of a Husky plus a margin).")
+    lateral_reach: float = _field(
+        1.5, "A remembered point further than this to either side [m] is dropped.")
+    max_travel: float = _field(
+        3.0, "A remembered point is dropped after the rover has moved this far [m] since it "
+        "was last seen: the motion is integrated from commands and drifts.")
+    command_timeout: float = _field(
+        1.0, "Without a command for this long [s] the rover's motion is unknown and the "
+        "memory is cleared rather than guessed.")
+
+    def validate(self) -> None:
+        for name in ("min_range", "remember_within", "forget_behind", "lateral_reach",
+                     "max_travel", "command_timeout"):
+            value = getattr(self, name)
+            _require(name, isinstance(value, int | float) and math.isfinite(value) and value > 0,
+                     "must be a finite number > 0")
+        for name in ("horizontal_fov_deg", "vertical_fov_deg"):
+            value = getattr(self, name)
+            _require(name, isinstance(value, int | float) and 0.0 < value < 180.0,
+                     "must be within (0, 180)")
+        _require("enabled", isinstance(self.enabled, bool), "must be a bool")
+
+
+class ObstacleMemory:
+    """Obstacle points of earlier frames that the camera cannot see any more.
+
+    A D455 measures nothing nearer than about 0.4 m, and a rover parked at the safety margin
+    from a box has the box inside that range: without memory the obstacle vanishes from
+    row/obstacles and the planner drives on into it. Each frame the remembered points are
+    moved by the rover's motion since the previous frame (from the commands sent; no
+    localisation), those the camera should see again are dropped (the new frame is the
+    truth there), and the frame's near obstacle points are remembered.
+
+    Points are (K, 3) in the rover frame of the latest frame; heights are kept as seen.
+    """
+
+    MAX_POINTS = 4000
+    DEDUPLICATION_CELL = 0.01
+
+    def __init__(self, camera_to_base_optical: np.ndarray,
+                 config: ObstacleMemoryConfig | None = None) -> None:
+        self.config = config or ObstacleMemoryConfig()
+        self.config.validate()
+        self._base_to_optical = np.linalg.inv(np.asarray(camera_to_base_optical, float))
+        self._tan_h = math.tan(math.radians(0.5 * self.config.horizontal_fov_deg - 2.0))
+        self._tan_v = math.tan(math.radians(0.5 * self.config.vertical_fov_deg - 2.0))
+        self.points = np.zeros((0, 3))
+        self._travel = np.zeros(0)
+
+    def reset(self) -> None:
+        self.points = np.zeros((0, 3))
+        self._travel = np.zeros(0)
+
+    def visible(self, points: np.ndarray) -> np.ndarray:
+        """Which (K, 3) rover-frame points lie well inside the camera's view (2 deg and 5 cm
+        in from its edges), where a frame without them means they are gone."""
+        points = np.asarray(points, float).reshape(-1, 3)
+        optical = points @ self._base_to_optical[:3, :3].T + self._base_to_optical[:3, 3]
+        depth = optical[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inside = ((np.abs(optical[:, 0]) <= self._tan_h * depth)
+                      & (np.abs(optical[:, 1]) <= self._tan_v * depth))
+        return (depth >= self.config.min_range + 0.05) & inside
+
+    def update(self, observed: np.ndarray, motion: tuple[float, float, float] | None,
+               remember: bool = True) -> np.ndarray:
+        """The frame's obstacle points plus the remembered ones it cannot see.
+
+        motion: the rover's pose now in its frame at the previous update (x, y, yaw), or
+        None when unknown (the memory is cleared). remember=False moves the memory without
+        adding this frame's points (a frame without a row, whose voxels are not obstacles).
+        """
+        observed = np.asarray(observed, float).reshape(-1, 3)
+        if not self.config.enabled or motion is None:
+            self.reset()
+            return observed
+        config = self.config
+        moved = to_frame(self.points, motion)
+        travel = self._travel + math.hypot(motion[0], motion[1])
+        keep = ((moved[:, 0] >= -config.forget_behind)
+                & (np.abs(moved[:, 1]) <= config.lateral_reach)
+                & (travel <= config.max_travel) & ~self.visible(moved))
+        kept, travel = moved[keep], travel[keep]
+        fresh = observed[observed[:, 0] <= config.remember_within] if remember else observed[:0]
+        points = np.concatenate([fresh, kept])
+        travels = np.concatenate([np.zeros(len(fresh)), travel])
+        # One point per 1 cm cell, the freshest: a rover standing before a box otherwise adds
+        # the same voxels every frame until MAX_POINTS, and the NMPC pays for each. A moving
+        # rover shifts its old copies by more than that per frame, so they all stay.
+        cells = np.floor(points / self.DEDUPLICATION_CELL).astype(np.int64)
+        key = (cells[:, 0] << 42) ^ ((cells[:, 1] & 0x1FFFFF) << 21) ^ (cells[:, 2] & 0x1FFFFF)
+        first = np.sort(np.unique(key, return_index=True)[1])
+        points, travels = points[first], travels[first]
+        if len(points) > self.MAX_POINTS:  # nearest first: those matter to the next plan
+            order = np.argsort(np.hypot(points[:, 0], points[:, 1]))[: self.MAX_POINTS]
+            points, travels = points[order], travels[order]
+        self.points, self._travel = points, travels
+        return np.concatenate([observed, kept])
+
+    def remembered(self, result: RowFitResult,
+                   motion: tuple[float, float, float] | None) -> RowFitResult:
+        """A frame's result with the remembered points it cannot see added to its obstacles.
+
+        A frame without a lane only moves the memory (its voxels are not obstacles) and is
+        returned as it was.
+        """
+        has_lane = result.status.has_lane
+        obstacles = self.update(
+            result.obstacle_points if has_lane else np.zeros((0, 3)), motion, has_lane)
+        if not has_lane:
+            return result
+        counts = {**result.stage_counts,
+                  "remembered_obstacles": len(obstacles) - len(result.obstacle_points)}
+        return replace(result, obstacle_points=obstacles, stage_counts=counts)

@@ -10,65 +10,53 @@ once they are behind the rover, or once the dead-reckoned travel makes them a gu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.row_fitting import RowFitResult
-
-
-def _field(default, description: str):
-    return field(default=default, metadata={"description": description})
-
-
-def _require(name: str, condition: bool, reason: str) -> None:
-    if not condition:
-        raise ValueError(f"{name} {reason}")
+from vineyard_nav.parameters import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)
 class ObstacleMemoryConfig:
     """What ObstacleMemory keeps, and the camera frustum that decides what it cannot see."""
 
-    enabled: bool = _field(
+    enabled: bool = setting(
         True, "Keep obstacle points that left the camera's view because the rover came too "
         "close (inside the minimum range, or beside the rover out of the field of view), "
         "moved with the commands actually sent, until the rover has passed them.")
-    horizontal_fov_deg: float = _field(
-        87.0, "Horizontal field of view of the depth camera [deg] (D455: 87).")
-    vertical_fov_deg: float = _field(
-        58.0, "Vertical field of view of the depth camera [deg] (D455: 58).")
-    min_range: float = _field(
-        0.4, "Minimum depth [m] the camera measures (the simulated D455: 0.4; check the "
-        "real camera's min-Z at the resolution used); nearer surfaces give no points at "
-        "all, so an obstacle close ahead simply vanishes.")
-    remember_within: float = _field(
+    horizontal_fov_deg: float = setting(
+        87.0, "Horizontal field of view of the depth camera [deg] (D455: 87).",
+        minimum=10.0, maximum=170.0)
+    vertical_fov_deg: float = setting(
+        58.0, "Vertical field of view of the depth camera [deg] (D455: 58).",
+        minimum=10.0, maximum=170.0)
+    min_range: float = setting(
+        0.4, "Minimum depth [m] the camera measures (D455: about 0.4; check the real "
+        "camera's min-Z at the resolution used); nearer surfaces give no points at all, so "
+        "an obstacle close ahead simply vanishes.", minimum=0.05, maximum=3.0)
+    remember_within: float = setting(
         1.5, "Obstacle points nearer than this ahead of base_link [m] are remembered; "
-        "farther ones will be seen again on the way in.")
-    forget_behind: float = _field(
+        "farther ones will be seen again on the way in.", minimum=0.1, maximum=10.0)
+    forget_behind: float = setting(
         0.6, "A remembered point this far behind base_link [m] has been passed and is dropped "
-        "(beyond the tail of a Husky plus a margin).")
-    lateral_reach: float = _field(
-        1.5, "A remembered point further than this to either side [m] is dropped.")
-    max_travel: float = _field(
+        "(beyond the tail of a Husky plus a margin).", minimum=0.05, maximum=5.0)
+    lateral_reach: float = setting(
+        1.5, "A remembered point further than this to either side [m] is dropped.",
+        minimum=0.1, maximum=10.0)
+    max_travel: float = setting(
         3.0, "A remembered point is dropped after the rover has moved this far [m] since it "
-        "was last seen: the motion is integrated from commands and drifts.")
-    command_timeout: float = _field(
+        "was last seen: the motion is integrated from commands and drifts.",
+        minimum=0.1, maximum=20.0)
+    command_timeout: float = setting(
         1.0, "Without a command for this long [s] the rover's motion is unknown and the "
-        "memory is cleared rather than guessed.")
+        "memory is cleared rather than guessed.", minimum=0.05, maximum=10.0)
 
     def validate(self) -> None:
-        for name in ("min_range", "remember_within", "forget_behind", "lateral_reach",
-                     "max_travel", "command_timeout"):
-            value = getattr(self, name)
-            _require(name, isinstance(value, int | float) and math.isfinite(value) and value > 0,
-                     "must be a finite number > 0")
-        for name in ("horizontal_fov_deg", "vertical_fov_deg"):
-            value = getattr(self, name)
-            _require(name, isinstance(value, int | float) and 0.0 < value < 180.0,
-                     "must be within (0, 180)")
-        _require("enabled", isinstance(self.enabled, bool), "must be a bool")
+        """Raise ValueError naming the first field outside its setting."""
+        check_settings(self)
 
 
 class ObstacleMemory:

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass, field, fields, replace
-from enum import Enum
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -63,129 +62,143 @@ from vineyard_nav.core.voxel_filter import (
     statistical_keep,
     voxelise,
 )
+from vineyard_nav.parameters import check_settings, setting
 
 # The grid and lattice are allocated per frame; beyond this many 2D cells the region of
 # interest or resolution is a configuration mistake rather than a vineyard.
 MAX_GRID_CELLS = 4_000_000
 
 
-def _field(default, description: str):
-    return field(default=default, metadata={"description": description})
-
-
 @dataclass(frozen=True, slots=True)
 class RowFitterConfig:
     """Parameters of the row fitter; defaults are the paper's values where it gives them."""
 
-    voxel_size: float = _field(
+    voxel_size: float = setting(
         0.05, "r_v [m], voxel resolution of the down-sampling (paper 0.05): evens out the "
-        "density between near and far points and bounds the work of every later stage.")
-    z_min: float = _field(
+        "density between near and far points and bounds the work of every later stage.",
+        minimum=0.01, maximum=0.5)
+    z_min: float = setting(
         0.15, "z_th,min [m], lower height threshold (paper 0.15): removes ground and short "
-        "grass. Measured from the fitted ground when ground_levelling is on, else base_link.")
-    z_max: float = _field(
+        "grass. Measured from the fitted ground when ground_levelling is on, else base_link.",
+        minimum=-1.0, maximum=3.0)
+    z_max: float = setting(
         2.0, "z_th,max [m], upper height threshold (paper 2.0): removes sky noise and the "
-        "overhead canopy of pergola vineyards, which would otherwise close the row.")
-    min_point_fraction: float = _field(
+        "overhead canopy of pergola vineyards, which would otherwise close the row.",
+        minimum=0.1, maximum=5.0)
+    min_point_fraction: float = setting(
         0.2, "f_points (paper 0.2): when fewer of the valid points than this survive the crop, "
-        "the view is empty (end of row, open field): EMPTY_VIEW.")
-    safety_margin: float = _field(
+        "the view is empty (end of row, open field): EMPTY_VIEW.", minimum=0.0, maximum=1.0)
+    safety_margin: float = setting(
         0.3, "R [m], margin moved inward from each lane line for the rover's body and errors "
-        "(paper 0.3 Jackal, 0.4 Husky).")
-    lane_mode: LaneMode = field(default=LaneMode.CENTRE, metadata={"description": (
-        "Drive in the whole row (centre) or in its left or right half, for robots meeting in "
-        "opposite directions (the paper's optional half-row lane).")})
-    max_line_angle_deg: float = _field(
+        "(paper 0.3 Jackal, 0.4 Husky).", minimum=0.0, maximum=2.0)
+    lane_mode: LaneMode = setting(
+        LaneMode.CENTRE, "Drive in the whole row (centre) or in its left or right half, for "
+        "robots meeting in opposite directions (the paper's optional half-row lane).")
+    max_line_angle_deg: float = setting(
         60.0, "A border steeper than this to the rover's x axis [deg] means the rover faces "
         "across the row: NEAR_PERPENDICULAR, the paper's trigger for the fallback recovery. "
-        "60 keeps realignable headings (the NMPC tracks 10-30 degree errors) and flags a row "
-        "seen at 90 degrees with a wide margin.")
-    x_min: float = _field(
-        0.0, "Near end of the region of interest ahead of base_link [m].")
-    x_max: float = _field(
+        "60 keeps the headings the NMPC realigns by itself (10-30 degrees) and flags a row "
+        "seen at 90 degrees with a wide margin.", minimum=1.0, maximum=89.0)
+    x_min: float = setting(
+        0.0, "Near end of the region of interest ahead of base_link [m].",
+        minimum=-1.0, maximum=10.0)
+    x_max: float = setting(
         6.0, "Far end of the region of interest [m]: the D455's useful range; farther depth "
-        "noise (0.002 z^2) exceeds the border tolerance.")
-    lateral_half_range: float = _field(
+        "noise (0.002 z^2) exceeds the border tolerance.", minimum=0.5, maximum=20.0)
+    lateral_half_range: float = setting(
         3.5, "|y| limit of the region of interest [m]: holds both borders of a 4 m pergola row "
-        "with the rover 1.5 m off its centre.")
-    grid_resolution: float = _field(
+        "with the rover 1.5 m off its centre.", minimum=0.5, maximum=10.0)
+    grid_resolution: float = setting(
         0.05, "Cell size of the 2D occupancy grid [m]. Equal to voxel_size, voxels project "
-        "exactly onto cells; coarser merges sparse canopy, finer only adds cells.")
-    noise_neighbours: int = _field(
+        "exactly onto cells; coarser merges sparse canopy, finer only adds cells.",
+        minimum=0.01, maximum=0.5)
+    noise_neighbours: int = setting(
         20, "k of the k-NN noise filter. The fast path counts lattice neighbours in the "
-        "smallest box whose in-plane ring holds k voxels (k=20: 5x5x5); the baseline runs "
-        "Open3D's statistical filter with this k.")
-    noise_std_ratio: float = _field(
+        "smallest box whose in-plane ring holds k voxels (k=20: 5x5x5; at most 48, a 7x7 "
+        "in-plane neighbourhood); the baseline runs Open3D's statistical filter with this k.",
+        minimum=1, maximum=48)
+    noise_std_ratio: float = setting(
         2.0, "Statistical k-NN test: voxels beyond mean + ratio * std of the neighbour "
-        "statistic are noise (flying pixels at depth edges, dust, rain).")
-    min_border_cells: int = _field(
+        "statistic are noise (flying pixels at depth edges, dust, rain); a huge ratio keeps "
+        "every voxel.", minimum=0.1, maximum=1.0e6)
+    min_border_cells: int = setting(
         6, "Fewest x slices (cells) a border line must rest on; sparse posts every ~1 m over "
-        "6 m still give 6-12.")
-    min_border_extent: float = _field(
-        0.5, "Shortest x extent [m] of a border's cells: shorter runs give no usable slope.")
-    border_tolerance: float = _field(
+        "6 m still give 6-12.", minimum=2, maximum=100)
+    min_border_extent: float = setting(
+        0.5, "Shortest x extent [m] of a border's cells: shorter runs give no usable slope.",
+        minimum=0.05, maximum=10.0)
+    border_tolerance: float = setting(
         0.1, "Half-width [m] of the band of cells accepted on a border line: wider than the "
         "cell quantisation and foliage roughness, narrower than an obstacle or a gap's view "
-        "of the next row, which are then rejected as outliers.")
-    obstacle_clearance: float = _field(
+        "of the next row, which are then rejected as outliers.", minimum=0.01, maximum=1.0)
+    obstacle_clearance: float = setting(
         0.1, "Voxels more than this [m] inside both borders are obstacle points; closer ones "
-        "are leaves of the border itself, already constrained by the lane.")
-    foliage_band: float = _field(
-        0.25, "Shoots hang into the row from the canopy: voxels less than this [m] inside a "
-        "border and higher than foliage_height are taken for them, not for obstacles. "
-        "Canopy shoots reach up to 0.25 m in (the simulator's: 0.19-0.25 m); with "
-        "obstacle_clearance alone (0.1 m) they were reported as points along both borders. "
-        "0 (or anything <= obstacle_clearance) turns the test off.")
-    foliage_height: float = _field(
+        "are leaves of the border itself, already constrained by the lane.",
+        minimum=0.0, maximum=1.0)
+    foliage_band: float = setting(
+        0.25, "Shoots hang into the row from the canopy (up to about 0.25 m): voxels less "
+        "than this [m] inside a border and higher than foliage_height are taken for them, not "
+        "for obstacle points, which would otherwise line both borders. 0 (or anything <= "
+        "obstacle_clearance) turns the test off.", minimum=0.0, maximum=1.0)
+    foliage_height: float = setting(
         0.5, "Height above ground [m] under which nothing in the foliage band is taken for "
-        "shoots (the bottom of the canopy; the simulator's default is 0.5 m): what stands on "
-        "the ground beside a border (a box, a post, legs) reaches below it and stays an "
-        "obstacle.")
-    traversable_vegetation: bool = _field(
+        "shoots (the bottom of the canopy): what stands on the ground beside a border (a box, "
+        "a post, legs) reaches below it and stays an obstacle.", minimum=0.0, maximum=3.0)
+    traversable_vegetation: bool = setting(
         False, "Drop obstacle points that are low, green vegetation (weeds, tall grass) the "
         "rover drives through: every obstacle voxel of their grid column must have a mean "
         "excess-green index of at least vegetation_excess_green and lie below "
         "vegetation_max_height. Needs a coloured cloud; a green object lower than that "
         "height is driven into, so leave it off where such objects stand in the lane.")
-    vegetation_excess_green: float = _field(
+    vegetation_excess_green: float = setting(
         0.15, "ExG = 2g - r - b (chromatic coordinates) from which a voxel is vegetation: "
-        "leaves and weeds 0.3-0.6, soil, grey, brown, orange and red objects below 0.1.")
-    vegetation_max_height: float = _field(
+        "leaves and weeds 0.3-0.6, soil, grey, brown, orange and red objects below 0.1.",
+        minimum=0.01, maximum=2.0)
+    vegetation_max_height: float = setting(
         0.5, "Vegetation reaching this height above the ground [m] is an obstacle even when "
-        "green: only what the rover's body pushes through is dropped.")
-    nominal_row_width: float = _field(
+        "green: only what the rover's body pushes through is dropped.",
+        minimum=0.0, maximum=2.0)
+    nominal_row_width: float = setting(
         1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
-        "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).")
-    remember_row_width: bool = _field(
+        "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).",
+        minimum=0.5, maximum=10.0)
+    remember_row_width: bool = setting(
         True, "Synthesise a missing side from the width of the last two-sided fit (state "
         "kept by RowFitter, cleared by reset()) instead of the nominal width.")
-    min_lane_width: float = _field(
+    min_lane_width: float = setting(
         0.1, "Narrowest lane [m] the safety margin may leave; narrower rows collapse onto "
-        "their middle line instead of inverting the lane.")
-    direction_step_deg: float = _field(
+        "their middle line instead of inverting the lane.", minimum=0.01, maximum=2.0)
+    direction_step_deg: float = setting(
         5.0, "Step [deg] of the row-direction search that seeds the border gathering; it is "
-        "refined to a quarter step, and the final slope comes from least squares.")
-    ground_levelling: bool = _field(
+        "refined to a quarter step, and the final slope comes from least squares.",
+        minimum=0.5, maximum=10.0)
+    ground_levelling: bool = setting(
         True, "Fit the ground plane and measure heights from it: a rover rolled or pitched "
         "a few degrees otherwise lifts flat ground above z_min at the sides and far ahead.")
-    ground_search_band: float = _field(
+    ground_search_band: float = setting(
         0.6, "Points with |z| below this [m] may be ground: a 5 degree pitch raises flat "
-        "ground to 0.52 m at 6 m.")
-    ground_tolerance: float = _field(
-        0.05, "Inlier distance [m] of the ground plane fit (ground roughness, depth noise).")
-    ground_max_tilt_deg: float = _field(
+        "ground to 0.52 m at 6 m.", minimum=0.05, maximum=2.0)
+    ground_tolerance: float = setting(
+        0.05, "Inlier distance [m] of the ground plane fit (ground roughness, depth noise).",
+        minimum=0.005, maximum=0.5)
+    ground_max_tilt_deg: float = setting(
         10.0, "A ground plane tilted more than this [deg] is refused (no levelling): a rover "
-        "cannot drive so tilted, so it is a slope of plants or canopy, not the ground.")
-    ground_max_offset: float = _field(
+        "cannot drive so tilted, so it is a slope of plants or canopy, not the ground.",
+        minimum=0.0, maximum=30.0)
+    ground_max_offset: float = setting(
         0.3, "A ground plane further than this [m] from base_link's height is refused: it is "
-        "grass tops, a canopy underside or a bank, not the ground under the wheels.")
-    ground_min_inliers: int = _field(
-        100, "Fewest sampled low points on the ground plane for it to be trusted.")
-    ground_sample_size: int = _field(
-        1000, "Low points sampled for the ground fit: plenty for 3 parameters, and cheap.")
-    ground_hypotheses: int = _field(
+        "grass tops, a canopy underside or a bank, not the ground under the wheels.",
+        minimum=0.0, maximum=2.0)
+    ground_min_inliers: int = setting(
+        100, "Fewest sampled low points on the ground plane for it to be trusted.",
+        minimum=3, maximum=100_000)
+    ground_sample_size: int = setting(
+        1000, "Low points sampled for the ground fit: plenty for 3 parameters, and cheap.",
+        minimum=10, maximum=100_000)
+    ground_hypotheses: int = setting(
         48, "RANSAC hypotheses of the ground fit (fixed seed: the fit is repeatable); with "
-        "half the low points on the ground, 48 miss it with probability 0.2 %.")
+        "half the low points on the ground, 48 miss it with probability 0.2 %.",
+        minimum=1, maximum=1000)
 
     def __post_init__(self) -> None:
         """Accept the mode's string (a ROS parameter); validate() names a bad one."""
@@ -195,46 +208,9 @@ class RowFitterConfig:
 
     def validate(self) -> None:
         """Raise ValueError naming the first unacceptable field and why."""
-        self._validate_types()
-        for name in _POSITIVE:
-            _require(name, getattr(self, name) > 0.0, "must be > 0")
-        for name in _NON_NEGATIVE:
-            _require(name, getattr(self, name) >= 0.0, "must be >= 0")
-        for name, low in _MINIMUM_COUNTS.items():
-            _require(name, getattr(self, name) >= low, f"must be >= {low}")
-        self._validate_relations()
-
-    def _validate_types(self) -> None:
-        for item in fields(self):
-            value, expected = getattr(self, item.name), type(item.default)
-            if expected is float:
-                valid = isinstance(value, int | float) and not isinstance(value, bool)
-                _require(item.name, valid, f"must be a number, got {value!r}")
-                _require(item.name, math.isfinite(value), f"must be finite, got {value}")
-            elif expected is int:
-                valid = isinstance(value, int) and not isinstance(value, bool)
-                _require(item.name, valid, f"must be an integer, got {value!r}")
-            elif issubclass(expected, Enum):
-                choices = ", ".join(member.value for member in expected)
-                _require(item.name, isinstance(value, expected),
-                         f"must be one of {choices}, got {value!r}")
-            else:
-                _require(item.name, isinstance(value, expected),
-                         f"must be a {expected.__name__}, got {value!r}")
-
-    def _validate_relations(self) -> None:
+        check_settings(self)
         _require("z_max", self.z_max > self.z_min, f"must be > z_min ({self.z_min})")
         _require("x_max", self.x_max > self.x_min, f"must be > x_min ({self.x_min})")
-        _require("min_point_fraction", 0.0 <= self.min_point_fraction <= 1.0,
-                 "must be within [0, 1]")
-        _require("max_line_angle_deg", 0.0 < self.max_line_angle_deg < 90.0,
-                 "must be within (0, 90)")
-        _require("ground_max_tilt_deg", self.ground_max_tilt_deg < 45.0, "must be < 45")
-        _require("vegetation_excess_green", 0.0 < self.vegetation_excess_green <= 2.0,
-                 "must be within (0, 2]")
-        _require("direction_step_deg", self.direction_step_deg <= 10.0, "must be <= 10")
-        _require("noise_neighbours", self.noise_neighbours <= 48,
-                 "must be <= 48 (a 7x7 in-plane neighbourhood)")
         _require("grid_resolution", self.grid_resolution >= self.voxel_size - 1e-12,
                  f"must be >= voxel_size ({self.voxel_size}), or voxels leave holes")
         cells = ((self.x_max - self.x_min) / self.grid_resolution
@@ -259,15 +235,6 @@ class RowFitterConfig:
     def grid_shape(self) -> tuple[int, int]:
         return (math.ceil((self.x_max - self.x_min) / self.grid_resolution - 1e-9),
                 math.ceil(2.0 * self.lateral_half_range / self.grid_resolution - 1e-9))
-
-
-_POSITIVE = ("voxel_size", "grid_resolution", "lateral_half_range", "border_tolerance",
-             "min_border_extent", "nominal_row_width", "min_lane_width", "direction_step_deg",
-             "noise_std_ratio", "ground_search_band", "ground_tolerance")
-_NON_NEGATIVE = ("safety_margin", "obstacle_clearance", "foliage_band", "foliage_height",
-                 "ground_max_offset", "ground_max_tilt_deg", "vegetation_max_height")
-_MINIMUM_COUNTS = {"noise_neighbours": 1, "min_border_cells": 2, "ground_min_inliers": 3,
-                   "ground_sample_size": 10, "ground_hypotheses": 1}
 
 
 def _require(name: str, condition: bool, reason: str) -> None:

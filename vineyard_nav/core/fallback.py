@@ -9,46 +9,46 @@ reckoning on commands, which is all a camera-only rover has while the row is out
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import Line
 from vineyard_nav.core.pose import clamp, wrap_angle
+from vineyard_nav.parameters import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)
 class FallbackConfig:
     """Gains and tolerances of the realignment P-controller (radians, m/s, rad/s)."""
 
-    gain: float = 1.0
-    angular_velocity_max: float = 0.5
-    # Forward creep while the error is small enough that it cannot push the rover into a row.
-    creep_velocity: float = 0.0
-    creep_error_max: float = math.radians(10.0)
-    # Aligned once the error stays within aligned_tolerance for hold_steps steps; the flag
-    # drops only when the error leaves release_tolerance (hysteresis against chatter).
-    aligned_tolerance: float = math.radians(3.0)
-    release_tolerance: float = math.radians(6.0)
-    hold_steps: int = 3
+    gain: float = setting(
+        1.0, "Turn rate per radian of heading error [1/s]: higher realigns faster, up to the "
+        "angular velocity limit.", minimum=0.05, maximum=10.0)
+    angular_velocity_max: float = setting(
+        0.5, "Largest turn rate of the realignment [rad/s] (the robot's omega_max).",
+        minimum=0.01, maximum=4.0)
+    creep_velocity: float = setting(
+        0.0, "Forward speed while the heading error is within creep_error_max [m/s], small "
+        "enough that creeping cannot push the rover into a row; 0 realigns on the spot.",
+        minimum=0.0, maximum=0.5)
+    creep_error_max: float = setting(
+        math.radians(10.0), "Heading error [rad] within which the rover may creep forward.",
+        minimum=0.0, maximum=1.57)
+    aligned_tolerance: float = setting(
+        math.radians(3.0), "Aligned once the error stays within this [rad] for hold_steps "
+        "steps: the NMPC takes over again.", minimum=0.001, maximum=0.5)
+    release_tolerance: float = setting(
+        math.radians(6.0), "The aligned flag drops only when the error leaves this [rad], "
+        "at least aligned_tolerance: hysteresis against chatter.",
+        minimum=0.001, maximum=1.0)
+    hold_steps: int = setting(
+        3, "Steps the error must stay within aligned_tolerance before the rover counts as "
+        "aligned.", minimum=1, maximum=100)
 
     def validate(self) -> None:
         """Raise ValueError on settings that would make the law unstable or never release."""
-        checks = [
-            (self.gain > 0.0, "gain must be > 0"),
-            (self.angular_velocity_max > 0.0, "angular_velocity_max must be > 0"),
-            (self.creep_velocity >= 0.0, "creep_velocity must be >= 0"),
-            (self.creep_error_max >= 0.0, "creep_error_max must be >= 0"),
-            (self.aligned_tolerance > 0.0, "aligned_tolerance must be > 0"),
-            (
-                self.release_tolerance >= self.aligned_tolerance,
-                "release_tolerance must be >= aligned_tolerance",
-            ),
-            (self.hold_steps >= 1, "hold_steps must be >= 1"),
-        ]
-        values = [getattr(self, item.name) for item in fields(self)]
-        checks.append((all(math.isfinite(value) for value in values), "values must be finite"))
-        for passed, message in checks:
-            if not passed:
-                raise ValueError(message)
+        check_settings(self)
+        if self.release_tolerance < self.aligned_tolerance:
+            raise ValueError("release_tolerance must be >= aligned_tolerance")
 
 
 @dataclass(frozen=True, slots=True)

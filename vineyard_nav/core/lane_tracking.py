@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.pose import ORIGIN_POSE, Pose, compose, integrate_pose, point_to_frame
+from vineyard_nav.parameters import check_settings, setting
 
 
 def line_in_frame(line: Line, pose: Pose) -> Line:
@@ -80,34 +81,35 @@ class MotionHistory:
 
 @dataclass(frozen=True, slots=True)
 class LaneTrackerConfig:
-    # Weight of a new fit against the motion-compensated estimate (1 = no smoothing): a time
-    # constant of about 0.45 s at 15 Hz. In lock-step runs 0.15 was smoother than 0.2 in
-    # every scenario but one seed of missing_30 (curved omega_std 0.0285 / 0.0285 against
-    # 0.0299 / 0.0293, straight 0.0194 against 0.0210) at the same MAE; 0.1 lags so far
-    # that a rover with 30 % of the plants missing lost the row.
-    gain: float = 0.15
-    # A fit this far (m at the rover) from the estimate is an outlier; this many in a row
-    # mean the estimate is wrong instead, and it restarts from the fit.
-    outlier_distance: float = 0.2
-    outlier_limit: int = 3
-    # Forget the estimate when no fit has come for this long [s].
-    timeout: float = 1.0
-    # A fit resting on this much row [m] gets the full gain, a shorter one less, with the
-    # cube of the length: a least-squares slope's variance grows as 1 / L^3 for points spread
-    # evenly over L, so at the end of a row the last plant or two barely move the lines.
-    full_evidence_length: float = 3.0
-    # An outlier fit counts toward restarting the track only on this share of that length.
-    restart_evidence_fraction: float = 0.5
+    """How the lane estimate blends new fits, rejects outliers and is forgotten."""
+
+    gain: float = setting(
+        0.15, "Weight of a new fit against the motion-compensated estimate (1: no smoothing): "
+        "lower gives a smoother omega_std but lags the row, until a row with missing plants "
+        "is lost; re-measure with `vineyard-nav eval --lockstep --seeds 1 --scenarios "
+        "straight_1p5 curved_1p5 missing_30`.", minimum=0.01, maximum=1.0)
+    outlier_distance: float = setting(
+        0.2, "A fit this far from the estimate at the rover [m] is an outlier and is not "
+        "blended.", minimum=0.01, maximum=2.0)
+    outlier_limit: int = setting(
+        3, "Outliers in a row that mean the estimate is wrong instead: it restarts from the "
+        "fit.", minimum=1, maximum=100)
+    timeout: float = setting(
+        1.0, "The estimate is forgotten when no fit has come for this long [s].",
+        minimum=0.05, maximum=10.0)
+    full_evidence_length: float = setting(
+        3.0, "A fit resting on this much row [m] gets the full gain, a shorter one less, with "
+        "the cube of the length: a least-squares slope's variance grows as 1 / L^3, so at "
+        "the end of a row the last plants barely move the lines.",
+        minimum=0.1, maximum=20.0)
+    restart_evidence_fraction: float = setting(
+        0.5, "An outlier fit counts toward restarting the estimate only on this share of "
+        "full_evidence_length: short fits at a row end must not overturn it.",
+        minimum=0.0, maximum=1.0)
 
     def validate(self) -> None:
-        if not 0.0 < self.gain <= 1.0:
-            raise ValueError(f"gain must be in (0, 1], got {self.gain}")
-        if self.outlier_distance <= 0.0 or self.outlier_limit < 1 or self.timeout <= 0.0:
-            raise ValueError("outlier_distance, outlier_limit and timeout must be positive")
-        if self.full_evidence_length <= 0.0:
-            raise ValueError("full_evidence_length must be positive")
-        if not 0.0 <= self.restart_evidence_fraction <= 1.0:
-            raise ValueError("restart_evidence_fraction must be in [0, 1]")
+        """Raise ValueError naming the first field outside its setting."""
+        check_settings(self)
 
 
 class LaneTracker:

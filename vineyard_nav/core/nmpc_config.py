@@ -15,6 +15,7 @@ from enum import StrEnum
 import numpy as np
 
 from vineyard_nav.core.pose import clamp
+from vineyard_nav.parameters import check_settings, setting
 
 # A raw IPOPT failure keeps its own status string; these name the problems we detect first.
 INVALID_LANE = "invalid_lane"
@@ -75,93 +76,137 @@ class VelocityLimits:
 
 @dataclass(frozen=True, slots=True)
 class NmpcConfig:
-    """Horizon, weights and solver settings; the defaults are the measured fast setup.
+    """Horizon, weights and solver settings; the defaults are the fast setup the bench measures.
 
     N = 20 steps of 0.1 s: a 2 s (1 m at 0.5 m/s) look-ahead, well inside the 0.4-6 m the
-    camera sees, at the 10 Hz the Clearpath base wants; see the bench for N = 10 / 30.
+    camera sees, at the 10 Hz the Clearpath base wants (`vineyard-nav bench nmpc` compares
+    N = 10 / 20 / 30).
+
+    The footprint is footprint_circles equal circles of radius obstacle_radius, centred along
+    the rover's x axis over footprint_length: centres at -L/2 + L/(2n) + i L/n, so n circles
+    of radius sqrt((L/2n)^2 + (W/2)^2) cover the L x W rectangle. One disk must reach the
+    corners and so keeps far more room beside the rover than the body needs: a Jackal
+    (0.43 m wide) needs a 0.72 m gap with one 0.36 m disk and 0.60 m with two 0.3 m circles,
+    which is what lets it pass a box in a 1.5 m row.
     """
 
-    horizon: int = 20
-    time_step: float = 0.1
-    rk4_substeps: int = 1
+    horizon: int = setting(
+        20, "N, shooting intervals of the horizon: a longer look-ahead sees curves and "
+        "obstacles earlier, and every stage adds to the solve time.", minimum=2, maximum=100)
+    time_step: float = setting(
+        0.1, "dt [s] of one shooting interval; also the period the plan is shifted by.",
+        minimum=0.01, maximum=1.0)
+    rk4_substeps: int = setting(
+        1, "RK4 steps per shooting interval: more follow the unicycle's arc more closely, "
+        "at more solve time; one is far below a millimetre off at these speeds.",
+        minimum=1, maximum=10)
     limits: VelocityLimits = field(default_factory=VelocityLimits)
-    # R of the paper: obstacle clearance and inward shift of the row borders (Jackal: 0.3 m).
-    safety_margin: float = 0.3
-    # Clearance from obstacle points [m], at least safety_margin (the paper uses R). R is
-    # measured from base_link, but a Jackal's corner is 0.333 m out (a Husky's 0.598 m):
-    # set this to the footprint's half-diagonal plus a margin so a corner cannot touch.
-    obstacle_clearance: float = 0.0
-    # The footprint as this many equal circles of radius obstacle_radius, centred along
-    # the rover's x axis over footprint_length [m] (1 circle: a disk at base_link, the
-    # paper's constraint). A disk must reach the corners, so beside the rover it keeps
-    # far more room than the body needs: with one 0.36 m disk a Jackal (0.43 m wide) needs
-    # a 0.72 m gap, with two 0.3 m circles 0.60 m, which is what lets it pass a box in a
-    # 1.5 m row. Centres lie at -L/2 + L/(2n) + i L/n, so with n circles of radius
-    # sqrt((L/2n)^2 + (W/2)^2) the rectangle L x W is covered.
-    footprint_circles: int = 1
-    footprint_length: float = 0.0
-    lane_weight: float = 1.0
-    # K_lane while an obstacle point intrudes on the lane (see lane_weight_for): 0.2 let
-    # the lock-step obstacle_in_row pass a box and a post in a 1.5 m row that K_lane = 1
-    # parked in front of; rows without obstacles never use it.
-    obstacle_lane_weight: float = 0.2
-    alignment_weight: float = 1.0
-    # Above ~5 the rover no longer parks in front of a point on the centre line (a local
-    # optimum where travel and lane centring balance); above ~20 it cuts curves.
-    travel_weight: float = 10.0
-    linear_change_weight: float = 1.0
-    # 80 rather than 10: in lock-step (python -m vineyard_nav.tools.lockstep --seeds 2
-    # --set angular_change_weight=W) omega_std fell from 0.024-0.027 / 0.033-0.035 rad/s
-    # (straight / curved) at W = 40 to 0.021-0.022 / 0.028-0.033 at 80, MAE no worse. 160
-    # smoothed more (0.018-0.020 / 0.026-0.028) but corrects slowly: 8.2 s instead of 6.8 s
-    # from a 0.3 m offset to within 2 cm, and on a 20 m radius arc it settles 6 cm off the
-    # lane centre instead of 4 (test_nmpc's corridors).
-    angular_change_weight: float = 80.0
-    # Exact (L1) penalty on the keep-in slack: larger than any multiplier, so it stays zero
-    # whenever the hard constraint would be feasible.
-    keep_in_row_penalty: float = 200.0
-    minimum_lane_width: float = 0.1
-    # Obstacle points constrained per stage: the nearest to the warm-start trajectory.
-    obstacles_per_stage: int = 6
-    # False: every point at every stage (the naive setup; needs obstacles_per_stage >= M).
-    select_obstacles: bool = True
-    obstacle_reach_margin: float = 0.5
-    # Re-solve once when the optimum violates a point that was not selected.
-    recheck_obstacles: bool = True
-    max_iterations: int = 60
-    # Half the 0.1 s control period; IPOPT only (FATROP has no wall-time option, only the
-    # iteration cap). A capped solve answers with the shifted plan.
-    max_wall_time: float = 0.05
-    # IPOPT's scaled KKT tolerance: 1e-4 saves one of ~3 warm iterations (about 1 ms here)
-    # and is far below what a 0.5 m/s rover can act on.
-    tolerance: float = 1e-4
-    # IPOPT also stops at the first iterate within 10 x tolerance ("acceptable") whose
-    # constraints hold to acceptable_constraint_violation: most warm solves then take one
-    # iteration, not two (the second mainly shrank the barrier parameter): in the bench
-    # (N = 20, M = 100) 99 of 115 warm steps took one iteration instead of 2-4, and the
-    # median step fell from ~4.9 to ~3.9 ms. IPOPT's own default (15 iterations, 1e-2
-    # violation) would let a centimetre-deep obstacle violation count as acceptable.
-    acceptable_iterations: int = 1
-    acceptable_constraint_violation: float = 1e-4
-    # True: shifted primal AND dual start with IPOPT's warm-start options. False: IPOPT's
-    # default start from the previous solution as it stands (not shifted), as do-mpc does.
-    warm_start: bool = True
-    # The barrier parameter the warm start resumes at. With one acceptable iteration the
-    # answer keeps this much complementarity: 1e-5 put the bench's closed-loop path within
-    # 1.2 mm of the fully converged one (1e-4: 3.5 mm), for the same iteration counts.
-    warm_start_mu: float = 1e-5
-    symbolic: str = "sx"
-    expand: bool = True
-    # "ipopt" (default) or "fatrop" (structure-exploiting, same formulation re-laid out).
-    solver: str = "ipopt"
-    # Wall-time cap of a cold solve while the rover stands still (after a stop, or at the
-    # start): nothing is lost by thinking longer, and from a stop in front of an obstacle a
-    # cold solve needs tens of iterations that a loaded machine does not finish in 50 ms,
-    # so each capped solve would stop it again, for good.
-    standstill_wall_time: float = 0.25
-    # Steps the shifted previous plan may stand in for failed solves before a stop.
-    fallback_plan_steps: int = 5
-    warm_up: bool = True
+    safety_margin: float = setting(
+        0.3, "R [m], the paper's safety margin: the keep-in constraint holds the footprint "
+        "centre R inside the row borders, and R is the least obstacle clearance "
+        "(0.3 Jackal, 0.4 Husky).", minimum=0.0, maximum=2.0)
+    obstacle_clearance: float = setting(
+        0.0, "Radius of each footprint circle against obstacle points [m]; the larger of "
+        "this and R is used. R is measured from base_link, but a Jackal's corner is 0.333 m "
+        "out (a Husky's 0.598 m): set the circles' covering radius plus a margin.",
+        minimum=0.0, maximum=2.0)
+    footprint_circles: int = setting(
+        1, "Circles the footprint is covered by against obstacle points (1: a disk at "
+        "base_link, the paper's constraint); more circles fit the body more closely.",
+        minimum=1, maximum=5)
+    footprint_length: float = setting(
+        0.0, "Length [m] along x over which the footprint circles are centred (the rover's "
+        "length; 0 with one circle).", minimum=0.0, maximum=3.0)
+    lane_weight: float = setting(
+        1.0, "K_lane, weight of C_lane (centrality in the lane).", minimum=0.0, maximum=100.0)
+    obstacle_lane_weight: float = setting(
+        0.2, "K_lane while an obstacle point intrudes on the lane: lower lets the rover leave "
+        "the lane centre to pass a box (higher parks it in front); re-measure with "
+        "`python -m vineyard_nav.tools.lockstep --scenarios obstacle_in_row --seeds 1 --set "
+        "obstacle_lane_weight=W`.", minimum=0.0, maximum=100.0)
+    alignment_weight: float = setting(
+        1.0, "K_orient, weight of C_align (alignment with the row's middle line).",
+        minimum=0.0, maximum=100.0)
+    travel_weight: float = setting(
+        10.0, "K_travel, weight of the Meyer travel term: too low parks the rover in front of "
+        "a point on the centre line (about 5), too high cuts curves (about 20); re-measure "
+        "with `python -m vineyard_nav.tools.lockstep --seeds 1 --set travel_weight=W`.",
+        minimum=0.0, maximum=100.0)
+    linear_change_weight: float = setting(
+        1.0, "r-term weight on the change of v between stages (and from the applied command).",
+        minimum=0.0, maximum=1000.0)
+    angular_change_weight: float = setting(
+        80.0, "r-term weight on the change of omega: higher trades a smoother omega_std for "
+        "slower corrections and a larger offset on curves; re-measure with `python -m "
+        "vineyard_nav.tools.lockstep --seeds 2 --set angular_change_weight=W`.",
+        minimum=0.0, maximum=1000.0)
+    keep_in_row_penalty: float = setting(
+        200.0, "Exact (L1) penalty on the keep-in slack: larger than any multiplier, so the "
+        "slack stays zero whenever the hard keep-in constraint would be feasible.",
+        minimum=1.0, maximum=1.0e5)
+    minimum_lane_width: float = setting(
+        0.1, "Floor on the lane width inside C_lane [m], so lines crossing ahead never make it "
+        "singular.", minimum=0.01, maximum=2.0)
+    obstacles_per_stage: int = setting(
+        6, "Obstacle points constrained per stage: the nearest to the warm-start trajectory. "
+        "More keeps more of a cluttered row in the problem, each costs solve time.",
+        minimum=0, maximum=500)
+    select_obstacles: bool = setting(
+        True, "Constrain each stage by its nearest points only; false puts every point at "
+        "every stage (the naive setup; needs obstacles_per_stage >= the point count).")
+    obstacle_reach_margin: float = setting(
+        0.5, "Points further than the horizon's reach plus this [m] cannot matter to any plan "
+        "and are dropped before selection.", minimum=0.0, maximum=5.0)
+    recheck_obstacles: bool = setting(
+        True, "Re-solve once when the optimum comes too close to a point that was not "
+        "selected.")
+    max_iterations: int = setting(
+        60, "Iteration cap per solve; a capped solve answers with its checked iterate or the "
+        "shifted plan.", minimum=1, maximum=10_000)
+    max_wall_time: float = setting(
+        0.05, "Wall-time cap per solve [s], half the 0.1 s control period (IPOPT only; FATROP "
+        "has the iteration cap).", minimum=0.001, maximum=60.0)
+    tolerance: float = setting(
+        1e-4, "IPOPT's scaled KKT tolerance: looser saves warm iterations, tighter buys "
+        "precision no 0.5 m/s rover acts on; re-measure with `vineyard-nav bench nmpc`.",
+        minimum=1e-10, maximum=1.0)
+    acceptable_iterations: int = setting(
+        1, "IPOPT stops at the first iterate within 10 x tolerance whose constraints hold to "
+        "acceptable_constraint_violation: 1 makes most warm solves one iteration, at a little "
+        "complementarity left; re-measure with `vineyard-nav bench nmpc`.",
+        minimum=0, maximum=100)
+    acceptable_constraint_violation: float = setting(
+        1e-4, "Constraint violation an acceptable iterate may keep [m or m^2]: small, so a "
+        "centimetre-deep obstacle violation never counts as acceptable.",
+        minimum=1e-10, maximum=1.0)
+    warm_start: bool = setting(
+        True, "Start from the shifted primal and dual plan with IPOPT's warm-start options; "
+        "false restarts from the previous solution as it stands (not shifted), as do-mpc "
+        "does.")
+    warm_start_mu: float = setting(
+        1e-5, "Barrier parameter a warm start resumes at: lower keeps the one-iteration answer "
+        "closer to the converged path for the same iterations; re-measure with "
+        "`vineyard-nav bench nmpc`.", minimum=1e-12, maximum=1.0)
+    symbolic: str = setting(
+        "sx", "CasADi graph: sx (scalar, fast to evaluate) or mx (the naive setup).",
+        choices=("sx", "mx"))
+    expand: bool = setting(
+        True, "Expand MX graphs to SX before the solver builds its derivatives.")
+    solver: str = setting(
+        "ipopt", "ipopt, or fatrop (structure-exploiting; the same formulation re-laid out).",
+        choices=("ipopt", "fatrop"))
+    standstill_wall_time: float = setting(
+        0.25, "Wall-time cap of a cold solve while the rover stands still [s]: nothing is lost "
+        "by thinking longer, and a cold solve in front of an obstacle needs tens of "
+        "iterations a loaded machine does not finish in max_wall_time.",
+        minimum=0.001, maximum=60.0)
+    fallback_plan_steps: int = setting(
+        5, "Steps the shifted previous plan may stand in for failed solves before the "
+        "answer is a stop: a stale plan drives blind to what changed since.",
+        minimum=0, maximum=100)
+    warm_up: bool = setting(
+        True, "Solve twice on a typical row at construction so the first real step is not "
+        "the slow one.")
 
     @property
     def obstacle_radius(self) -> float:
@@ -175,40 +220,7 @@ class NmpcConfig:
 
     def validate(self) -> None:
         """Raise ValueError on a configuration that cannot give a well-posed NLP."""
-        checks = [
-            (self.horizon >= 2, "horizon must be >= 2"),
-            (self.time_step > 0.0, "time_step must be > 0"),
-            (self.rk4_substeps >= 1, "rk4_substeps must be >= 1"),
-            (self.safety_margin >= 0.0, "safety_margin must be >= 0"),
-            (self.obstacle_clearance >= 0.0, "obstacle_clearance must be >= 0"),
-            (self.minimum_lane_width > 0.0, "minimum_lane_width must be > 0"),
-            (self.obstacles_per_stage >= 0, "obstacles_per_stage must be >= 0"),
-            (1 <= self.footprint_circles <= 5, "footprint_circles must be within [1, 5]"),
-            (self.footprint_length >= 0.0, "footprint_length must be >= 0"),
-            (self.max_iterations >= 1, "max_iterations must be >= 1"),
-            (self.tolerance > 0.0, "tolerance must be > 0"),
-            (self.acceptable_iterations >= 0, "acceptable_iterations must be >= 0"),
-            (self.acceptable_constraint_violation > 0.0,
-             "acceptable_constraint_violation must be > 0"),
-            (self.max_wall_time > 0.0, "max_wall_time must be > 0"),
-            (self.standstill_wall_time > 0.0, "standstill_wall_time must be > 0"),
-            (self.fallback_plan_steps >= 0, "fallback_plan_steps must be >= 0"),
-            (self.symbolic in ("sx", "mx"), "symbolic must be 'sx' or 'mx'"),
-            (self.solver in ("ipopt", "fatrop"), "solver must be 'ipopt' or 'fatrop'"),
-            (self.keep_in_row_penalty > 0.0, "keep_in_row_penalty must be > 0"),
-        ]
-        weights = (
-            self.lane_weight,
-            self.obstacle_lane_weight,
-            self.alignment_weight,
-            self.travel_weight,
-            self.linear_change_weight,
-            self.angular_change_weight,
-        )
-        checks.append((all(w >= 0.0 for w in weights), "weights must be >= 0"))
-        for passed, message in checks:
-            if not passed:
-                raise ValueError(message)
+        check_settings(self)
         problem = self.limits.problem()
         if problem:
             raise ValueError(problem)

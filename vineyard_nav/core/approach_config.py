@@ -7,8 +7,7 @@ boundary as these types.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, Protocol
 
@@ -16,6 +15,7 @@ import numpy as np
 
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.nmpc_config import VelocityLimits
+from vineyard_nav.parameters import check_settings, setting
 
 
 class ApproachState(StrEnum):
@@ -78,92 +78,166 @@ class TargetApproachConfig:
     """
 
     # Stop pose: rover centre beside the target centre, heading along the row.
-    stand_off: float = 0.7
-    along_offset: float = 0.0
-    stop_side: str = "auto"
-    rover_length: float = 0.508
-    rover_width: float = 0.430
-    safety_margin: float = 0.2
+    stand_off: float = setting(
+        0.7, "Nominal distance across the row from the target's centre to the rover's [m]; "
+        "it must exceed half the rover_width plus the safety_margin, and the row corridor "
+        "may narrow it (see stop_stand_off).", minimum=0.1, maximum=3.0)
+    along_offset: float = setting(
+        0.0, "Stop this far past the target's centre along the row [m] (negative: before it), "
+        "e.g. to put a tool beside the box.", minimum=-2.0, maximum=2.0)
+    stop_side: str = setting(
+        "auto", "Side of the target to stop on; auto stays on the rover's side of the lane "
+        "centre, so the approach never crosses the target's row.",
+        choices=tuple(side.value for side in StopSide))
+    rover_length: float = setting(
+        0.508, "Footprint length [m] (Jackal 0.508, Husky 0.99): the gap to the target and "
+        "which remembered points lie in the rover's path.", minimum=0.1, maximum=3.0)
+    rover_width: float = setting(
+        0.430, "Footprint width [m] (Jackal 0.43, Husky 0.67): the stand-off keeps the "
+        "safety margin from the rover's side, not its centre.", minimum=0.1, maximum=3.0)
+    safety_margin: float = setting(
+        0.2, "R [m]: the gap the stop pose keeps from the target and from the far row border "
+        "(the node passes the robot's R).", minimum=0.0, maximum=2.0)
     # Speed profile and limits.
-    maximum_linear_speed: float = 0.4
-    maximum_angular_speed: float = 1.0
-    acceleration: float = 0.5
-    deceleration: float = 0.4
-    final_approach_gain: float = 1.0
-    # At most blind_speed from blind_settle_distance before the target leaves the view, and
-    # the dead time from a command to the wheels (supervisor, twist_mux, drive).
-    blind_speed: float = 0.2
-    blind_settle_distance: float = 0.6
-    command_delay: float = 0.1
-    creep_speed: float = 0.04
-    position_tolerance: float = 0.02
+    maximum_linear_speed: float = setting(
+        0.4, "v_max of the approach [m/s] (the node passes the robot's).",
+        minimum=0.01, maximum=2.0)
+    maximum_angular_speed: float = setting(
+        1.0, "omega_max of the approach [rad/s] (the node passes the robot's).",
+        minimum=0.01, maximum=4.0)
+    acceleration: float = setting(
+        0.5, "Speed-up limit of the stop profile [m/s^2].", minimum=0.01, maximum=5.0)
+    deceleration: float = setting(
+        0.4, "Braking of the stop profile [m/s^2]: the speed follows sqrt(2 a d) down to the "
+        "stop.", minimum=0.01, maximum=5.0)
+    final_approach_gain: float = setting(
+        1.0, "Speed per metre left at the very end [1/s]: the square-root braking alone has "
+        "infinite gain at the stop; this linear end stays overdamped with the actuator lag.",
+        minimum=0.05, maximum=10.0)
+    blind_speed: float = setting(
+        0.2, "Speed cap from blind_settle_distance before the target leaves the camera's view "
+        "[m/s]: the stop is dead-reckoned from there, and every speed change while blind "
+        "moves it by command_delay times the change.", minimum=0.01, maximum=2.0)
+    blind_settle_distance: float = setting(
+        0.6, "How long before the target leaves the view the rover is already at blind_speed "
+        "[m], so detections still correct the stop after the last speed change.",
+        minimum=0.0, maximum=5.0)
+    command_delay: float = setting(
+        0.1, "Dead time from a command to the wheels [s] (supervisor, twist_mux, drive): "
+        "dead reckoning follows the command sent that much earlier.",
+        minimum=0.0, maximum=1.0)
+    creep_speed: float = setting(
+        0.04, "Least speed before the stop [m/s], so a rover short of the goal always arrives; "
+        "at most maximum_linear_speed.", minimum=0.0, maximum=0.5)
+    position_tolerance: float = setting(
+        0.02, "The stop is reached within this distance along the goal line [m], less what "
+        "the rover still coasts.", minimum=0.001, maximum=0.5)
     # Steering law, per metre travelled: critically damped when heading_gain^2 = 4 lateral_gain.
-    lateral_gain: float = 4.0
-    heading_gain: float = 4.0
-    maximum_lateral_error: float = 0.5
-    maximum_curvature: float = 2.0
+    lateral_gain: float = setting(
+        4.0, "k_y of the goal-line law [1/m^2]: curvature per metre of offset from the goal "
+        "line; lateral_gain * maximum_lateral_error must stay below heading_gain.",
+        minimum=0.01, maximum=50.0)
+    heading_gain: float = setting(
+        4.0, "k_psi of the goal-line law [1/m]: curvature per unit sin of the heading error.",
+        minimum=0.01, maximum=50.0)
+    maximum_lateral_error: float = setting(
+        0.5, "The offset the law acts on is clamped to this [m], so a far goal line gives an "
+        "approach heading, not a turn toward it.", minimum=0.01, maximum=5.0)
+    maximum_curvature: float = setting(
+        2.0, "Largest curvature the law commands [1/m].", minimum=0.01, maximum=20.0)
     # Which detections start an approach.
-    trigger_distance: float = 4.0
-    minimum_target_x: float = 1.5
-    maximum_target_lateral: float = 2.5
-    minimum_confidence: float = 0.3
-    confirmations: int = 2
-    association_gate: float = 0.5
+    trigger_distance: float = setting(
+        4.0, "A target further than this from base_link [m] does not start an approach yet.",
+        minimum=0.5, maximum=20.0)
+    minimum_target_x: float = setting(
+        1.5, "A target nearer ahead than this [m] is too close to approach smoothly; below "
+        "trigger_distance.", minimum=0.0, maximum=20.0)
+    maximum_target_lateral: float = setting(
+        2.5, "A target further to either side than this [m] is in another row.",
+        minimum=0.1, maximum=10.0)
+    minimum_confidence: float = setting(
+        0.3, "Detections below this confidence are ignored.", minimum=0.0, maximum=1.0)
+    confirmations: int = setting(
+        2, "Detections of the same target, within association_gate, before an approach "
+        "starts: one spurious frame must not stop the rover.", minimum=1, maximum=100)
+    association_gate: float = setting(
+        0.5, "A detection within this distance of the track (or candidate) is the same "
+        "target [m].", minimum=0.01, maximum=5.0)
     # Tracking: the camera's view, detection noise and dead-reckoning drift.
-    camera_x: float = 0.25
-    view_half_angle_deg: float = 38.5
-    minimum_view_range: float = 0.4
-    maximum_view_range: float = 6.0
-    detection_noise: float = 0.01
-    dead_reckoning_noise: float = 0.05
-    actuator_time_constant: float = 0.1
-    lost_timeout: float = 1.0
-    maximum_blind_distance: float = 3.0
-    lane_heading_gain: float = 0.2
+    camera_x: float = setting(
+        0.25, "Camera x in base_link [m], the apex of its view.", minimum=-5.0, maximum=5.0)
+    view_half_angle_deg: float = setting(
+        38.5, "Half the horizontal view used for tracking [deg]: 5 degrees inside the D455's "
+        "43.5, so a box at the edge of the image counts as clipped.",
+        minimum=1.0, maximum=89.0)
+    minimum_view_range: float = setting(
+        0.4, "Nearest range the camera measures [m]; below maximum_view_range.",
+        minimum=0.0, maximum=5.0)
+    maximum_view_range: float = setting(
+        6.0, "Farthest range a detection is trusted at [m].", minimum=0.1, maximum=50.0)
+    detection_noise: float = setting(
+        0.01, "Detection noise [1/m]: a detection's position error is this times its squared "
+        "range, so near detections outweigh the far first one in the track.",
+        minimum=0.0001, maximum=1.0)
+    dead_reckoning_noise: float = setting(
+        0.05, "Dead-reckoning drift per square-root metre driven [m/sqrt(m)]: how fast the "
+        "track's uncertainty grows while the target is out of view.",
+        minimum=0.0, maximum=1.0)
+    actuator_time_constant: float = setting(
+        0.1, "First-order lag from command to velocity [s]: a rover told to stop rolls on for "
+        "about this long, which dead reckoning and the stop account for.",
+        minimum=0.0, maximum=2.0)
+    lost_timeout: float = setting(
+        1.0, "A target whole in view yet undetected for this long [s] is lost.",
+        minimum=0.05, maximum=10.0)
+    maximum_blind_distance: float = setting(
+        3.0, "Distance driven without seeing the target [m] after which dead reckoning is "
+        "too uncertain to go on.", minimum=0.1, maximum=20.0)
+    lane_heading_gain: float = setting(
+        0.2, "Share of the lane's heading blended into the track's row heading each update: "
+        "the row lines stay in view when the target does not, a drift-free heading cue.",
+        minimum=0.0, maximum=1.0)
     # Holding and the memory of visited targets.
-    dwell_time: float = 3.0
-    visited_radius: float = 1.0
-    visited_forget_distance: float = 10.0
-    # The row corridor: the lane the planner centres on (its half width, and how far ahead
-    # it joins the stop pose's line), how long a row view is trusted, how much each new view
-    # moves the stand-off, the gap to the target below which no lane squeezes the stop pose,
-    # how long the planner may hold the rover still before the approach gives up on a blocked
-    # target, the period of the planner's steps (its own time step), and how far ahead an
-    # obstacle point in the rover's path is remembered once out of view.
-    goal_lane_half_width: float = 0.2
-    pursuit_distance: float = 1.5
-    corridor_timeout: float = 0.5
-    stand_off_gain: float = 0.3
-    minimum_target_gap: float = 0.1
-    blocked_timeout: float = 3.0
-    planner_period: float = 0.1
-    obstacle_memory_distance: float = 2.0
+    dwell_time: float = setting(
+        3.0, "How long the rover holds beside the target [s] before handing back.",
+        minimum=0.0, maximum=600.0)
+    visited_radius: float = setting(
+        1.0, "A detection within this distance of a served target [m] is that target again "
+        "and starts no approach.", minimum=0.05, maximum=10.0)
+    visited_forget_distance: float = setting(
+        10.0, "A served target is forgotten after the rover has driven this far [m]: dead "
+        "reckoning no longer places it.", minimum=0.1, maximum=1000.0)
+    # The row corridor and the planner that drives in it.
+    goal_lane_half_width: float = setting(
+        0.2, "Half width of the lane the planner centres on toward the stop line [m]: "
+        "narrower holds the line more tightly in C_lane.", minimum=0.01, maximum=2.0)
+    pursuit_distance: float = setting(
+        1.5, "The planner's lane joins the stop line this far ahead [m]: the lateral offset "
+        "closes over that distance, as pure pursuit does, not within the horizon.",
+        minimum=0.1, maximum=10.0)
+    corridor_timeout: float = setting(
+        0.5, "A row view older than this [s] no longer places the stop pose or lets the "
+        "planner drive.", minimum=0.05, maximum=5.0)
+    stand_off_gain: float = setting(
+        0.3, "Share of the way each new row view moves the stand-off toward the one it "
+        "allows: one noisy border must not jerk the stop line.", minimum=0.01, maximum=1.0)
+    minimum_target_gap: float = setting(
+        0.1, "No lane squeezes the stop pose closer to the target than this gap [m].",
+        minimum=0.0, maximum=1.0)
+    blocked_timeout: float = setting(
+        3.0, "How long the planner may hold the rover still before the approach gives up on "
+        "a blocked target [s].", minimum=0.1, maximum=60.0)
+    planner_period: float = setting(
+        0.1, "Period of the planner's steps [s] (its own time step); its command is held in "
+        "between, at most at the profile's speed.", minimum=0.01, maximum=1.0)
+    obstacle_memory_distance: float = setting(
+        2.0, "An obstacle point in the rover's path is remembered out of view up to this far "
+        "ahead [m]: the camera sees nothing closer than about 0.65 m ahead.",
+        minimum=0.1, maximum=10.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field, so a typo in YAML fails at start-up."""
-        for item in fields(self):
-            value = getattr(self, item.name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"{item.name} must be finite, got {value}")
-        for name in ("stand_off", "rover_length", "rover_width", "maximum_linear_speed",
-                     "maximum_angular_speed", "acceleration", "deceleration",
-                     "final_approach_gain", "blind_speed", "position_tolerance", "lateral_gain",
-                     "heading_gain", "maximum_lateral_error", "maximum_curvature",
-                     "trigger_distance", "maximum_target_lateral", "association_gate",
-                     "maximum_view_range", "detection_noise", "lost_timeout",
-                     "maximum_blind_distance", "visited_radius", "visited_forget_distance",
-                     "goal_lane_half_width", "pursuit_distance", "corridor_timeout",
-                     "blocked_timeout", "planner_period", "obstacle_memory_distance"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("safety_margin", "creep_speed", "blind_settle_distance", "command_delay",
-                     "minimum_view_range", "dead_reckoning_noise", "actuator_time_constant",
-                     "dwell_time", "minimum_target_gap"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.stop_side not in tuple(StopSide):
-            raise ValueError(f"stop_side must be one of {[s.value for s in StopSide]}, "
-                             f"got '{self.stop_side}'")
+        check_settings(self)
         if self.stand_off <= 0.5 * self.rover_width + self.safety_margin:
             raise ValueError("stand_off must exceed half the rover_width plus the safety_margin")
         if self.creep_speed > self.maximum_linear_speed:
@@ -171,21 +245,8 @@ class TargetApproachConfig:
         if self.lateral_gain * self.maximum_lateral_error >= self.heading_gain:
             # Otherwise no approach heading balances the lateral term and the rover circles.
             raise ValueError("lateral_gain * maximum_lateral_error must be below heading_gain")
-        if not 0.0 < self.view_half_angle_deg < 90.0:
-            raise ValueError(f"view_half_angle_deg must be within (0, 90), got "
-                             f"{self.view_half_angle_deg}")
         if self.maximum_view_range <= self.minimum_view_range:
             raise ValueError("maximum_view_range must exceed minimum_view_range")
-        if not 0.0 <= self.minimum_confidence <= 1.0:
-            raise ValueError(f"minimum_confidence must be within [0, 1], got "
-                             f"{self.minimum_confidence}")
-        if not 0.0 <= self.lane_heading_gain <= 1.0:
-            raise ValueError(f"lane_heading_gain must be within [0, 1], got "
-                             f"{self.lane_heading_gain}")
-        if not 0.0 < self.stand_off_gain <= 1.0:
-            raise ValueError(f"stand_off_gain must be within (0, 1], got {self.stand_off_gain}")
-        if self.confirmations < 1:
-            raise ValueError(f"confirmations must be >= 1, got {self.confirmations}")
         if self.minimum_target_x >= self.trigger_distance:
             raise ValueError("minimum_target_x must be below trigger_distance")
 

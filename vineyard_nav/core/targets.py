@@ -15,13 +15,14 @@ reach the clustering and the per-object measurements.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from vineyard_nav.core.depth import Intrinsics
 from vineyard_nav.core.transforms import transform_points
+from vineyard_nav.parameters import check_settings, setting
 
 # Offsets of half of the 26-neighbourhood: each voxel pair is then linked exactly once.
 _HALF_NEIGHBOURHOOD = np.array(
@@ -76,67 +77,81 @@ class TargetDetectorConfig:
     """
 
     hue_ranges: tuple[tuple[float, float], ...] = ((340.0, 40.0),)
-    minimum_saturation: float = 0.7
-    minimum_value: float = 0.3
-    maximum_range: float = 8.0
-    voxel_size: float = 0.05
-    minimum_points: int = 30
-    full_confidence_points: int = 300
-    minimum_footprint: float = 0.15
-    maximum_footprint: float = 0.9
-    maximum_height_extent: float = 0.7
-    ground_height: float = 0.0
-    maximum_bottom_height: float = 0.3
-    minimum_top_height: float = 0.1
-    maximum_top_height: float = 0.8
+    minimum_saturation: float = setting(
+        0.7, "Least saturation of a target pixel [0, 1]: crates are saturated, foliage in "
+        "shade and soil are not.", minimum=0.0, maximum=1.0)
+    minimum_value: float = setting(
+        0.3, "Least brightness of a target pixel [0, 1]: dark pixels have no reliable hue.",
+        minimum=0.0, maximum=1.0)
+    maximum_range: float = setting(
+        8.0, "Target-coloured points further than this from base_link [m] are ignored: depth "
+        "noise grows with the square of the range.", minimum=0.5, maximum=30.0)
+    voxel_size: float = setting(
+        0.05, "Voxel edge of the clustering [m]: points in touching voxels belong to one "
+        "object.", minimum=0.005, maximum=0.5)
+    minimum_points: int = setting(
+        30, "Fewest points an object must have: fewer are a few red leaves or noise.",
+        minimum=1, maximum=100_000)
+    full_confidence_points: int = setting(
+        300, "Points at which the count no longer lowers the confidence; at least "
+        "minimum_points.", minimum=1, maximum=1_000_000)
+    minimum_footprint: float = setting(
+        0.15, "Shortest long side an object may have [m]: posts and trunks are narrower.",
+        minimum=0.01, maximum=5.0)
+    maximum_footprint: float = setting(
+        0.9, "Longest long side an object may have [m], above minimum_footprint: walls and "
+        "vehicles are longer.", minimum=0.02, maximum=10.0)
+    maximum_height_extent: float = setting(
+        0.7, "Tallest object [m]: posts and people are taller than a crate.",
+        minimum=0.01, maximum=5.0)
+    ground_height: float = setting(
+        0.0, "The ground's z in base_link [m], which the height gates are measured from.",
+        minimum=-2.0, maximum=2.0)
+    maximum_bottom_height: float = setting(
+        0.3, "An object's bottom must be at most this above the ground [m]: a target stands "
+        "on the ground, things hanging on the wires do not.", minimum=-1.0, maximum=3.0)
+    minimum_top_height: float = setting(
+        0.1, "An object's top must be at least this above the ground [m]: flat red litter is "
+        "not a target.", minimum=-1.0, maximum=3.0)
+    maximum_top_height: float = setting(
+        0.8, "An object's top must be at most this above the ground [m], above "
+        "minimum_top_height.", minimum=0.01, maximum=5.0)
     expected_size: tuple[float, float, float] = (0.5, 0.35, 0.3)
-    minimum_confidence: float = 0.2
-    morphology_kernel: int = 5
-    minimum_blob_pixels: int = 30
+    minimum_confidence: float = setting(
+        0.2, "Objects below this confidence (count, colour purity and size scores) are not "
+        "reported.", minimum=0.0, maximum=1.0)
+    morphology_kernel: int = setting(
+        5, "Odd pixel size of the opening that cleans the colour mask in the image path: "
+        "larger removes bigger specks and rounds small targets away.", minimum=1, maximum=31)
+    minimum_blob_pixels: int = setting(
+        30, "Fewest pixels a colour blob must have in the image path.",
+        minimum=1, maximum=1_000_000)
     viewpoint: tuple[float, float] = (0.25, 0.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field, so a typo in YAML fails at start-up."""
-        for item in fields(self):
-            value = getattr(self, item.name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"{item.name} must be finite, got {value}")
+        check_settings(self)
         if not self.hue_ranges:
             raise ValueError("hue_ranges must hold at least one (low, high) range")
         for hue_range in self.hue_ranges:
             if len(hue_range) != 2 or not all(0.0 <= h <= 360.0 for h in hue_range):
                 raise ValueError(f"hue_ranges entries must be (low, high) in [0, 360], got "
                                  f"{hue_range}")
-        _require_within("minimum_saturation", self.minimum_saturation, 0.0, 1.0)
-        _require_within("minimum_value", self.minimum_value, 0.0, 1.0)
-        _require_within("minimum_confidence", self.minimum_confidence, 0.0, 1.0)
-        for name in ("maximum_range", "voxel_size", "minimum_footprint", "maximum_height_extent",
-                     "maximum_top_height"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.maximum_footprint <= self.minimum_footprint:
             raise ValueError("maximum_footprint must exceed minimum_footprint")
         if self.maximum_top_height <= self.minimum_top_height:
             raise ValueError("maximum_top_height must exceed minimum_top_height")
-        if self.minimum_points < 1:
-            raise ValueError(f"minimum_points must be >= 1, got {self.minimum_points}")
         if self.full_confidence_points < self.minimum_points:
             raise ValueError("full_confidence_points must be >= minimum_points")
-        if len(self.expected_size) != 3 or not all(s > 0 for s in self.expected_size):
+        if len(self.expected_size) != 3 or not all(
+                math.isfinite(s) and s > 0 for s in self.expected_size):
             raise ValueError(f"expected_size must be three positive extents, got "
                              f"{self.expected_size}")
-        if self.morphology_kernel < 1 or self.morphology_kernel % 2 == 0:
-            raise ValueError(f"morphology_kernel must be an odd pixel count >= 1, got "
+        if self.morphology_kernel % 2 == 0:
+            raise ValueError(f"morphology_kernel must be an odd pixel count, got "
                              f"{self.morphology_kernel}")
         if len(self.viewpoint) != 2 or not all(math.isfinite(v) for v in self.viewpoint):
             raise ValueError(f"viewpoint must be a finite (x, y), got {self.viewpoint}")
-        if self.minimum_blob_pixels < 1:
-            raise ValueError(f"minimum_blob_pixels must be >= 1, got {self.minimum_blob_pixels}")
-
-
-def _require_within(name: str, value: float, low: float, high: float) -> None:
-    if not low <= value <= high:
-        raise ValueError(f"{name} must be within [{low}, {high}], got {value}")
 
 
 def hue_lookup_table(hue_ranges: tuple[tuple[float, float], ...]) -> np.ndarray:

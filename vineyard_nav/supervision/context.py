@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.parameters import check_settings, setting
 
 
 class Mission(StrEnum):
@@ -44,57 +45,65 @@ class Command:
 
 @dataclass(frozen=True, slots=True)
 class SupervisorConfig:
-    input_timeout: float = 0.3  # no row estimate for this long [s] -> stop (4.5 frames at 15 Hz)
-    command_timeout: float = 0.3  # a controller command older than this is not forwarded [s]
-    recovery_confirm_frames: int = 3  # near-perpendicular / lost frames before the fallback
-    resume_confirm_frames: int = 3  # good frames (and aligned) before handing back to NMPC
-    # After this much travel [m], a lost or empty view means a gap or the row end, not a
-    # misalignment: coast straight at exit_speed for up to exit_distance, then complete.
-    end_of_row_min_travel: float = 2.0
-    exit_speed: float = 0.3  # [m/s], clamped to the robot limits like every command
-    exit_distance: float = 1.5  # [m] driven blind before the end of the row is confirmed
-    # A wide row's last plants leave the 87 degree view further before the row end (about
-    # half the width ahead of the camera): coast at least the last row width plus this [m].
-    # 1.0 left pergola_4 (4 m rows) 0.5 m short of the row end; 1.5 reached it.
-    exit_beyond_width: float = 1.5
-    # A row this far off the rover's heading [deg], fitted on at least recovery_row_evidence
-    # metres of row for recovery_confirm_frames frames, hands over to the fallback as a
-    # near-perpendicular one does: from a 30 degree start the NMPC otherwise turns while
-    # driving and sweeps the lane. Only before the rover has moved recovery_heading_travel
-    # [m]: once the NMPC drives, its heading is its own choice (a narrow right-lane start
-    # turns 20+ degrees into its lane, and the fallback fought it). 0 turns it off.
-    recovery_heading_deg: float = 20.0
-    recovery_row_evidence: float = 1.5
-    recovery_heading_travel: float = 0.1
-    # The NMPC's command for a frame can reach the supervisor before that frame's borders
-    # (separate topics): at the start nothing is forwarded until a frame's heading has been
-    # checked, so a misaligned start never drives off for a frame. A start whose view never
-    # shows recovery_row_evidence of row waits at most this long [s] for it.
-    recovery_heading_wait: float = 1.0
-    # At a row end the last plants are seen on less and less row, and the end posts lined up
-    # across the headland make the view near-perpendicular. That is the headland, not a
-    # misalignment, while the fallback reports aligned (3 degrees) or the last fit on
-    # recovery_row_evidence of row, at most this many metres back [m], had the row within
-    # recovery_heading_deg of the heading: the 3 degrees alone handed a rover 4 degrees off
-    # to the fallback for 0.3 s at the row end before it coasted out.
-    headland_heading_travel: float = 2.0
+    """When the supervisor stops, recovers, coasts out of the row and hands back."""
+
+    input_timeout: float = setting(
+        0.3, "No row estimate for this long [s] stops the rover (4.5 frames at 15 Hz).",
+        minimum=0.02, maximum=5.0)
+    command_timeout: float = setting(
+        0.3, "A controller command older than this [s] is not forwarded.",
+        minimum=0.02, maximum=5.0)
+    recovery_confirm_frames: int = setting(
+        3, "Near-perpendicular or lost frames in a row before the fallback takes over: one "
+        "bad fit must not start a recovery.", minimum=1, maximum=100)
+    resume_confirm_frames: int = setting(
+        3, "Good frames in a row (with the fallback aligned) before the NMPC drives again.",
+        minimum=1, maximum=100)
+    end_of_row_min_travel: float = setting(
+        2.0, "After this much travel [m], a lost or empty view means a gap or the row end, "
+        "not a misalignment: the rover coasts straight instead of recovering.",
+        minimum=0.1, maximum=100.0)
+    exit_speed: float = setting(
+        0.3, "Speed of the blind coast out of the row [m/s], clamped to the robot's limits "
+        "like every command.", minimum=0.0, maximum=2.0)
+    exit_distance: float = setting(
+        1.5, "Distance coasted blind [m] before the end of the row is confirmed.",
+        minimum=0.1, maximum=20.0)
+    exit_beyond_width: float = setting(
+        1.5, "A wide row's last plants leave the view about half its width before the row "
+        "end, so the coast is at least the last row width plus this [m]: shorter stops short "
+        "of the row end, longer drives further into the headland; re-measure with "
+        "`vineyard-nav eval --lockstep --seeds 1 --scenarios pergola_4`.",
+        minimum=0.0, maximum=10.0)
+    recovery_heading_deg: float = setting(
+        20.0, "A start with the row this far off the heading [deg] (fitted on "
+        "recovery_row_evidence of row for recovery_confirm_frames frames) hands over to the "
+        "fallback as a near-perpendicular one does, so the NMPC does not sweep the lane "
+        "while it turns; 0 turns it off.", minimum=0.0, maximum=89.0)
+    recovery_row_evidence: float = setting(
+        1.5, "Metres of row a fit must rest on for its heading to be trusted (start check, "
+        "headland test).", minimum=0.0, maximum=20.0)
+    recovery_heading_travel: float = setting(
+        0.1, "The start check applies only before the rover has moved this far [m]: once the "
+        "NMPC drives, its heading is its own choice (a narrow-lane start turns into its "
+        "lane); re-measure with `vineyard-nav eval --lockstep --seeds 1 --scenarios "
+        "misaligned_start narrow_right_lane`.", minimum=0.0, maximum=20.0)
+    recovery_heading_wait: float = setting(
+        1.0, "At the start nothing is forwarded until a frame's heading was checked (the "
+        "NMPC's command can arrive before that frame's borders); a view that never shows "
+        "recovery_row_evidence of row waits at most this long [s].",
+        minimum=0.0, maximum=30.0)
+    headland_heading_travel: float = setting(
+        2.0, "At a row end the end posts across the headland look near-perpendicular; that "
+        "is the headland, not a misalignment, while the fallback is aligned or the last "
+        "trusted fit, at most this many metres back, had the row within "
+        "recovery_heading_deg: shorter hands a slightly skewed rover to the fallback at the "
+        "row end; re-measure with `vineyard-nav eval --lockstep --seeds 1`.",
+        minimum=0.0, maximum=50.0)
 
     def validate(self) -> None:
-        for name in ("input_timeout", "command_timeout", "end_of_row_min_travel",
-                     "exit_distance"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0.0 <= self.recovery_heading_deg < 90.0:
-            raise ValueError(f"recovery_heading_deg must be within [0, 90), got "
-                             f"{self.recovery_heading_deg}")
-        for name in ("recovery_heading_travel", "recovery_heading_wait",
-                     "recovery_row_evidence", "exit_beyond_width", "exit_speed",
-                     "headland_heading_travel"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("recovery_confirm_frames", "resume_confirm_frames"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        """Raise ValueError naming the first field outside its setting."""
+        check_settings(self)
 
 
 @dataclass(slots=True)

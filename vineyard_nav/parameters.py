@@ -87,9 +87,13 @@ def check_settings(config: Any) -> None:
             raise ValueError(reason)
 
 
-def described_fields(config_type: type) -> list[str]:
-    """Names of the fields of a config dataclass that carry no description (should be none)."""
-    return [item.name for item in fields(config_type) if "description" not in item.metadata]
+def undescribed_fields(config_type: type) -> list[str]:
+    """Names of the declarable fields of a config dataclass without a setting() description
+    (there should be none: dataclass_specs refuses them)."""
+    instance = config_type()
+    return [item.name for item in fields(config_type)
+            if not item.name.startswith("_") and "description" not in item.metadata
+            and _scalar_default(getattr(instance, item.name)) is not None]
 
 
 def defaults(specs: Iterable[ParameterSpec]) -> dict[str, ParameterValue]:
@@ -163,7 +167,8 @@ def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = (
     """Parameters mirroring a core config dataclass, so the schema never drifts from it.
 
     Every declarable field (bool, int, float, str or enum) must be declared with setting():
-    its description and range are the parameter's.
+    its description and range are the parameter's. A declarable field without one is a
+    TypeError, so an undocumented setting cannot reach a node.
     """
     instance = config_type()
     skipped = set(skip)
@@ -175,10 +180,9 @@ def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = (
         if _scalar_default(default) is None:
             continue
         spec = field_spec(item, default, prefix)
-        if spec is None:  # not yet declared with setting(): no range, a placeholder text
-            declarable = _scalar_default(default)
-            spec = ParameterSpec(prefix + item.name, declarable[0],
-                                 f"{config_type.__name__}.{item.name}", choices=declarable[1])
+        if spec is None:
+            raise TypeError(f"{config_type.__name__}.{item.name} is a declarable setting "
+                            "without a description: declare it with setting()")
         specs.append(spec)
     return tuple(specs)
 

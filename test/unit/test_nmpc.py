@@ -264,6 +264,45 @@ def test_solver_failure_gives_shifted_plan_then_stop(controller, monkeypatch, fa
         assert result.command == (0.0, 0.0)
 
 
+def fail_every_solve(controller, monkeypatch, status="Infeasible_Problem_Detected"):
+    for name in ("_warm_solver", "_cold_solver", "_standstill_solver"):
+        monkeypatch.setattr(controller, name,
+                            FailingSolver(getattr(controller, name), status=status))
+
+
+def test_plan_ages_by_real_time_and_stops_at_any_frame_rate(controller, monkeypatch):
+    """At 30 Hz (a third of dt per frame) the shifted plan still ages: after
+    fallback_plan_steps * dt of real time without a fresh optimum the answer is a stop."""
+    lane, borders = straight_lane()
+    frame = 1.0 / 30.0
+    for _ in range(10):
+        controller.step(lane, borders, elapsed=frame)
+    fail_every_solve(controller, monkeypatch)
+    results = [controller.step(lane, borders, elapsed=frame) for _ in range(40)]
+    kinds = [result.fallback for result in results]
+    assert FallbackKind.STOP in kinds
+    first_stop = kinds.index(FallbackKind.STOP)
+    assert set(kinds[:first_stop]) == {FallbackKind.SHIFTED_PLAN}
+    assert set(kinds[first_stop:]) == {FallbackKind.STOP}
+    allowed = CONFIG.fallback_plan_steps * CONFIG.time_step
+    assert first_stop * frame <= allowed + 1e-9 < (first_stop + 1) * frame
+
+
+def test_a_fast_loop_shifts_the_plan_one_stage_every_third_frame(controller, monkeypatch):
+    """The fraction of a stage each 30 Hz frame is carried over: the shifted plan's stage 0
+    is the one nearest to now, so its command is planned[round(k / 3)] after k frames."""
+    lane, borders = straight_lane()
+    frame = 1.0 / 30.0
+    for _ in range(10):
+        controller.step(lane, borders, elapsed=frame)
+    planned = controller._plan.controls.copy()
+    fail_every_solve(controller, monkeypatch)
+    for k in range(1, 13):
+        result = controller.step(lane, borders, elapsed=frame)
+        assert result.fallback is FallbackKind.SHIFTED_PLAN
+        assert result.command == pytest.approx(LIMITS.clip(*planned[round(k / 3)]), abs=1e-12)
+
+
 def test_shifted_plan_is_not_used_into_a_new_obstacle(controller, monkeypatch):
     lane, borders = straight_lane()
     for _ in range(5):

@@ -201,8 +201,9 @@ class NmpcConfig:
         "iterations a loaded machine does not finish in max_wall_time.",
         minimum=0.001, maximum=60.0)
     fallback_plan_steps: int = setting(
-        5, "Steps the shifted previous plan may stand in for failed solves before the "
-        "answer is a stop: a stale plan drives blind to what changed since.",
+        5, "The shifted previous plan stands in for failed solves for at most this many "
+        "time steps of real time, whatever the frame rate; then the answer is a stop: a "
+        "stale plan drives blind to what changed since.",
         minimum=0, maximum=100)
     warm_up: bool = setting(
         True, "Solve twice on a typical row at construction so the first real step is not "

@@ -54,6 +54,8 @@ from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE
 
 # Slack allowed on an obstacle distance before a solution counts as colliding (metres).
 OBSTACLE_TOLERANCE = 1e-3
+# Rounding allowed on a plan's accumulated age before it counts as too old [s].
+AGE_TOLERANCE = 1e-9
 
 @dataclass(slots=True)
 class _Plan:
@@ -66,8 +68,13 @@ class _Plan:
     control_duals: np.ndarray  # (N, 2)
     slack_duals: np.ndarray  # (N,)
     constraint_duals: np.ndarray  # (N, stride of one stage's constraints)
-    # Steps since this plan was an optimum (0: fresh).
-    age: int = 0
+    # Real time since this plan was an optimum [s] (0: fresh): what the fallback limits.
+    age: float = 0.0
+    # Stages shifted out since the optimum, and the time since stage 0 not shifted out yet
+    # [s] (the rounding remainder, within half a time step either way): frames faster than
+    # 1 / dt then still shift, one stage every few frames.
+    stages_shifted: int = 0
+    lag: float = 0.0
 
 
 class NmpcController:
@@ -370,17 +377,19 @@ class NmpcController:
     # ------------------------------------------------------------------ warm start
 
     def _shifted_plan(self, plan: _Plan | None, applied, elapsed: float) -> _Plan | None:
-        """The last plan moved into the new rover frame and shifted by the elapsed steps.
+        """The last plan moved into the new rover frame and shifted by the elapsed time.
 
         The rover moved by the applied command for `elapsed` seconds; the old plan's states
-        are re-expressed relative to that pose, stages shift by round(elapsed / dt), and the
-        tail repeats the last control. Duals shift with their stages.
+        are re-expressed relative to that pose, and stages shift so that stage 0 is the one
+        nearest to now: by round((lag + elapsed) / dt), the remainder carried to the next
+        step. The tail repeats the last control; duals shift with their stages.
         """
         config = self.config
         if plan is None:
             return None
-        shift = round(elapsed / config.time_step)
-        if plan.age + shift > config.horizon:
+        since = plan.lag + elapsed
+        shift = round(since / config.time_step)
+        if plan.stages_shifted + shift > config.horizon:
             return None
         pose = integrate_pose(ORIGIN_POSE, float(applied[0]), float(applied[1]), elapsed)
         states = self._extended_states(plan, shift)
@@ -398,7 +407,9 @@ class NmpcController:
             control_duals=plan.control_duals[keep],
             slack_duals=plan.slack_duals[keep],
             constraint_duals=plan.constraint_duals[keep],
-            age=plan.age + shift,
+            age=plan.age + elapsed,
+            stages_shifted=plan.stages_shifted + shift,
+            lag=since - shift * config.time_step,
         )
 
     def _extended_states(self, plan: _Plan, shift: int) -> np.ndarray:
@@ -452,13 +463,18 @@ class NmpcController:
         )
 
     def _fall_back(self, status, iterations, points, radii=None) -> NmpcResult:
-        """The shifted previous plan while it is young and collision-free, else a stop."""
+        """The shifted previous plan while it is young and collision-free, else a stop.
+
+        Young: at most fallback_plan_steps * dt of real time since it was an optimum,
+        whatever the frame rate.
+        """
+        config = self.config
         plan = self._plan
         if radii is None:
-            radii = obstacle_radii(self.config, points)
+            radii = obstacle_radii(config, points)
         usable = (
             plan is not None
-            and plan.age <= self.config.fallback_plan_steps
+            and plan.age <= config.fallback_plan_steps * config.time_step + AGE_TOLERANCE
             and not self._violates(plan, points, radii)
         )
         if not usable:

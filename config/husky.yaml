@@ -35,6 +35,12 @@
   ros__parameters:
     rover_length: 0.99
     rover_width: 0.67
+    # Must exceed half the width plus R (0.335 + 0.4 = 0.735): 0.7 would fail validation.
+    stand_off: 0.8
+    # The approach's NMPC keeps obstacle points off the same body as the row NMPC.
+    footprint_circles: 3
+    footprint_length: 0.99
+    obstacle_clearance: 0.40
 /**/supervisor:
   ros__parameters:
     cmd_vel_topic: cmd_vel     # /a200_0000/cmd_vel through twist_mux (0.5 s timeout)

@@ -35,6 +35,10 @@
   ros__parameters:
     rover_length: 0.508
     rover_width: 0.43
+    # The approach's NMPC keeps obstacle points off the same body as the row NMPC.
+    footprint_circles: 2
+    footprint_length: 0.508
+    obstacle_clearance: 0.28
 /**/supervisor:
   ros__parameters:
     cmd_vel_topic: cmd_vel     # /j100_0000/cmd_vel through twist_mux (0.5 s timeout)

@@ -149,6 +149,36 @@ def camera_mount(values: Mapping[str, Any]):
                          for axis in ("x", "y", "z", "roll", "pitch", "yaw")))
 
 
+def velocity_limits(values: Mapping[str, Any]):
+    """The ROBOT speed limits as the NMPC's VelocityLimits."""
+    from vineyard_nav.core.nmpc_config import VelocityLimits
+
+    return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+                          float(values["max_angular_speed"]))
+
+
+# The body the row NMPC keeps obstacle points off: the target approach's own NMPC declares
+# the same parameters, so both plan with the same footprint (config/<robot>.yaml sets both).
+FOOTPRINT = ("footprint_circles", "footprint_length", "obstacle_clearance")
+
+
+def footprint_specs() -> tuple[ParameterSpec, ...]:
+    """The FOOTPRINT parameters as the nmpc_controller declares them: names, defaults,
+    descriptions and ranges from NmpcConfig."""
+    from vineyard_nav.core.nmpc_config import NmpcConfig
+
+    return tuple(spec for spec in dataclass_specs(NmpcConfig) if spec.name in FOOTPRINT)
+
+
+def planner_config(values: Mapping[str, Any]):
+    """An NmpcConfig from the ROBOT and FOOTPRINT parameters, everything else at the row
+    NMPC's defaults: a planner with the robot's limits, R and body. Validated."""
+    from vineyard_nav.core.nmpc_config import NmpcConfig
+
+    return build_config(NmpcConfig, {name: values[name] for name in FOOTPRINT}, overrides={
+        "limits": velocity_limits(values), "safety_margin": float(values["safety_margin"])})
+
+
 def spec_names(specs: Iterable[ParameterSpec]) -> set[str]:
     return {spec.name for spec in specs}
 

@@ -11,11 +11,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2, PointField, TimeReference
 from std_msgs.msg import Bool, String
 
-from conftest import spin_until
+from conftest import REPOSITORY, spin_until
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.nodes.fallback_controller import FallbackControllerNode
 from vineyard_nav.nodes.nmpc_controller import NmpcControllerNode
 from vineyard_nav.nodes.row_detector import RowDetector
+from vineyard_nav.nodes.target_approach import TargetApproachNode
 from vineyard_nav.ros.messages import (
     lane_to_polygon,
     make_header,
@@ -195,3 +196,17 @@ def test_fallback_node_turns_toward_the_last_trusted_row(executor, ros_context):
     last = peer.received["fallback/cmd_vel"][-1].twist
     assert last.angular.z == pytest.approx(0.4, abs=0.05) and last.linear.x == 0.0
     assert not peer.received["fallback/aligned"][-1].data
+
+
+def test_target_approach_node_plans_with_the_footprint_of_the_robot_file(executor, ros_context):
+    """config/husky.yaml as the node reads it: valid as a whole (no fall-back to the Jackal
+    defaults), and the approach's own NMPC keeps the Husky's three circles."""
+    node = TargetApproachNode(context=ros_context, cli_args=[
+        "--ros-args", "--params-file", str(REPOSITORY / "config" / "husky.yaml")])
+    executor.add_node(node)
+    approach = node.approach
+    assert (approach.config.rover_length, approach.config.rover_width) == (0.99, 0.67)
+    assert approach.config.stand_off == 0.8 and approach.config.safety_margin == 0.4
+    planner = approach.planner.config
+    assert (planner.footprint_circles, planner.footprint_length) == (3, 0.99)
+    assert planner.obstacle_clearance == 0.40 and planner.safety_margin == 0.4

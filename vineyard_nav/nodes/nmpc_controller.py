@@ -18,9 +18,15 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
-from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult, VelocityLimits
+from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
-from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.parameters import (
+    ROBOT,
+    ParameterSpec,
+    build_config,
+    dataclass_specs,
+    velocity_limits,
+)
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
 from vineyard_nav.ros.node_tools import GraphNode, applied_command, command_qos, run_node
@@ -49,10 +55,8 @@ def _validate(values: dict[str, Any]) -> None:
 
 
 def nmpc_config(values: dict[str, Any]) -> NmpcConfig:
-    limits = VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
-                            float(values["max_angular_speed"]))
     return build_config(NmpcConfig, values, overrides={
-        "limits": limits, "safety_margin": float(values["safety_margin"])})
+        "limits": velocity_limits(values), "safety_margin": float(values["safety_margin"])})
 
 
 class NmpcControllerNode(GraphNode):

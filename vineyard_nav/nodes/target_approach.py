@@ -31,11 +31,16 @@ from vineyard_nav.core.approach_config import (
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
-from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.pose import point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
-from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
+from vineyard_nav.parameters import (
+    ROBOT,
+    build_config,
+    dataclass_specs,
+    footprint_specs,
+    planner_config,
+)
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
 from vineyard_nav.ros.node_tools import (
     GraphNode,
@@ -50,7 +55,7 @@ from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
 LIMITS = {"maximum_linear_speed": "max_linear_speed",
           "maximum_angular_speed": "max_angular_speed", "safety_margin": "safety_margin"}
-SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)))
+SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)), *footprint_specs())
 APPROACH_MISSION = "traverse_and_approach"
 # A detector that publishes targets/detections also publishes its best one on targets/point;
 # while the detections are live [s], the point is the same target again and is ignored.
@@ -64,13 +69,15 @@ def approach_config(values: dict[str, Any]) -> TargetApproachConfig:
         field: float(values[name]) for field, name in LIMITS.items()})
 
 
+def _validate(values: dict[str, Any]) -> None:
+    approach_config(values)
+    planner_config(values)
+
+
 def approach_planner(values: dict[str, Any]) -> NmpcController:
-    """The row follower's NMPC with the robot's limits and R: its own instance, so its warm
-    start is never the row follower's."""
-    limits = VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
-                            float(values["max_angular_speed"]))
-    return NmpcController(NmpcConfig(limits=limits,
-                                     safety_margin=float(values["safety_margin"])))
+    """The row follower's NMPC with the robot's limits, R and footprint (planner_config): its
+    own instance, so its warm start is never the row follower's."""
+    return NmpcController(planner_config(values))
 
 
 def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
@@ -91,7 +98,7 @@ def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
 class TargetApproachNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("target_approach", **node_options)
-        self.parameters = ParameterSet(self, SPECS, approach_config)
+        self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(lambda values: self._configure(values))
         self.command_publisher = self.create_publisher(TwistStamped, "approach/cmd_vel",
                                                        command_qos())

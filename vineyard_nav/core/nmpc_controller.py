@@ -37,7 +37,9 @@ from vineyard_nav.core.nmpc_problem import (
     build_problem,
     circle_centres,
     fixed_parameters,
+    lane_weight_for,
     obstacle_radii,
+    reachable_points,
     select_obstacles,
     squared_distances,
 )
@@ -56,6 +58,7 @@ from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE
 OBSTACLE_TOLERANCE = 1e-3
 # Rounding allowed on a plan's accumulated age before it counts as too old [s].
 AGE_TOLERANCE = 1e-9
+
 
 @dataclass(slots=True)
 class _Plan:
@@ -141,7 +144,8 @@ class NmpcController:
             return self._finish(self._stop(problem, 0), limits, started)
         applied = self._last_command if previous_command is None else previous_command
         elapsed = self.config.time_step if elapsed is None else float(elapsed)
-        points = self._reachable(np.asarray(obstacles if obstacles is not None else []), limits)
+        given = np.asarray(obstacles if obstacles is not None else [])
+        points = reachable_points(self.config, given, limits)
         previous_plan, self._plan = self._plan, None
         try:
             self._plan = self._shifted_plan(previous_plan, applied, elapsed)
@@ -185,24 +189,6 @@ class NmpcController:
                 return INVALID_ELAPSED
         return None
 
-    def _reachable(self, points: np.ndarray, limits: VelocityLimits) -> np.ndarray:
-        """Drop points no plan can come within R of (only in our selective setup)."""
-        points = points.reshape(-1, 2).astype(float)
-        if not self.config.select_obstacles or not len(points):
-            return points
-        reach = self._reach(limits)
-        return points[np.einsum("ij,ij->i", points, points) <= reach**2]
-
-    def _reach(self, limits: VelocityLimits) -> float:
-        """How far from base_link a point can matter to any plan of this horizon [m]."""
-        config = self.config
-        return (
-            limits.linear_reach * config.horizon * config.time_step
-            + config.obstacle_radius
-            + max(abs(offset) for offset in config.circle_offsets)
-            + config.obstacle_reach_margin
-        )
-
     def _solve(self, lane, row_borders, points, applied, limits) -> NmpcResult:
         """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
         config = self.config
@@ -212,7 +198,7 @@ class NmpcController:
             guess = self._cold_guess(applied, limits)
         radii = obstacle_radii(self.config, points)
         selection = select_obstacles(config, points, radii, guess.states[1:])
-        lane_weight = self.lane_weight_for(lane, points, limits)
+        lane_weight = lane_weight_for(config, lane, points, limits)
         fixed = fixed_parameters(lane, row_borders, lane_weight, applied)
         solution, status, success, iterations = self._call_solver(
             guess, fixed, selection, limits, warm
@@ -235,30 +221,6 @@ class NmpcController:
             return self._fall_back(status, iterations, points, radii)
         self._plan = self._previous_solution = solution
         return self._answer(solution, status, iterations)
-
-    def lane_weight_for(self, lane: Lane, points: np.ndarray,
-                        limits: VelocityLimits | None = None) -> float:
-        """K_lane for this step: obstacle_lane_weight while a point intrudes on the lane.
-
-        The centrality paraboloid charges a detour at every stage of the horizon, the travel
-        term rewards it only once: with K_lane = 1 a rover facing a box that leaves room to
-        pass on one side prefers to park in front of it (a local optimum it never leaves).
-        While something stands in the lane (within the obstacle radius of it, ahead of the
-        rear footprint circle) centrality yields, and the keep-in-row constraint still holds
-        the rover R inside the row.
-        """
-        config = self.config
-        if not len(points) or config.obstacle_lane_weight >= config.lane_weight:
-            return config.lane_weight
-        x, y = points[:, 0], points[:, 1]
-        reach = config.obstacle_radius
-        horizon_reach = self._reach(limits or config.limits)  # whatever the selection
-        ahead = (x > min(config.circle_offsets) - reach) & (x * x + y * y <= horizon_reach**2)
-        inside = (y < lane.left.slope * x + lane.left.intercept + reach) & (
-            y > lane.right.slope * x + lane.right.intercept - reach)
-        if np.any(ahead & inside):
-            return config.obstacle_lane_weight
-        return config.lane_weight
 
     def _capped_iterate(self, plan: _Plan, status: str, points, radii,
                         row_borders: Lane | None) -> _Plan | None:
@@ -298,7 +260,6 @@ class NmpcController:
         need_right = min(margin, float(right[0])) - OBSTACLE_TOLERANCE
         return bool(np.all(left[1:] >= need_left) and np.all(right[1:] >= need_right))
 
-
     def _violates(self, plan: _Plan, points: np.ndarray, radii: np.ndarray) -> bool:
         """Whether a plan comes closer than allowed to any point, selected or not."""
         if not len(points) or self.config.obstacles_per_stage == 0:
@@ -307,7 +268,6 @@ class NmpcController:
         distances = squared_distances(centres, points)
         allowed = np.maximum(np.sqrt(radii) - OBSTACLE_TOLERANCE, 0.0) ** 2
         return bool(np.any(distances < allowed[None, :]))
-
 
     def _call_solver(self, guess: _Plan, fixed, selection, limits, warm: bool):
         """One solver call from a plan; returns (plan, status, success, iterations)."""

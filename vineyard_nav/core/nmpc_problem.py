@@ -291,23 +291,12 @@ def ipopt_options(config: NmpcConfig, warm: bool, wall_time: float | None = None
     if warm:
         # Trust the shifted primal-dual point: start near the end of the barrier path
         # and push it only minimally off its bounds.
-        ipopt.update(
-            {
-                "warm_start_init_point": "yes",
-                "mu_init": config.warm_start_mu,
-                "warm_start_bound_push": 1e-6,
-                "warm_start_bound_frac": 1e-6,
-                "warm_start_slack_bound_push": 1e-6,
-                "warm_start_slack_bound_frac": 1e-6,
-                "warm_start_mult_bound_push": 1e-6,
-            }
-        )
-    return {
-        "ipopt": ipopt,
-        "print_time": False,
-        "expand": config.expand,
-        "error_on_fail": False,
-    }
+        ipopt.update({"warm_start_init_point": "yes", "mu_init": config.warm_start_mu})
+        ipopt.update({f"warm_start_{name}": 1e-6 for name in (
+            "bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac",
+            "mult_bound_push")})
+    return {"ipopt": ipopt, "print_time": False, "expand": config.expand,
+            "error_on_fail": False}
 
 
 def fatrop_options(config: NmpcConfig, equality: np.ndarray) -> dict:
@@ -387,6 +376,49 @@ def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
         [lane_weight],
         np.asarray(applied, dtype=float),
     ])
+
+
+def horizon_reach(config: NmpcConfig, limits: VelocityLimits) -> float:
+    """How far from base_link a point can matter to any plan of this horizon [m]."""
+    return (
+        limits.linear_reach * config.horizon * config.time_step
+        + config.obstacle_radius
+        + max(abs(offset) for offset in config.circle_offsets)
+        + config.obstacle_reach_margin
+    )
+
+
+def reachable_points(config: NmpcConfig, points: np.ndarray, limits: VelocityLimits
+                     ) -> np.ndarray:
+    """(M, 2) points without those no plan can come near (only in our selective setup)."""
+    points = points.reshape(-1, 2).astype(float)
+    if not config.select_obstacles or not len(points):
+        return points
+    reach = horizon_reach(config, limits)
+    return points[np.einsum("ij,ij->i", points, points) <= reach**2]
+
+
+def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
+                    limits: VelocityLimits | None = None) -> float:
+    """K_lane for this step: obstacle_lane_weight while a point intrudes on the lane.
+
+    C_lane charges a detour at every stage of the horizon, the travel term rewards it only
+    once: with K_lane = 1 a rover facing a box that leaves room to pass on one side prefers
+    to park in front of it (a local optimum it never leaves). While something stands in the
+    lane (within the obstacle radius of it, ahead of the rear footprint circle) centrality
+    yields, and the keep-in constraint still holds the rover R inside the row.
+    """
+    if not len(points) or config.obstacle_lane_weight >= config.lane_weight:
+        return config.lane_weight
+    x, y = points[:, 0], points[:, 1]
+    reach = config.obstacle_radius
+    reach_of_horizon = horizon_reach(config, limits or config.limits)  # whatever the selection
+    ahead = (x > min(config.circle_offsets) - reach) & (x * x + y * y <= reach_of_horizon**2)
+    inside = (y < lane.left.slope * x + lane.left.intercept + reach) & (
+        y > lane.right.slope * x + lane.right.intercept - reach)
+    if np.any(ahead & inside):
+        return config.obstacle_lane_weight
+    return config.lane_weight
 
 
 def circle_centres(states: np.ndarray, offsets: tuple[float, ...]) -> np.ndarray:

@@ -25,8 +25,8 @@ from enum import StrEnum
 import numpy as np
 
 from vineyard_nav.core.free_space import objects_seen_through, seen_through
+from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.sensor_model import SensorModel
-from vineyard_nav.core.unicycle import to_frame
 from vineyard_nav.core.vegetation import excess_green
 from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (

@@ -30,9 +30,8 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
-    ObstacleMemory,
-    ObstacleMemoryConfig,
     RowFitResult,
     RowFitter,
     RowFitterConfig,

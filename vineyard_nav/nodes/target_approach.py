@@ -21,20 +21,26 @@ from geometry_msgs.msg import PointStamped, TwistStamped
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from vineyard_nav.core.approach import (
+from vineyard_nav.core.approach import TargetApproach
+from vineyard_nav.core.approach_config import (
     ApproachOutput,
     RowCorridor,
     StopPose,
-    TargetApproach,
     TargetApproachConfig,
 )
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
-from vineyard_nav.core.nmpc import NmpcConfig, NmpcController, VelocityLimits
+from vineyard_nav.core.nmpc_controller import NmpcController
+from vineyard_nav.core.pose import point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
-from vineyard_nav.core.unicycle import to_frame
-from vineyard_nav.parameters import ROBOT, build_config, dataclass_specs
+from vineyard_nav.parameters import (
+    ROBOT,
+    build_config,
+    dataclass_specs,
+    footprint_specs,
+    planner_config,
+)
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
 from vineyard_nav.ros.node_tools import (
     GraphNode,
@@ -49,7 +55,7 @@ from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
 LIMITS = {"maximum_linear_speed": "max_linear_speed",
           "maximum_angular_speed": "max_angular_speed", "safety_margin": "safety_margin"}
-SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)))
+SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)), *footprint_specs())
 APPROACH_MISSION = "traverse_and_approach"
 # A detector that publishes targets/detections also publishes its best one on targets/point;
 # while the detections are live [s], the point is the same target again and is ignored.
@@ -63,13 +69,15 @@ def approach_config(values: dict[str, Any]) -> TargetApproachConfig:
         field: float(values[name]) for field, name in LIMITS.items()})
 
 
+def _validate(values: dict[str, Any]) -> None:
+    approach_config(values)
+    planner_config(values)
+
+
 def approach_planner(values: dict[str, Any]) -> NmpcController:
-    """The row follower's NMPC with the robot's limits and R: its own instance, so its warm
-    start is never the row follower's."""
-    limits = VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
-                            float(values["max_angular_speed"]))
-    return NmpcController(NmpcConfig(limits=limits,
-                                     safety_margin=float(values["safety_margin"])))
+    """The row follower's NMPC with the robot's limits, R and footprint (planner_config): its
+    own instance, so its warm start is never the row follower's."""
+    return NmpcController(planner_config(values))
 
 
 def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
@@ -90,7 +98,7 @@ def detections_from_cloud(message: PointCloud2) -> list[TargetDetection]:
 class TargetApproachNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("target_approach", **node_options)
-        self.parameters = ParameterSet(self, SPECS, approach_config)
+        self.parameters = ParameterSet(self, SPECS, _validate)
         self.parameters.on_change(lambda values: self._configure(values))
         self.command_publisher = self.create_publisher(TwistStamped, "approach/cmd_vel",
                                                        command_qos())
@@ -193,7 +201,7 @@ class TargetApproachNode(GraphNode):
             if motion is None:
                 continue
             x, y, z = detection.position
-            (x, y), = to_frame(np.array([[x, y]]), motion)
+            x, y = point_to_frame(x, y, motion)
             moved.append(replace(detection, position=(float(x), float(y), z)))
         return moved
 

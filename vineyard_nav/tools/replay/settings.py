@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-from vineyard_nav.core.nmpc import NmpcController
+from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.row_fitting import RowFitter
 from vineyard_nav.parameters import check_all, defaults
 from vineyard_nav.tools.bags.bag_io import InputError

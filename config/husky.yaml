@@ -35,6 +35,7 @@
   ros__parameters:
     rover_length: 0.99
     rover_width: 0.67
+    stand_off: 0.8             # must exceed rover_width / 2 + safety_margin (0.735 m)
 /**/supervisor:
   ros__parameters:
     cmd_vel_topic: cmd_vel     # /a200_0000/cmd_vel through twist_mux (0.5 s timeout)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 from typing import Any
 
 import rclpy
+import rclpy.logging
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -14,6 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vineyard_nav.parameters import ParameterSpec
+from vineyard_nav.ros.parameters import ParameterError
 
 QOS = (
     ParameterSpec("qos_reliability", "reliable",
@@ -107,15 +110,26 @@ def applied_command(node: Node, message) -> tuple[float, float, float] | None:
             linear, angular)
 
 
+PARAMETER_ERROR_EXIT_CODE = 2
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """The ros2/examples main: spin until Ctrl-C or shutdown, then clean up in order."""
+    """The ros2/examples main: spin until Ctrl-C or shutdown, then clean up in order.
+
+    A node refusing its start-up parameters logs why and exits with code 2 (a bad value must
+    stop the rover's bring-up, not start a node on a setting nobody asked for).
+    """
     rclpy.init(args=args)
     node = None
+    refused: ParameterError | None = None
     try:
         node = factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterError as error:
+        refused = error
+        rclpy.logging.get_logger(error.node_name).error(str(error))
     except RCLError:
         if rclpy.ok():
             raise  # a real failure; during shutdown a late timer publish is expected
@@ -123,3 +137,5 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if refused is not None:
+        sys.exit(PARAMETER_ERROR_EXIT_CODE)

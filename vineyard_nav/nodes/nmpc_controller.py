@@ -3,7 +3,7 @@
 Subscribes row/lane, row/borders, row/obstacles (joined by stamp) and supervisor/command
 (what was really applied, for the input-rate term); publishes nmpc/cmd_vel
 (TwistStamped, stamped with the camera frame it answers), nmpc/path (nav_msgs/Path of the
-predicted trajectory) and /diagnostics with solve-time statistics. No row, an unusable
+predicted trajectory) and diagnostics with solve-time statistics. No row, an unusable
 row frame or a row estimate older than lane_timeout gives a zero command.
 """
 
@@ -63,7 +63,7 @@ class NmpcControllerNode(GraphNode):
         self.command_publisher = self.create_publisher(TwistStamped, "nmpc/cmd_vel",
                                                        command_qos())
         self.path_publisher = self.create_publisher(Path, "nmpc/path", 1)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         subscribe_row_frames(self, self._control)
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())

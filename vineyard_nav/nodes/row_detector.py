@@ -12,7 +12,7 @@ Publishes, all stamped with the source frame's stamp in base_link:
                                                timestamp, else its arrival) for its stamp
                                                (time_ref): the supervisor's cloud-to-command
                                                latency starts here
-  /diagnostics   diagnostic_msgs/DiagnosticArray (1 Hz)
+  diagnostics    diagnostic_msgs/DiagnosticArray (1 Hz)
 An empty polygon means "no row": downstream nodes stop rather than guess.
 """
 
@@ -117,7 +117,7 @@ class RowDetector(GraphNode):
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
         self.markers_publisher = self.create_publisher(MarkerArray, "row/markers", 1)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.total_times = RollingTimes()
         self.transport_times = RollingTimes()  # publication to arrival [ms]
         self.frames = 0

@@ -60,7 +60,8 @@ NODE = (
     ParameterSpec("publish_rate", 20.0, "Minimum command rate [Hz] (twist_mux wants >= 10).",
                   10.0, 100.0),
     ParameterSpec("row_detector_node", "row_detector",
-                  "Node whose lane_mode follows this node's lane_mode."),
+                  "Node whose lane_mode follows this node's lane_mode; relative names resolve "
+                  "in this node's namespace (the robot's, e.g. /j100_0000)."),
 )
 SPECS = (*ROBOT, *dataclass_specs(SupervisorConfig), *NODE)
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
@@ -104,7 +105,7 @@ class SupervisorNode(GraphNode):
         self.state_publisher = self.create_publisher(String, "supervisor/state", latched_qos())
         self.mission_publisher = self.create_publisher(String, "supervisor/mission",
                                                        latched_qos())
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         for source, topic in CONTROLLER_TOPICS.items():
             self.create_subscription(
                 TwistStamped, topic,
@@ -122,8 +123,9 @@ class SupervisorNode(GraphNode):
                                  event_callbacks=external_subscription_events())
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
+        # Relative: the row detector shares the supervisor's robot namespace.
         self.lane_client = self.create_client(
-            SetParameters, f"/{values['row_detector_node']}/set_parameters")
+            SetParameters, f"{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
         self.pipeline_latency = RollingTimes(size=3000)
         self.publications: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> [s]

@@ -16,7 +16,7 @@ class GraphMonitor(GraphNode):
         super().__init__("graph_monitor", **node_options)
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.behaviours: list[str] = []
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
+        self.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, 20)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, "supervisor/state", self._on_state, latched)

@@ -1,11 +1,15 @@
 """Rovers with a full ROS 2 Jazzy install: the same graph as `vineyard-nav bringup`.
 
-  ros2 launch vineyard_nav navigation.launch.py robot:=jackal namespace:=j100_0000
+  ros2 launch vineyard_nav navigation.launch.py robot:=jackal
   ros2 launch vineyard_nav navigation.launch.py robot:=husky namespace:=a200_0000 \
-      params_file:=/path/to/overrides.yaml
+      params_file:=/path/to/overrides.yaml use_respawn:=false
+
+The arguments and their meaning are vineyard_nav.bringup_plan's, which also builds the node
+list, niceness, Fast DDS profile and per-node arguments: the CLI and this file read the one
+plan. params_file takes several files separated by commas, layered over the robot config.
 """
 
-import os
+from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -13,39 +17,61 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-NODES = ("row_detector", "nmpc_controller", "fallback_controller", "target_detector",
-         "target_approach", "supervisor")
-# As vineyard_nav.tools.bringup: the detector yields to the loop that steers.
-PREFIX = {"target_detector": "nice -n 5"}
-PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+from vineyard_nav.bringup_plan import (
+    LOG_LEVELS,
+    ROBOTS,
+    BringupArguments,
+    parse_flag,
+    plan,
+    split_files,
+)
+
+
+def _argument(context, name: str) -> str:
+    return LaunchConfiguration(name).perform(context)
 
 
 def _nodes(context):
-    share = get_package_share_directory("vineyard_nav")
-    robot = LaunchConfiguration("robot").perform(context)
-    params = [os.path.join(share, "config", f"{robot}.yaml")]
-    extra = LaunchConfiguration("params_file").perform(context)
-    if extra:
-        params.append(extra)
-    namespace = LaunchConfiguration("namespace").perform(context)
-    # Shared memory large enough for camera clouds, unless a profile was chosen already.
-    environment = {} if os.environ.get(PROFILE_VARIABLE) else {
-        PROFILE_VARIABLE: os.path.join(share, "config", "fastdds_large_clouds.xml")}
+    autostart = _argument(context, "autostart")
+    bringup = plan(BringupArguments(
+        robot=_argument(context, "robot"),
+        namespace=_argument(context, "namespace"),
+        params_files=split_files(_argument(context, "params_file")),
+        use_sim_time=parse_flag(_argument(context, "use_sim_time")),
+        log_level=_argument(context, "log_level"),
+        autostart=parse_flag(autostart) if autostart else None,
+        use_respawn=parse_flag(_argument(context, "use_respawn")),
+    ), share=Path(get_package_share_directory("vineyard_nav")))
     return [
-        Node(package="vineyard_nav", executable=name, name=name, namespace=namespace,
-             parameters=params, output="screen", respawn=True, respawn_delay=1.0,
-             prefix=PREFIX.get(name), additional_env=environment)
-        for name in NODES
+        Node(package="vineyard_nav", executable=node.executable, name=node.name,
+             namespace=bringup.namespace, ros_arguments=node.ros_arguments(with_namespace=False),
+             output="screen", respawn=node.respawn, respawn_delay=1.0, prefix=node.prefix,
+             additional_env=dict(bringup.environment))
+        for node in bringup.nodes
     ]
 
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("robot", default_value="jackal",
-                              description="jackal, husky or sim (config/<robot>.yaml)"),
-        DeclareLaunchArgument("namespace", default_value="j100_0000",
-                              description="Clearpath robot namespace, e.g. a200_0000"),
+        DeclareLaunchArgument("robot", default_value="jackal", choices=list(ROBOTS),
+                              description="config/<robot>.yaml, the base of every node's "
+                                          "parameters"),
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="Robot namespace, e.g. a200_0000; empty: "
+                                          "system.namespace of /etc/clearpath/robot.yaml when "
+                                          "present, else none; '/' for none"),
         DeclareLaunchArgument("params_file", default_value="",
-                              description="Extra parameters YAML applied last"),
+                              description="Parameters YAML files (comma-separated) layered "
+                                          "over the robot config, later ones win"),
+        DeclareLaunchArgument("use_sim_time", default_value="false",
+                              description="Set use_sim_time on every node"),
+        DeclareLaunchArgument("log_level", default_value="info", choices=list(LOG_LEVELS),
+                              description="Log level of every node"),
+        DeclareLaunchArgument("autostart", default_value="",
+                              description="true or false: the supervisor starts the mission "
+                                          "at once; empty keeps the config's value"),
+        DeclareLaunchArgument("use_respawn", default_value="false",
+                              description="Restart a node that dies; off, so a crashed "
+                                          "controller never drives again with no operator"),
         OpaqueFunction(function=_nodes),
     ])

@@ -21,15 +21,54 @@ from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
 
 def _bringup(arguments: argparse.Namespace) -> int:
-    from vineyard_nav.paths import config_file
+    from vineyard_nav.bringup_plan import BringupArguments, plan
     from vineyard_nav.tools.bringup import run
 
-    params = [Path(p) for p in arguments.params] or [config_file(arguments.robot)]
-    for path in params:
-        if not path.is_file():
-            print(f"vineyard-nav bringup: no parameters file {path}", file=sys.stderr)
-            return 2
-    return run(params, namespace=arguments.namespace, respawn=not arguments.no_respawn)
+    try:
+        graph = plan(BringupArguments(
+            robot=arguments.robot, namespace=arguments.namespace,
+            params_files=tuple(Path(p) for p in arguments.params_file),
+            use_sim_time=arguments.use_sim_time, log_level=arguments.log_level,
+            autostart=arguments.autostart, use_respawn=arguments.use_respawn))
+    except (FileNotFoundError, ValueError) as error:
+        print(f"vineyard-nav bringup: {error}", file=sys.stderr)
+        return 2
+    return run(graph)
+
+
+def _flag(text: str) -> bool:
+    from vineyard_nav.bringup_plan import parse_flag
+
+    try:
+        return parse_flag(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from error
+
+
+def _add_bringup_arguments(bringup: argparse.ArgumentParser) -> None:
+    """The launch file's arguments, same names and meanings (vineyard_nav.bringup_plan)."""
+    from vineyard_nav.bringup_plan import LOG_LEVELS, ROBOTS
+
+    bringup.add_argument("--robot", default="jackal", choices=ROBOTS,
+                         help="config/<robot>.yaml, the base of every node's parameters")
+    bringup.add_argument("--namespace", default="",
+                         help="robot namespace, e.g. j100_0000; default: system.namespace of "
+                              "/etc/clearpath/robot.yaml when present, else none; '/' for none")
+    bringup.add_argument("--params-file", "--params", dest="params_file", action="append",
+                         default=[], metavar="FILE",
+                         help="parameters YAML layered over the robot config (repeatable, "
+                              "later files win)")
+    bringup.add_argument("--use-sim-time", type=_flag, nargs="?", const=True, default=False,
+                         metavar="BOOL")
+    bringup.add_argument("--log-level", default="info", choices=LOG_LEVELS)
+    bringup.add_argument("--autostart", type=_flag, nargs="?", const=True, default=None,
+                         metavar="BOOL", help="start the mission at once; default: the "
+                                              "config's supervisor autostart")
+    bringup.add_argument("--use-respawn", type=_flag, nargs="?", const=True, default=False,
+                         metavar="BOOL", help="restart a node that dies (default off: a "
+                                              "crashed controller must not drive again)")
+    bringup.add_argument("--no-respawn", dest="use_respawn", action="store_false",
+                         help=argparse.SUPPRESS)
 
 
 def _bench(arguments: argparse.Namespace) -> int:
@@ -69,11 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(handler=_demo)
 
     bringup = commands.add_parser("bringup", help="start the node graph")
-    bringup.add_argument("--params", action="append", default=[],
-                         help="ROS 2 parameters YAML (repeatable); default config/<robot>.yaml")
-    bringup.add_argument("--robot", default="jackal", choices=("jackal", "husky", "sim"))
-    bringup.add_argument("--namespace", default="", help="e.g. j100_0000")
-    bringup.add_argument("--no-respawn", action="store_true")
+    _add_bringup_arguments(bringup)
     bringup.set_defaults(handler=_bringup)
 
     bench = commands.add_parser("bench", help="benchmarks with a same-run baseline")

@@ -5,6 +5,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from vineyard_nav.bringup_plan import FASTDDS_PROFILE_VARIABLE, dds_profile_environment
+
+__all__ = ["FASTDDS_PROFILE_VARIABLE", "config_file", "dds_environment", "scenario_file",
+           "share_directory"]
+
 _SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -28,18 +33,11 @@ def config_file(name: str) -> Path:
     return path
 
 
-FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
-
-
 def dds_environment(environment: dict[str, str] | None = None) -> dict[str, str]:
     """The environment with our Fast DDS profile (shared memory for large clouds), unless
     the user already chose a profile file; returns a copy."""
     environment = dict(os.environ if environment is None else environment)
-    if not environment.get(FASTDDS_PROFILE_VARIABLE):
-        profile = share_directory() / "config" / "fastdds_large_clouds.xml"
-        if profile.is_file():
-            environment[FASTDDS_PROFILE_VARIABLE] = str(profile)
-    return environment
+    return {**environment, **dds_profile_environment(share_directory(), environment)}
 
 
 def scenario_file(name: str) -> Path:

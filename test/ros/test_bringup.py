@@ -16,7 +16,9 @@ from pathlib import Path
 import pytest
 from rclpy.node import Node
 
-from conftest import as_a_background_job
+from conftest import REPOSITORY, as_a_background_job
+from vineyard_nav.bringup_plan import BringupArguments, plan
+from vineyard_nav.nodes.supervisor import SupervisorNode
 from vineyard_nav.tools.bringup import NAVIGATION_NODES
 from vineyard_nav.tools.stop_signals import stop_on_interrupt_and_terminate
 
@@ -117,3 +119,26 @@ def test_sigterm_to_the_demo_stops_the_node_processes_it_started(ros_domain, tmp
         assert len(nodes) == len(NAVIGATION_NODES)
         stderr = _stop(demo, signal.SIGTERM, nodes, returncode=130)
         assert "vineyard-nav demo: stopped" in stderr
+
+
+def test_a_params_file_is_layered_over_the_robot_config(tmp_path, ros_domain):
+    """The node gets the robot config's values and, where the extra file sets one, its."""
+    import rclpy
+    from rclpy.context import Context
+
+    extra = tmp_path / "slower.yaml"
+    extra.write_text("/**:\n  ros__parameters:\n    max_linear_speed: 0.3\n")
+    (supervisor,) = [node for node in plan(
+        BringupArguments(robot="jackal", namespace="/", params_files=(extra,)),
+        share=REPOSITORY).nodes if node.name == "supervisor"]
+    context = Context()
+    rclpy.init(args=["supervisor", "--ros-args", *supervisor.ros_arguments()],
+               context=context, domain_id=ros_domain)
+    try:
+        node = SupervisorNode(context=context)
+        values = node.parameters.values
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert values["max_linear_speed"] == 0.3  # the extra file
+    assert values["cmd_vel_stamped"] is True  # config/jackal.yaml, still there

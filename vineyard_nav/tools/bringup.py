@@ -1,8 +1,10 @@
 """Start the whole node graph as separate processes, the way `ros2 launch` would.
 
 Each node is its own process (`python -m vineyard_nav.nodes.<name> --ros-args ...`), so a
-crash in one never takes down the others; a node that dies is restarted (respawn), and
-Ctrl-C or SIGTERM stops them all: SIGINT first, SIGTERM, then SIGKILL after a grace period.
+crash in one never takes down the others; a node that dies is restarted only when respawn
+is on (the fault evaluation turns it on; a rover's bring-up leaves it off), and Ctrl-C or
+SIGTERM stops them all: SIGINT first, SIGTERM, then SIGKILL after a grace period. What to
+start comes from vineyard_nav.bringup_plan, the module the launch file reads as well.
 """
 
 from __future__ import annotations
@@ -17,35 +19,22 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vineyard_nav.bringup_plan import (
+    MODULES,
+    NAVIGATION_NODES,
+    NICENESS,
+    BringupPlan,
+    NodeLaunch,
+    node_launches,
+)
 from vineyard_nav.paths import dds_environment
 
-NAVIGATION_NODES = (
-    "row_detector", "nmpc_controller", "fallback_controller", "target_detector",
-    "target_approach", "supervisor",
-)
-MODULES = {
-    "row_detector": "vineyard_nav.nodes.row_detector",
-    "nmpc_controller": "vineyard_nav.nodes.nmpc_controller",
-    "fallback_controller": "vineyard_nav.nodes.fallback_controller",
-    "target_detector": "vineyard_nav.nodes.target_detector",
-    "target_approach": "vineyard_nav.nodes.target_approach",
-    "supervisor": "vineyard_nav.nodes.supervisor",
-    "simulator": "vineyard_nav.sim.node",
-}
-# Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and yields
-# to the row detector and the NMPC when they compete for the cores, trading its own latency
-# for theirs (`vineyard-nav eval --scenarios target_box`, column cloud-to-cmd p95).
-NICENESS = {"target_detector": 5}
+__all__ = ["MODULES", "NAVIGATION_NODES", "NICENESS", "NodeGraph", "command", "run"]
 
 
-def ros_arguments(params_files: Sequence[Path], namespace: str = "",
-                  extra: Sequence[str] = ()) -> list[str]:
-    arguments = ["--ros-args"]
-    for params_file in params_files:
-        arguments += ["--params-file", str(params_file)]
-    if namespace:
-        arguments += ["-r", f"__ns:=/{namespace.strip('/')}"]
-    return [*arguments, *extra]
+def command(launch: NodeLaunch) -> list[str]:
+    """The node as `python -m vineyard_nav...`, the interpreter this package runs in."""
+    return [sys.executable, "-m", launch.module, "--ros-args", *launch.ros_arguments()]
 
 
 @dataclass
@@ -60,24 +49,40 @@ class ManagedNode:
 
 @dataclass
 class NodeGraph:
-    """A set of node processes started, watched and stopped together."""
+    """A set of node processes started, watched and stopped together.
+
+    Either a BringupPlan's nodes (launches) or nodes built from the fields below. Respawn is
+    off unless asked for: a controller that crashed must not come back and drive.
+    """
 
     params_files: Sequence[Path] = ()
     namespace: str = ""
     nodes: Sequence[str] = NAVIGATION_NODES
-    respawn: bool = True
+    respawn: bool = False
     log_directory: Path | None = None
     extra_arguments: dict[str, list[str]] = field(default_factory=dict)
     environment: dict[str, str] | None = None
     # Extra niceness per node (only ever lowers its priority, so no privileges are needed).
     niceness: dict[str, int] = field(default_factory=lambda: dict(NICENESS))
+    launches: Sequence[NodeLaunch] = ()
     managed: list[ManagedNode] = field(default_factory=list)
 
+    @classmethod
+    def from_plan(cls, plan: BringupPlan, **options) -> NodeGraph:
+        niceness = {launch.name: launch.niceness for launch in plan.nodes}
+        environment = {**os.environ, **plan.environment}
+        return cls(nodes=[launch.name for launch in plan.nodes], namespace=plan.namespace,
+                   launches=plan.nodes, niceness=niceness, environment=environment, **options)
+
+    def node_launches(self) -> tuple[NodeLaunch, ...]:
+        if self.launches:
+            return tuple(self.launches)
+        return node_launches(self.nodes, self.params_files, self.namespace, self.niceness,
+                             self.respawn, self.extra_arguments)
+
     def start(self) -> None:
-        for name in self.nodes:
-            command = [sys.executable, "-m", MODULES[name], *ros_arguments(
-                self.params_files, self.namespace, self.extra_arguments.get(name, ()))]
-            node = ManagedNode(name, command, self.respawn)
+        for launch in self.node_launches():
+            node = ManagedNode(launch.name, command(launch), launch.respawn)
             self._launch(node)
             self.managed.append(node)
 
@@ -140,16 +145,17 @@ class NodeGraph:
                     process.wait(timeout=max(deadline - time.monotonic(), 0.01))
 
 
-def run(params_files: Sequence[Path], namespace: str = "", nodes: Sequence[str] = (
-        NAVIGATION_NODES), respawn: bool = True) -> int:
+def run(plan: BringupPlan) -> int:
     """Run until Ctrl-C (or SIGTERM: the CLI turns both into KeyboardInterrupt); the exit
     code is 0 on a requested stop."""
-    graph = NodeGraph(params_files=params_files, namespace=namespace, nodes=nodes,
-                      respawn=respawn)
+    graph = NodeGraph.from_plan(plan)
+    names = [launch.name for launch in plan.nodes]
     try:
         graph.start()
-        print(f"[bringup] started {', '.join(nodes)}"
-              + (f" in /{namespace}" if namespace else ""), file=sys.stderr)
+        print(f"[bringup] started {', '.join(names)}"
+              + (f" in /{plan.namespace}" if plan.namespace else "")
+              + ("" if any(launch.respawn for launch in plan.nodes) else " (no respawn)"),
+              file=sys.stderr)
         while True:
             graph.watch()
             time.sleep(0.2)

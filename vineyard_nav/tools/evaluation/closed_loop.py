@@ -152,8 +152,10 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         for node, values in options.node_parameters.items():
             parameters.setdefault(node, {}).update(values)
         overrides = write_parameters(output / "parameters.yaml", parameters)
+        # Respawn on: the fault table kills nodes and measures the resume after respawn.
         graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
-                          log_directory=output / "logs", environment=environment)
+                          respawn=True, log_directory=output / "logs",
+                          environment=environment)
         graph.start()
         simulator.start()
         monitor = GraphMonitor(context=context)

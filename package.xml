@@ -8,7 +8,15 @@
   <maintainer email="vineyard-nav@example.org">vineyard_nav developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every runtime dependency by its rosdep key, so that
+       rosdep install --from-paths src --ignore-src -y
+       installs what the nodes, the CLI and the launch file import on a rover. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -16,18 +24,19 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
   <exec_depend>py_trees</exec_depend>
-  <!-- casadi, open3d and rosbags have no rosdep keys on Jazzy: pip install -r requirements/core.txt -->
+  <!-- Not packaged by apt: rosdep installs them with pip (requirements/rover.txt lists the
+       same two for a machine without rosdep). -->
+  <exec_depend>casadi-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- Open3D serves only the built-in simulator and the paper's literal baseline, which
+       import it lazily; the nodes never do, so a rover does not need it. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

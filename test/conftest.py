@@ -4,6 +4,7 @@ Tests live in one folder per kind, and each test is marked with its folder's nam
   unit/         pure core and tools, no DDS (make test-fast)
   ros/          real nodes over DDS, one at a time or a few together
   closed_loop/  the whole graph or the whole core driving the simulated rover
+  packaging/    the package built and installed the colcon way, its installed layout
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 REPOSITORY = Path(__file__).resolve().parent.parent
-KINDS = ("unit", "ros", "closed_loop")
+KINDS = ("unit", "ros", "closed_loop", "packaging")
 
 _domains = itertools.count()
 

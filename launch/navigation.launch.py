@@ -13,12 +13,14 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from vineyard_nav.bringup_plan import (
     LOG_LEVELS,
+    PARAMETER_ERROR_EXIT_CODE,
     ROBOTS,
     BringupArguments,
     parse_flag,
@@ -29,6 +31,13 @@ from vineyard_nav.bringup_plan import (
 
 def _argument(context, name: str) -> str:
     return LaunchConfiguration(name).perform(context)
+
+
+def _stop_on_refused_parameters(event, context):
+    """As `vineyard-nav bringup`: a node that refused its parameters stops the whole graph."""
+    if event.returncode != PARAMETER_ERROR_EXIT_CODE:
+        return []
+    return [Shutdown(reason=f"{event.action.name} refused its parameters")]
 
 
 def _nodes(context):
@@ -42,13 +51,16 @@ def _nodes(context):
         autostart=parse_flag(autostart) if autostart else None,
         use_respawn=parse_flag(_argument(context, "use_respawn")),
     ), share=Path(get_package_share_directory("vineyard_nav")))
-    return [
-        Node(package="vineyard_nav", executable=node.executable, name=node.name,
-             namespace=bringup.namespace, ros_arguments=node.ros_arguments(with_namespace=False),
-             output="screen", respawn=node.respawn, respawn_delay=1.0, prefix=node.prefix,
-             additional_env=dict(bringup.environment))
-        for node in bringup.nodes
-    ]
+    actions = []
+    for node in bringup.nodes:
+        process = Node(
+            package="vineyard_nav", executable=node.executable, name=node.name,
+            namespace=bringup.namespace, ros_arguments=node.ros_arguments(with_namespace=False),
+            output="screen", respawn=node.respawn, respawn_delay=1.0, prefix=node.prefix,
+            additional_env=dict(bringup.environment))
+        actions += [process, RegisterEventHandler(OnProcessExit(
+            target_action=process, on_exit=_stop_on_refused_parameters))]
+    return actions
 
 
 def generate_launch_description():

@@ -47,6 +47,9 @@ CLEARPATH_ROBOT_YAML = Path("/etc/clearpath/robot.yaml")
 FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 FASTDDS_PROFILE = "fastdds_large_clouds.xml"
 NO_NAMESPACE = "/"
+# The exit code of a node that refused its start-up parameters: it would only fail again, so
+# a bring-up never restarts it and stops the whole graph instead of leaving half of it up.
+PARAMETER_ERROR_EXIT_CODE = 2
 
 
 def parse_flag(text: str | bool) -> bool:

@@ -142,3 +142,20 @@ def test_a_params_file_is_layered_over_the_robot_config(tmp_path, ros_domain):
         rclpy.try_shutdown(context=context)
     assert values["max_linear_speed"] == 0.3  # the extra file
     assert values["cmd_vel_stamped"] is True  # config/jackal.yaml, still there
+
+
+def test_a_node_refusing_its_parameters_stops_the_whole_bringup(tmp_path, ros_domain):
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("/**:\n  ros__parameters:\n    max_linear_sped: 0.3\n")
+    command = [sys.executable, "-m", "vineyard_nav.cli", "bringup", "--robot", "jackal",
+               "--params-file", str(typo)]
+    with _launched(command) as (bringup, nodes):
+        deadline = time.monotonic() + 90.0
+        while bringup.poll() is None and time.monotonic() < deadline:
+            nodes += [pid for pid in _children(bringup.pid) if pid not in nodes]
+            time.sleep(0.05)
+        _, stderr = bringup.communicate(timeout=10)
+        assert bringup.returncode == 2, stderr
+        assert nodes and not [pid for pid in nodes if _alive(pid)]  # none left running
+    assert "did you mean 'max_linear_speed'?" in stderr
+    assert "refused its parameters; stopping" in stderr

@@ -123,15 +123,18 @@ def _load_launch_file(share: Path) -> types.ModuleType:
     """launch/navigation.launch.py with stand-ins for launch, launch_ros and ament_index,
     which apt ROS has and PyPI does not: each records what it was given."""
 
-    def recorder(*arguments, **options):
-        return types.SimpleNamespace(arguments=arguments, options=options)
+    def recorder(kind: str):
+        return lambda *arguments, **options: types.SimpleNamespace(
+            kind=kind, arguments=arguments, options=options)
 
     fakes = {
         "launch": types.SimpleNamespace(LaunchDescription=lambda items: items),
-        "launch.actions": types.SimpleNamespace(DeclareLaunchArgument=recorder,
-                                                OpaqueFunction=recorder),
+        "launch.actions": types.SimpleNamespace(
+            DeclareLaunchArgument=recorder("argument"), OpaqueFunction=recorder("opaque"),
+            RegisterEventHandler=recorder("handler"), Shutdown=recorder("shutdown")),
+        "launch.event_handlers": types.SimpleNamespace(OnProcessExit=recorder("on_exit")),
         "launch.substitutions": types.SimpleNamespace(LaunchConfiguration=_LaunchConfiguration),
-        "launch_ros.actions": types.SimpleNamespace(Node=recorder),
+        "launch_ros.actions": types.SimpleNamespace(Node=recorder("node")),
         "ament_index_python.packages": types.SimpleNamespace(
             get_package_share_directory=lambda package: str(share)),
     }
@@ -169,7 +172,9 @@ def test_the_launch_file_takes_the_cli_arguments_and_starts_the_same_plan(tmp_pa
     extra.write_text("/**:\n  ros__parameters: {}\n")
     context = {**defaults, "robot": "husky", "namespace": "a200_0000",
                "params_file": str(extra), "autostart": "true"}
-    nodes = opaque.options["function"](context)
+    actions = opaque.options["function"](context)
+    nodes = [action for action in actions if action.kind == "node"]
+    handlers = [action.arguments[0] for action in actions if action.kind == "handler"]
     expected = plan(BringupArguments(robot="husky", namespace="a200_0000",
                                      params_files=(extra,), autostart=True),
                     share=REPOSITORY)
@@ -181,3 +186,10 @@ def test_the_launch_file_takes_the_cli_arguments_and_starts_the_same_plan(tmp_pa
         assert node.options["respawn"] is False
         assert node.options["prefix"] == launch.prefix
         assert node.options["additional_env"] == dict(expected.environment)
+
+    # A node refusing its parameters (exit code 2) shuts the launch down, as the CLI stops.
+    assert [handler.options["target_action"] for handler in handlers] == nodes
+    on_exit = handlers[0].options["on_exit"]
+    refused = types.SimpleNamespace(returncode=2, action=types.SimpleNamespace(name="nmpc"))
+    assert [action.kind for action in on_exit(refused, context)] == ["shutdown"]
+    assert on_exit(types.SimpleNamespace(returncode=-9, action=refused.action), context) == []

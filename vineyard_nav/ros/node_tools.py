@@ -15,6 +15,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from vineyard_nav.bringup_plan import PARAMETER_ERROR_EXIT_CODE
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.ros.parameters import ParameterError
 
@@ -108,9 +109,6 @@ def applied_command(node: Node, message) -> tuple[float, float, float] | None:
     sent = stamp_seconds(message.header.stamp)
     return (sent if sent > 0.0 else node.get_clock().now().nanoseconds * 1e-9,
             linear, angular)
-
-
-PARAMETER_ERROR_EXIT_CODE = 2
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:

@@ -23,6 +23,7 @@ from vineyard_nav.bringup_plan import (
     MODULES,
     NAVIGATION_NODES,
     NICENESS,
+    PARAMETER_ERROR_EXIT_CODE,
     BringupPlan,
     NodeLaunch,
     node_launches,
@@ -113,13 +114,19 @@ class NodeGraph:
                 print(f"[bringup] {node.name} exited with {node.process.returncode}",
                       file=sys.stderr)
                 node.next_start = now + min(0.5 * 2**node.restarts, 5.0)
-            if node.respawn and now >= node.next_start:
+            if (node.respawn and now >= node.next_start
+                    and node.process.returncode != PARAMETER_ERROR_EXIT_CODE):
                 node.restarts += 1
                 node.next_start = 0.0
                 print(f"[bringup] restarting {node.name} (restart {node.restarts})",
                       file=sys.stderr)
                 self._launch(node)
         return died
+
+    def refused_parameters(self) -> list[str]:
+        """Nodes that exited because their parameters are invalid (their log says why)."""
+        return [node.name for node in self.managed if node.process is not None
+                and node.process.poll() == PARAMETER_ERROR_EXIT_CODE]
 
     def pid(self, name: str) -> int | None:
         for node in self.managed:
@@ -147,7 +154,8 @@ class NodeGraph:
 
 def run(plan: BringupPlan) -> int:
     """Run until Ctrl-C (or SIGTERM: the CLI turns both into KeyboardInterrupt); the exit
-    code is 0 on a requested stop."""
+    code is 0 on a requested stop, 2 when a node refused its parameters (the whole graph is
+    stopped then: the parameters files need fixing, not a half-started rover)."""
     graph = NodeGraph.from_plan(plan)
     names = [launch.name for launch in plan.nodes]
     try:
@@ -158,6 +166,11 @@ def run(plan: BringupPlan) -> int:
               file=sys.stderr)
         while True:
             graph.watch()
+            refused = graph.refused_parameters()
+            if refused:
+                print(f"[bringup] {', '.join(refused)} refused its parameters; stopping",
+                      file=sys.stderr)
+                return PARAMETER_ERROR_EXIT_CODE
             time.sleep(0.2)
     except KeyboardInterrupt:
         print("[bringup] stopping", file=sys.stderr)

@@ -124,9 +124,11 @@ class ParameterSet:
         self._validator = validator
         self._listeners: list[Callable[[dict[str, Any]], None]] = []
         overrides = self._overrides()
-        known = set(self._specs) | set(
-            navigation_parameter_names() if known_names is None else known_names)
-        reasons = unknown_parameter_reasons(overrides, known)
+        reasons = unknown_parameter_reasons(overrides, set(self._specs))
+        if reasons:  # names other nodes may declare: only then import their schemas
+            known = set(self._specs) | set(
+                navigation_parameter_names() if known_names is None else known_names)
+            reasons = unknown_parameter_reasons(overrides, known)
         reasons += [
             reason for name, value in overrides.items()
             if name in self._specs

@@ -70,11 +70,17 @@ def split_files(text: str) -> tuple[Path, ...]:
 
 
 def clearpath_namespace(robot_yaml: Path = CLEARPATH_ROBOT_YAML) -> str:
-    """`system: namespace` of a Clearpath robot.yaml; empty when the file or key is absent."""
+    """`system: namespace` of a Clearpath robot.yaml; empty when the file or key is absent.
+
+    Raises ValueError when the file exists but is not YAML: guessing no namespace would put
+    the nodes beside, not on, the robot's topics."""
     if not robot_yaml.is_file():
         return ""
-    with robot_yaml.open() as stream:
-        content = yaml.safe_load(stream) or {}
+    try:
+        with robot_yaml.open() as stream:
+            content = yaml.safe_load(stream) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise ValueError(f"cannot read the namespace from {robot_yaml}: {error}") from error
     system = content.get("system") if isinstance(content, dict) else None
     namespace = system.get("namespace") if isinstance(system, dict) else None
     return str(namespace).strip("/") if namespace else ""

@@ -71,6 +71,8 @@ def test_an_explicit_namespace_wins_and_slash_means_none(tmp_path):
     assert resolve_namespace("/", robot_yaml) == ""
     assert resolve_namespace("", NO_ROBOT_YAML) == ""
     assert clearpath_namespace(_robot_yaml(tmp_path, "system: {}\n")) == ""
+    with pytest.raises(ValueError, match="cannot read the namespace"):
+        clearpath_namespace(_robot_yaml(tmp_path, "system: [unclosed\n"))
 
 
 def test_respawn_is_off_unless_asked_for():

@@ -82,7 +82,8 @@ NODE = (
     ParameterSpec("publish_rate", 20.0, "Minimum command rate [Hz] (twist_mux wants >= 10).",
                   10.0, 100.0),
     ParameterSpec("row_detector_node", "row_detector",
-                  "Node whose lane_mode follows this node's lane_mode."),
+                  "Node whose lane_mode follows this node's lane_mode; relative names resolve "
+                  "in this node's namespace (the robot's, e.g. /j100_0000)."),
     ParameterSpec("platform_emergency_stop_topic", "platform/emergency_stop",
                   "The base's own e-stop (std_msgs/Bool, Clearpath twist_mux lock), watched "
                   "like emergency_stop; empty to ignore."),
@@ -168,7 +169,7 @@ class SupervisorNode(GraphNode):
         self.guard_nearest_publisher = self.create_publisher(PointStamped, "guard/nearest", 1)
         self.mission_publisher = self.create_publisher(String, "supervisor/mission",
                                                        latched_qos())
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         for source, topic in CONTROLLER_TOPICS.items():
             self.create_subscription(
                 TwistStamped, topic,
@@ -192,6 +193,7 @@ class SupervisorNode(GraphNode):
         subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
+        # Relative: the row detector shares the supervisor's robot namespace.
         self.lane_client = self.create_client(
             SetParameters, f"{values['row_detector_node']}/set_parameters")
         self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz

@@ -123,7 +123,8 @@ def test_row_detector_survives_bad_clouds_and_says_no_row(executor, ros_context,
         spin_until(executor, lambda: False, timeout=0.1)
     assert peer.wait("row/status", 6)
     statuses = [m.data for m in peer.received["row/status"]]
-    assert statuses.count("invalid_input") == 4 and statuses.count("empty_view") == 2
+    # An all-NaN or empty cloud is a sensor that cannot see: blind, not an empty row end.
+    assert statuses.count("invalid_input") == 4 and statuses.count("blind") == 2
     assert all(len(m.polygon.points) == 0 for m in peer.received["row/lane"])
     rejected = detector.set_parameters([Parameter("voxel_size", value=-1.0)])
     assert not rejected[0].successful and "voxel_size" in rejected[0].reason

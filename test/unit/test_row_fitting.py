@@ -406,13 +406,15 @@ def test_lane_mode_accepts_its_parameter_string():
 @pytest.mark.parametrize("points", [np.zeros((0, 3), np.float32), sky_only(),
                                     np.full((500, 3), np.nan)],
                          ids=["empty", "sky_only", "all_nan_float64"])
-def test_clouds_without_points_are_an_empty_view(points):
+def test_clouds_without_points_are_blind_not_empty(points):
+    """No valid point at all is a sensor that cannot see (a fault that stops the rover),
+    not the empty view of a row end (which lets it coast out)."""
     result = RowFitter().fit(points)
-    assert result.status is RowStatus.EMPTY_VIEW
+    assert result.status is RowStatus.BLIND
     assert result.lane is None and result.left_border is None
     assert result.stage_counts["valid"] == 0
     camera = RowFitter().fit_camera(points, MOUNT.matrix())
-    assert camera.status is RowStatus.EMPTY_VIEW
+    assert camera.status is RowStatus.BLIND
 
 
 def test_rows_beyond_the_region_of_interest_are_an_empty_view():

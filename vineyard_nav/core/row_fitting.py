@@ -44,8 +44,10 @@ from vineyard_nav.core.occupancy import (
     row_direction,
 )
 from vineyard_nav.core.occupancy import fit_border as _fit_border
+from vineyard_nav.core.sensor_model import SensorModel
 from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.core.vegetation import traversable, vegetation_voxels
+from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (
     MAX_DENSE_VOXELS,
     CropBox,
@@ -267,6 +269,7 @@ class RowFitResult:
     ground: GroundPlane | None = None
     levelling_matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
     row_width: float | None = None
+    view: ViewCheck | None = None  # the blind-view test's verdict and counts
 
     def direction_borders(self, width: float) -> Lane | None:
         """Both borders, the missing one synthesised `width` away, or None without a line.
@@ -300,9 +303,16 @@ class RowFitter:
     over both cores and, on a loaded machine, takes 10x longer waiting for the busy one.
     """
 
-    def __init__(self, config: RowFitterConfig | None = None) -> None:
+    def __init__(self, config: RowFitterConfig | None = None,
+                 sensor: SensorModel | None = None,
+                 visibility: VisibilityConfig | None = None) -> None:
+        """sensor: the depth sensor's geometry, for telling a blind view (BLIND) from an
+        empty one; None checks only the count of valid points."""
         self.config = config or RowFitterConfig()
         self.config.validate()
+        self.sensor = sensor
+        self.visibility = visibility or VisibilityConfig()
+        self.visibility.validate()
         self._box = self.config.crop_box
         self._lattice = VoxelLattice.over(self._box, self.config.voxel_size,
                                           neighbour_radius(self.config.noise_neighbours))
@@ -315,25 +325,28 @@ class RowFitter:
         self.last_row_width = None
         self._ground = None
 
-    def fit(self, points_base: np.ndarray, colours: np.ndarray | None = None) -> RowFitResult:
+    def fit(self, points_base: np.ndarray, colours: np.ndarray | None = None,
+            pixels: int | None = None) -> RowFitResult:
         """Fit an (N, 3) cloud already in base_link (NaN rows are invalid points).
 
         colours: optional (N,) PCL-packed rgb of the same rows, used only to recognise
         traversable vegetation among the obstacle points (traversable_vegetation).
+        pixels: the pixel count of an organised frame (None for an unorganised cloud).
         """
-        return self._run(points_base, np.eye(4), False, colours)
+        return self._run(points_base, np.eye(4), False, colours, pixels)
 
     def fit_camera(self, points_camera: np.ndarray, camera_to_base: np.ndarray,
-                   colours: np.ndarray | None = None) -> RowFitResult:
+                   colours: np.ndarray | None = None, pixels: int | None = None
+                   ) -> RowFitResult:
         """Fit an (N, 3) optical-frame cloud; the transform is part of the timed pipeline.
 
         Pixels with NaN or non-positive depth (optical z) are invalid and do not count toward
         f_points, as realsense2_camera marks missing depth that way.
         """
-        return self._run(points_camera, camera_to_base, True, colours)
+        return self._run(points_camera, camera_to_base, True, colours, pixels)
 
     def _run(self, points: np.ndarray, matrix: np.ndarray, optical_depth: bool,
-             colours: np.ndarray | None = None) -> RowFitResult:
+             colours: np.ndarray | None = None, pixels: int | None = None) -> RowFitResult:
         timer = StageTimer()
         problem = _input_problem(points, matrix)
         if problem is not None:
@@ -347,6 +360,16 @@ class RowFitter:
         timer.lap("levelling")
         cropped = crop_to_voxel_keys(points, level.transform, self._lattice, optical_depth,
                                      timer)
+        sample, stride = _view_sample(points, level.transform, optical_depth)
+        view = check_view(sample, self.sensor, self.visibility, pixels=pixels, stride=stride,
+                          valid_points=cropped.valid)
+        fraction = _footprint_fraction(sample, self.config)
+        if view.blind:
+            timer.lap("view")
+            return RowFitResult(RowStatus.BLIND, view_fraction=fraction, ground=level.ground,
+                                levelling_matrix=level.levelling, view=view,
+                                stage_counts={"input": len(points), "valid": cropped.valid},
+                                stage_times=timer.total())
         voxels = voxelise(cropped.keys, self._lattice)
         timer.lap("voxel")
         keep = statistical_keep(neighbour_counts(voxels, self._lattice),
@@ -361,8 +384,7 @@ class RowFitter:
         counts = {"input": len(points), "valid": cropped.valid,
                   "cropped": len(cropped.keys), "voxels": len(voxels.keys),
                   "filtered": centres.shape[1]}
-        frame = _Survivors(centres, _fraction(counts["cropped"], counts["valid"]), counts,
-                           level, occupied)
+        frame = _Survivors(centres, fraction, counts, level, occupied)
         width = self.last_row_width if self.config.remember_row_width else None
         result = _fit_rows(frame, self.config, timer, width)
         if result.status is RowStatus.OK:
@@ -391,9 +413,39 @@ class RowFitter:
         return replace(result, obstacle_points=obstacles[~drop], stage_counts=counts)
 
 
-def _fraction(cropped: int, valid: int) -> float:
-    """f_points' statistic: raw points left by the crop over valid input points."""
-    return cropped / valid if valid else 0.0
+# Points sampled for the view statistics: plenty for a share and a corridor count.
+VIEW_SAMPLE = 4000
+
+
+def _view_sample(points: np.ndarray, matrix: np.ndarray,
+                 optical_depth: bool) -> tuple[np.ndarray, int]:
+    """A stride sample of the valid points in the levelled rover frame, and the stride."""
+    stride = max(1, len(points) // VIEW_SAMPLE)
+    sample = np.asarray(points[::stride], dtype=np.float64)
+    valid = np.all(np.isfinite(sample), axis=1)
+    if optical_depth:
+        valid &= sample[:, 2] > 0.0
+    return transform_points(sample[valid], matrix), stride
+
+
+def _footprint_fraction(sample: np.ndarray, config: RowFitterConfig) -> float:
+    """f_points' statistic: of the points over the crop's footprint (ahead, within the
+    lateral range, below z_max), the share inside the height band.
+
+    The paper divides by every valid point, which suits a forward camera; a 360-degree
+    lidar puts most of its points behind or beside the rover, outside any crop, and a
+    frame showing both rows came out as an empty view. Over the footprint the statistic
+    means the same for both: how much of what is seen ahead stands in the band.
+    """
+    if not len(sample):
+        return 0.0
+    x, y, z = sample[:, 0], sample[:, 1], sample[:, 2]
+    footprint = ((x >= config.x_min) & (x < config.x_max)
+                 & (np.abs(y) < config.lateral_half_range) & (z < config.z_max))
+    total = int(np.count_nonzero(footprint))
+    if not total:
+        return 0.0
+    return int(np.count_nonzero(footprint & (z >= config.z_min))) / total
 
 
 def _length(points) -> int:
@@ -658,5 +710,6 @@ def _baseline(points: np.ndarray, matrix: np.ndarray, config: RowFitterConfig,
     timer.lap("crop")
     counts = {"input": len(points), "valid": int(np.count_nonzero(valid)),
               "cropped": raw_inside, "voxels": voxels, "filtered": centres.shape[1]}
-    frame = _Survivors(centres, _fraction(raw_inside, counts["valid"]), counts, level)
+    sample, _ = _view_sample(points, level.transform, optical_depth)
+    frame = _Survivors(centres, _footprint_fraction(sample, config), counts, level)
     return _fit_rows(frame, config, timer, None)

@@ -36,10 +36,12 @@ from vineyard_nav.core.row_fitting import (
     RowFitter,
     RowFitterConfig,
 )
+from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.transforms import (
     is_optical_frame,
     transform_points,
 )
+from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
     CAMERA,
     MOTION,
@@ -74,7 +76,11 @@ NODE = (
                   "Frames stamped further than this from now [s] are refused; 0 disables "
                   "(for bags replayed without re-stamping).", 0.0, 3600.0),
 )
-SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *NODE)
+SENSOR_PREFIX, VIEW_PREFIX = "sensor_", "view_"  # shared with the supervisor's guard
+SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
+VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
+SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *SENSOR, *VIEW,
+         *NODE)
 
 
 def fitter_config(values: dict[str, Any]) -> RowFitterConfig:
@@ -91,6 +97,16 @@ def memory_config(values: dict[str, Any]) -> ObstacleMemoryConfig:
 def _validate(values: dict[str, Any]) -> None:
     fitter_config(values)
     memory_config(values)
+    build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
+    build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
+
+
+def row_fitter(values: dict[str, Any]) -> RowFitter:
+    """The fitter with the sensor's geometry, so a blind view is told from an empty one."""
+    sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX),
+                         camera_mount(values).matrix(optical=False))
+    return RowFitter(fitter_config(values), sensor,
+                     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX))
 
 
 class RowDetector(GraphNode):
@@ -135,7 +151,7 @@ class RowDetector(GraphNode):
             f"margin {values['safety_margin']} m")
 
     def _configure(self, values: dict[str, Any]) -> None:
-        self.fitter = RowFitter(fitter_config(values))
+        self.fitter = row_fitter(values)
         mount = camera_mount(values)
         self.transforms: dict[bool, np.ndarray] = {
             optical: mount.matrix(optical=optical) for optical in (True, False)}
@@ -157,7 +173,7 @@ class RowDetector(GraphNode):
             self.get_logger().warning(
                 "traversable_vegetation needs a coloured cloud (rgb field); this input has "
                 "none, so every obstacle point is kept", throttle_duration_sec=10.0)
-        self._process(frame.points, frame.header, frame.colours)
+        self._process(frame.points, frame.header, frame.colours, frame.pixels)
 
     def _accept(self, header) -> bool:
         expected = self.parameters.values["camera_frame"]
@@ -203,10 +219,11 @@ class RowDetector(GraphNode):
         self._publish(None, header, RowStatus.INVALID_INPUT)
 
     # Core ---------------------------------------------------------------------------------
-    def _process(self, points: np.ndarray, header, colours: np.ndarray | None = None) -> None:
+    def _process(self, points: np.ndarray, header, colours: np.ndarray | None = None,
+                 pixels: int | None = None) -> None:
         start = time.perf_counter()
         try:
-            result = self._fit(points, header, colours)
+            result = self._fit(points, header, colours, pixels)
         except Exception as error:  # a bug must cost one frame, not the node and its memory
             self.get_logger().error(f"row fit failed ({type(error).__name__}: {error}); "
                                     "frame dropped", throttle_duration_sec=2.0)
@@ -218,14 +235,15 @@ class RowDetector(GraphNode):
         self.last_result = result
         self._publish(result, header, result.status)
 
-    def _fit(self, points: np.ndarray, header, colours: np.ndarray | None) -> RowFitResult:
+    def _fit(self, points: np.ndarray, header, colours: np.ndarray | None,
+             pixels: int | None = None) -> RowFitResult:
         if header.frame_id == self.parameters.values["base_frame"]:
-            return self.fitter.fit(points, colours)
+            return self.fitter.fit(points, colours, pixels)
         if is_optical_frame(header.frame_id):
             # The fast path crops on the optical depth axis before transforming.
-            return self.fitter.fit_camera(points, self.transforms[True], colours)
+            return self.fitter.fit_camera(points, self.transforms[True], colours, pixels)
         # A body-frame sensor (a lidar sees behind and below itself): transform first.
-        return self.fitter.fit(transform_points(points, self.transforms[False]), colours)
+        return self.fitter.fit(transform_points(points, self.transforms[False]), colours, pixels)
 
     def _remembered(self, result: RowFitResult, stamp: float) -> RowFitResult:
         """The frame's obstacle points plus those the camera lost sight of up close."""

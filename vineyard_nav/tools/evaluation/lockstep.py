@@ -29,7 +29,6 @@ from vineyard_nav.core.row_fitting import (
 )
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
-from vineyard_nav.core.transforms import OPTICAL_TO_BODY
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
@@ -75,9 +74,11 @@ class _Stack:
                       "obstacle_clearance": 0.28})
         lane_mode = LaneMode(str(scenario.lane_mode))
         limits = VelocityLimits(0.0, 0.4, 0.5)
-        self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode,
-                                                traversable_vegetation=True))  # as sim.yaml
         self.camera_to_base = simulation.camera.mount.matrix(optical=True)
+        sensor = SensorModel(SensorModelConfig(), simulation.camera.mount.matrix(optical=False))
+        self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode,
+                                                traversable_vegetation=True),  # as sim.yaml
+                                sensor)
         # The row detector's memory of obstacles the camera lost sight of up close.
         self.memory = ObstacleMemory(self.camera_to_base, ObstacleMemoryConfig())
         self.motion = MotionHistory()
@@ -95,13 +96,11 @@ class _Stack:
         self.fallbacks = 0
         # The supervisor's collision guard on its own view of the camera, as the node runs it.
         husky = scenario.rover == "husky"
-        body = self.camera_to_base.copy()
-        body[:3, :3] = body[:3, :3] @ OPTICAL_TO_BODY.T
         self.guard = CollisionGuard(
             CollisionGuardConfig(rover_length=0.99 if husky else 0.508,
                                  rover_width=0.67 if husky else 0.43,
                                  traversable_vegetation=True),  # as config/sim.yaml
-            SensorModel(SensorModelConfig(), body))
+            sensor)
         self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}

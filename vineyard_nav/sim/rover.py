@@ -138,6 +138,8 @@ class Rover:
     state: RoverState = field(init=False)
     log: list[tuple] = field(init=False, default_factory=list)
     collided_with: set[str] = field(init=False, default_factory=set)
+    # True mean body velocities (m/s, rad/s) over the last step: what the wheels turned.
+    mean_velocity: tuple[float, float] = field(init=False, default=(0.0, 0.0))
     _command: _Command = field(init=False, default_factory=_Command)
 
     def __post_init__(self) -> None:
@@ -156,6 +158,7 @@ class Rover:
         self._command = _Command()
         self.log.clear()
         self.collided_with.clear()
+        self.mean_velocity = (0.0, 0.0)
         hits = self.footprint_hits(pose.x, pose.y, pose.yaw)
         self.state = self._posed(time, pose.x, pose.y, pose.yaw, 0.0, 0.0, hits)
         self._record(self.state)
@@ -187,6 +190,7 @@ class Rover:
         x, y, yaw, v, omega = state.x, state.y, state.yaw, state.v, state.omega
         ground_factor = math.cos(state.pitch)
         hits: list[Shape] = []
+        travelled = turned = 0.0
         steps = max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9))
         h = dt / steps
         for index in range(steps):
@@ -207,6 +211,9 @@ class Rover:
                     v = omega = 0.0
                     continue
             x, y, yaw = new_x, new_y, new_yaw
+            travelled += v * h
+            turned += omega * h
+        self.mean_velocity = (travelled / dt, turned / dt)
         self.collided_with.update(shape.object_id for shape in hits)
         self.state = self._posed(now, x, y, yaw, v, omega, hits)
         self._record(self.state)

@@ -23,6 +23,7 @@ from typing import Any
 import yaml
 
 from vineyard_nav.core.geometry import LaneMode
+from vineyard_nav.sim.scenario_sections import OdometrySettings
 
 ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
@@ -330,6 +331,7 @@ class Scenario:
     camera: CameraSettings = field(default_factory=CameraSettings)
     start: StartSettings = field(default_factory=StartSettings)
     goal: GoalSettings = field(default_factory=GoalSettings)
+    odometry: OdometrySettings = field(default_factory=OdometrySettings)
 
     def __post_init__(self) -> None:
         _require(bool(self.name), "name must be a non-empty string")

@@ -7,16 +7,20 @@ what the rover and the camera do lives here, where it can be tested without ROS.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from vineyard_nav.core.transforms import CameraMount
 from vineyard_nav.sim.camera import CameraFrame, DepthCamera, DepthCameraModel
 from vineyard_nav.sim.lidar import Lidar, LidarScan
+from vineyard_nav.sim.odometry import OdometrySample, WheelOdometry
 from vineyard_nav.sim.rover import Rover, RoverState, rover_spec
 from vineyard_nav.sim.scenario import MountSettings, Scenario
 from vineyard_nav.sim.world import VineyardWorld
+
+# Spawn key of the odometry's random stream: its own, so odometry noise never moves a frame.
+ODOMETRY_STREAM = 0x0D0
 
 
 def mount_from_settings(settings: MountSettings | None, preset: CameraMount) -> CameraMount:
@@ -46,6 +50,7 @@ class Simulation:
     camera: DepthCamera
     lidar: Lidar | None
     rng: np.random.Generator
+    odometry: WheelOdometry | None = field(default=None)
 
     @classmethod
     def from_scenario(
@@ -58,13 +63,26 @@ class Simulation:
         camera = DepthCamera(world, DepthCameraModel.from_settings(scenario.camera), mount)
         lidar = Lidar(world) if with_lidar else None
         seed = scenario.seed + 1 if sensor_seed is None else sensor_seed
-        return cls(world, rover, camera, lidar, np.random.default_rng(seed))
+        odometry = None
+        if scenario.odometry.enabled:
+            odometry = WheelOdometry(
+                scenario.odometry, np.random.default_rng((scenario.seed, ODOMETRY_STREAM)))
+        return cls(world, rover, camera, lidar, np.random.default_rng(seed), odometry)
 
     def step(
         self, command_v: float | None, command_omega: float | None, dt: float, now: float,
         command_time: float | None = None,
     ) -> RoverState:
-        return self.rover.step(command_v, command_omega, dt, now, command_time)
+        """Advance the rover (and its odometry) from now - dt to now."""
+        state = self.rover.step(command_v, command_omega, dt, now, command_time)
+        if self.odometry is not None:
+            self.odometry.update(*self.rover.mean_velocity, dt, now)
+        return state
+
+    def odometry_sample(self) -> OdometrySample | None:
+        """The odometry after the last step (time, pose in odom, twist in base_link), or
+        None when the scenario disables it."""
+        return None if self.odometry is None else self.odometry.sample
 
     def capture(self, with_images: bool = False) -> CameraFrame:
         return self.camera.capture(self.rover.base_to_world(), self.rng, with_images)

@@ -2,10 +2,12 @@
 
 Publishes the camera at camera_rate in wall-clock time (realsense2_camera layout and
 optical frame, optionally the depth image + CameraInfo, optionally a VLP-16 cloud),
-takes cmd_vel (Twist or TwistStamped), integrates the rover at physics_rate and records
-ground truth: sim/ground_truth (nav_msgs/Odometry, world frame) and sim/outcome
-(std_msgs/String: running, goal_reached, collision). Faults can be injected at runtime
-through parameters (blackout, frozen stream, dropped frames, added latency).
+takes cmd_vel (Twist or TwistStamped), integrates the rover at physics_rate, publishes the
+base's wheel odometry (nav_msgs/Odometry on platform/odom/filtered, odom -> base_link, with
+drift) and records ground truth: sim/ground_truth (nav_msgs/Odometry, world frame) and
+sim/outcome (std_msgs/String: running, goal_reached, collision). Faults can be injected at
+runtime through parameters (blackout, frozen stream, dropped frames, added latency, lost or
+corrupt odometry).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from std_msgs.msg import String
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.paths import scenario_file
-from vineyard_nav.ros.messages import columns_to_cloud, make_header, realsense_cloud
+from vineyard_nav.ros.messages import make_header, realsense_cloud
 from vineyard_nav.ros.node_tools import (
     GraphNode,
     external_subscription_events,
@@ -35,6 +37,13 @@ from vineyard_nav.ros.node_tools import (
     stamp_nanoseconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.sim.node_messages import (
+    LIDAR_FRAME,
+    camera_info,
+    depth_image,
+    lidar_cloud,
+    odometry_message,
+)
 from vineyard_nav.sim.periodic import PeriodicThread
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
@@ -63,6 +72,14 @@ SPECS = (
     ParameterSpec("fault_drop_fraction", 0.0, "Fault: fraction of frames dropped.", 0.0, 1.0),
     ParameterSpec("fault_latency", 0.0, "Fault: extra delay before a frame is published [s].",
                   0.0, 5.0),
+    ParameterSpec("odom_topic", "platform/odom/filtered",
+                  "Wheel odometry output (relative, as on a Clearpath Jazzy robot).",
+                  read_only=True),
+    ParameterSpec("odom_rate", 50.0,
+                  "Odometry messages per second, sent from the physics step (at most "
+                  "physics_rate).", 1.0, 500.0),
+    ParameterSpec("fault_odometry_lost", False, "Fault: publish no odometry."),
+    ParameterSpec("fault_odometry_nan", False, "Fault: publish NaN in odometry pose and twist."),
 )
 
 
@@ -108,6 +125,9 @@ class SimulatorNode(GraphNode):
         self.info_publisher = self.create_publisher(CameraInfo, values["camera_info_topic"], 10)
         self.lidar_publisher = self.create_publisher(PointCloud2, values["lidar_topic"], 10)
         self.truth_publisher = self.create_publisher(Odometry, "sim/ground_truth", 10)
+        self.odometry_publisher = self.create_publisher(Odometry, values["odom_topic"], 10)
+        self.odometry_due = 0.0
+        self.odometry_published = 0
         self.outcome_publisher = self.create_publisher(String, "sim/outcome", 10)
         kind = TwistStamped if values["cmd_vel_stamped"] else Twist
         self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10,
@@ -200,6 +220,7 @@ class SimulatorNode(GraphNode):
                                          command_time=command[2])
         self._update_outcome(state)
         self.truth_publisher.publish(self._odometry(state))
+        self._publish_wheel_odometry(state.time, dt)
         if self.delayed:
             self._flush_delayed()
 
@@ -226,6 +247,21 @@ class SimulatorNode(GraphNode):
         message.twist.twist.linear.x, message.twist.twist.angular.z = state.v, state.omega
         return message
 
+    def _publish_wheel_odometry(self, now: float, dt: float) -> None:
+        """At odom_rate: a tick publishes when the next message falls due before the middle of
+        the following tick, so equal odometry and physics rates publish every tick."""
+        values = self.parameters.values
+        sample = self.simulation.odometry_sample()
+        if sample is None or now + 0.5 * dt < self.odometry_due:
+            return
+        self.odometry_due = max(self.odometry_due + 1.0 / values["odom_rate"], now)
+        if values["fault_odometry_lost"]:
+            return
+        stamp = self.get_clock().now().to_msg()
+        self.odometry_publisher.publish(
+            odometry_message(sample, stamp, corrupt=values["fault_odometry_nan"]))
+        self.odometry_published += 1
+
     # Sensors -----------------------------------------------------------------------------
     def _on_camera(self) -> None:
         values = self.parameters.values
@@ -244,8 +280,10 @@ class SimulatorNode(GraphNode):
             self.last_message = cloud
             messages.append((self.cloud_publisher, cloud))
         if values["publish_depth"]:
-            messages.append((self.info_publisher, self._camera_info(frame, header)))
-            messages.append((self.depth_publisher, self._depth_image(frame, header)))
+            model = self.simulation.camera.model
+            messages.append((self.info_publisher,
+                             camera_info(frame, header, model.height, model.width)))
+            messages.append((self.depth_publisher, depth_image(frame, header)))
         if values["publish_lidar"]:
             messages.append((self.lidar_publisher, self._lidar_cloud()))
         self._emit(messages)
@@ -276,33 +314,9 @@ class SimulatorNode(GraphNode):
         now = self.get_clock().now().nanoseconds
         self.frame_delays.append((now - stamp_nanoseconds(stamp)) * 1e-6)
 
-    @staticmethod
-    def _camera_info(frame, header) -> CameraInfo:
-        info = CameraInfo(header=header)
-        info.height, info.width = frame.depth_image.shape
-        info.distortion_model = "plumb_bob"
-        info.d = [0.0] * 5
-        info.k = [float(v) for v in frame.intrinsics.reshape(-1)]
-        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        k = frame.intrinsics
-        info.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
-        info.p = [float(v) for v in info.p]
-        return info
-
-    @staticmethod
-    def _depth_image(frame, header) -> Image:
-        depth = frame.depth_image
-        image = Image(header=header, height=depth.shape[0], width=depth.shape[1],
-                      encoding="16UC1", is_bigendian=False, step=depth.shape[1] * 2)
-        image.data = array.array("B", depth.astype("<u2").tobytes())
-        return image
-
     def _lidar_cloud(self) -> PointCloud2:
-        scan = self.simulation.scan()
-        header = make_header("velodyne", self.get_clock().now().to_msg())
-        columns = {name: np.asarray(getattr(scan, name)).reshape(-1) for name in (
-            "x", "y", "z", "intensity", "ring", "time")}
-        return columns_to_cloud(columns, header, height=np.asarray(scan.x).shape[0])
+        header = make_header(LIDAR_FRAME, self.get_clock().now().to_msg())
+        return lidar_cloud(self.simulation.scan(), header)
 
     # Ground truth for the evaluation -------------------------------------------------------
     @property

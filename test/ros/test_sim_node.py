@@ -79,3 +79,39 @@ def test_wheel_odometry_goes_from_odom_to_base_link_at_its_rate(ros_context, exe
     spin_until(executor, lambda: False, timeout=0.5)
     assert len(received) == count
     simulator.stop()
+
+
+def test_spoiled_frames_keep_coming_and_the_cloud_can_be_organised(ros_context, executor):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image, PointCloud2
+
+    simulator = quiet_simulator(ros_context, camera_rate=4.0, publish_cloud=True,
+                                publish_depth=True, fault_invalid_depth=True)
+    listener = rclpy.create_node("camera_listener", context=ros_context)
+    clouds: list[PointCloud2] = []
+    depths: list[Image] = []
+    listener.create_subscription(PointCloud2, "/camera/camera/depth/color/points",
+                                 clouds.append, 10)
+    listener.create_subscription(Image, "/camera/camera/depth/image_rect_raw", depths.append, 10)
+    executor.add_node(simulator)
+    executor.add_node(listener)
+    assert spin_until(executor, lambda: simulator.cloud_publisher.get_subscription_count() > 0
+                      and simulator.depth_publisher.get_subscription_count() > 0, timeout=10.0)
+    simulator.start()
+    assert spin_until(executor, lambda: len(clouds) >= 2 and len(depths) >= 2, timeout=20.0)
+    assert (clouds[-1].height, clouds[-1].width, clouds[-1].point_step) == (1, 0, 20)
+    assert (depths[-1].height, depths[-1].width) == (240, 424) and not any(depths[-1].data)
+
+    simulator.set_parameters([Parameter("fault_invalid_depth", value=False),
+                              Parameter("organised_cloud", value=True),
+                              Parameter("fault_occluded_fraction", value=0.5)])
+    count, depth_count = len(clouds), len(depths)
+    assert spin_until(executor, lambda: len(clouds) >= count + 2
+                      and len(depths) >= depth_count + 2, timeout=20.0)
+    cloud = clouds[-1]
+    assert (cloud.height, cloud.width, cloud.is_dense) == (240, 424, False)
+    depth = depths[-1]
+    rows = bytes(depth.data)
+    assert any(rows[: len(rows) // 2]) and not any(rows[len(rows) // 2:])
+    simulator.stop()

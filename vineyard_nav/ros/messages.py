@@ -135,8 +135,11 @@ _REALSENSE_DTYPE = np.dtype({"names": ["x", "y", "z", "rgb"], "formats": ["<f4"]
                              "offsets": [0, 4, 8, 16], "itemsize": 20})
 
 
-def realsense_cloud(xyz: np.ndarray, rgb: np.ndarray | None, header: Header) -> PointCloud2:
-    """The realsense2_camera layout exactly: x y z at 0/4/8, rgb float32 at 16, step 20."""
+def realsense_cloud(xyz: np.ndarray, rgb: np.ndarray | None, header: Header,
+                    height: int = 1) -> PointCloud2:
+    """The realsense2_camera layout exactly: x y z at 0/4/8, rgb float32 at 16, step 20.
+
+    height > 1 is its pointcloud.ordered_pc layout: one point per pixel, not dense."""
     xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
     records = np.zeros(len(xyz), dtype=_REALSENSE_DTYPE)
     records["x"], records["y"], records["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
@@ -144,11 +147,13 @@ def realsense_cloud(xyz: np.ndarray, rgb: np.ndarray | None, header: Header) -> 
         records["rgb"] = pack_rgb(np.asarray(rgb).reshape(-1, 3))
     message = PointCloud2()
     message.header = header
-    message.height, message.width = 1, len(xyz)
+    if height < 1 or len(xyz) % height:
+        raise ValueError(f"{len(xyz)} points do not fill {height} rows")
+    message.height, message.width = height, len(xyz) // height
     message.fields = [PointField(name=name, offset=offset, datatype=PointField.FLOAT32, count=1)
                       for name, offset in (("x", 0), ("y", 4), ("z", 8), ("rgb", 16))]
     message.is_bigendian = False
-    message.point_step, message.row_step = 20, 20 * len(xyz)
-    message.is_dense = True
+    message.point_step, message.row_step = 20, 20 * message.width
+    message.is_dense = height == 1
     message.data = array.array("B", records.tobytes())
     return message

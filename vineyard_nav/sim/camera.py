@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.transforms import CameraMount
+from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults, camera_occlusion
 from vineyard_nav.sim.linalg import rows_times
 from vineyard_nav.sim.meshes import Material
 from vineyard_nav.sim.scenario import CameraSettings
@@ -134,45 +135,62 @@ class DepthCamera:
         base_to_world: np.ndarray,
         rng: np.random.Generator,
         with_images: bool = False,
+        faults: SensorFaults = NO_FAULTS,
     ) -> CameraFrame:
         """Ray cast one frame from the base pose (4x4 base_link -> world); the rng drives
-        noise and dropouts, so a fixed seed gives a fixed frame."""
+        noise and dropouts, so a fixed seed gives a fixed frame. Faults put an occluder on
+        the rays (whose range the minimum range then rejects) or void every depth."""
         model = self.model
         camera_to_world = base_to_world @ self.camera_to_base
         self._rays[:, :3] = camera_to_world[:3, 3]
         rows_times(self._directions, camera_to_world[:3, :3].T, out=self._rays[:, 3:])
         hits = self.world.cast(self._rays)
+        occlusion = camera_occlusion(model.width, model.height, faults) if faults.active else None
+        depth = hits.depth if occlusion is None else np.minimum(hits.depth, occlusion.range)
         # Rays have unit optical z, so the hit distance is the depth; the cut at 1.2 x range
         # leaves room for noise to push a far hit back inside the range.
-        candidates = np.flatnonzero(hits.depth < np.float32(model.max_range * 1.2))
-        true_depth = np.take(hits.depth, candidates)
+        candidates = np.flatnonzero(depth < np.float32(model.max_range * 1.2))
+        true_depth = np.take(depth, candidates)
         noisy = true_depth + self._noise.draw(len(candidates), rng) * (
             np.float32(model.noise_coefficient) * true_depth * true_depth
         )
         keep = (noisy >= model.min_range) & (noisy <= model.max_range)
         if model.dropout_fraction > 0.0:
             keep &= rng.random(len(candidates), dtype=np.float32) >= model.dropout_fraction
+        if faults.invalid_depth:
+            keep[:] = False
         pixels = candidates[keep]
         millimetres = np.round(noisy[keep] * np.float32(1000.0)).astype(np.uint16)
         points = np.take(self._directions, pixels, axis=0)
         points *= (millimetres * np.float32(1e-3))[:, None]
+        # Pixels whose depth is the occluder's carry its colour, not a world tag.
+        on_world = slice(None) if occlusion is None else (
+            np.take(hits.depth, pixels) <= np.take(occlusion.range, pixels))
         if with_images:
             every = np.flatnonzero(hits.hit)
             tags = self.world.tags(hits, every)
             image = np.empty((model.width * model.height, 3), dtype=np.uint8)
             image[:] = SKY_COLOUR
             image[every] = self._shade(tags.colour, tags.normal, rng)
+            if occlusion is not None:
+                in_front = occlusion.range < hits.depth
+                image[in_front] = occlusion.colour[in_front]
             depth_image = np.zeros(model.width * model.height, dtype=np.uint16)
             depth_image[pixels] = millimetres
-            position = np.searchsorted(every, pixels)
             rgb = np.take(image, pixels, axis=0)
-            material = np.take(tags.material, position)
+            material = np.zeros(len(pixels), dtype=np.uint8)
+            world_pixels = pixels[on_world]
+            material[on_world] = np.take(tags.material, np.searchsorted(every, world_pixels))
             depth_image = depth_image.reshape(model.height, model.width)
             colour_image = image.reshape(model.height, model.width, 3)
         else:
-            tags = self.world.tags(hits, pixels)
-            rgb = self._shade(tags.colour, tags.normal, rng)
-            material = tags.material
+            tags = self.world.tags(hits, pixels[on_world])
+            rgb = np.empty((len(pixels), 3), dtype=np.uint8)
+            rgb[on_world] = self._shade(tags.colour, tags.normal, rng)
+            material = np.zeros(len(pixels), dtype=np.uint8)
+            material[on_world] = tags.material
+            if occlusion is not None:
+                rgb[~on_world] = occlusion.colour[pixels[~on_world]]
             depth_image = colour_image = None
         return CameraFrame(
             points=points,
@@ -207,3 +225,14 @@ def material_fractions(frame: CameraFrame) -> dict[str, float]:
         return {}
     counts = np.bincount(frame.material, minlength=len(Material))
     return {m.name.lower(): float(counts[m]) / len(frame.material) for m in Material if counts[m]}
+
+
+def organised_cloud(frame: CameraFrame, model: DepthCameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """The frame as realsense2_camera's pointcloud.ordered_pc lays it out: one point per
+    pixel, row-major (height x width), NaN x y z and black where there is no depth."""
+    count = model.width * model.height
+    points = np.full((count, 3), np.nan, dtype=np.float32)
+    rgb = np.zeros((count, 3), dtype=np.uint8)
+    points[frame.pixel_index] = frame.points
+    rgb[frame.pixel_index] = frame.rgb
+    return points, rgb

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.transforms import CameraMount
+from vineyard_nav.sim.faults import NO_FAULTS, OCCLUDER_INTENSITY, SensorFaults, lidar_occlusion
 from vineyard_nav.sim.linalg import rows_times
 from vineyard_nav.sim.meshes import REFLECTIVITY
 from vineyard_nav.sim.scene import RayCaster
@@ -92,8 +93,11 @@ class Lidar:
             (np.arange(shape[1]) / shape[1] * period).astype(np.float32), shape
         ).copy()
 
-    def scan(self, base_to_world: np.ndarray, rng: np.random.Generator) -> LidarScan:
-        """One full revolution from a fixed pose (motion during the sweep is not modelled)."""
+    def scan(self, base_to_world: np.ndarray, rng: np.random.Generator,
+             faults: SensorFaults = NO_FAULTS) -> LidarScan:
+        """One full revolution from a fixed pose (motion during the sweep is not modelled).
+        Faults act as on the camera: an occluder's range on the beams it covers (the minimum
+        range rejects it), or no return at all for invalid_depth."""
         model = self.model
         lidar_to_world = base_to_world @ self.lidar_to_base
         directions = self._directions.reshape(-1, 3)
@@ -101,19 +105,30 @@ class Lidar:
         rays[:, :3] = lidar_to_world[:3, 3]
         rays[:, 3:] = rows_times(directions, lidar_to_world[:3, :3].T)
         hits = self.world.cast(rays)
-        distance = hits.depth + rng.standard_normal(len(directions)).astype(np.float32) * (
+        occlusion = lidar_occlusion(self._directions, faults) if faults.active else None
+        depth = hits.depth if occlusion is None else np.minimum(hits.depth, occlusion.range)
+        distance = depth + rng.standard_normal(len(directions)).astype(np.float32) * (
             np.float32(model.range_noise)
         )
-        valid = hits.hit & (distance >= model.min_range) & (distance <= model.max_range)
+        returned = hits.hit if occlusion is None else hits.hit | occlusion.covered
+        valid = returned & (distance >= model.min_range) & (distance <= model.max_range)
         if model.dropout_fraction > 0.0:
             valid &= rng.random(len(directions)) >= model.dropout_fraction
+        if faults.invalid_depth:
+            valid[:] = False
         index = np.flatnonzero(valid)
-        tags = self.world.tags(hits, index)
-        incidence = np.abs(np.sum(tags.normal * rays[index, 3:], axis=1))
         intensity = np.full(len(directions), np.nan, dtype=np.float32)
-        intensity[index] = np.clip(
+        if occlusion is not None:
+            on_occluder = occlusion.range[index] < hits.depth[index]
+            intensity[index[on_occluder]] = OCCLUDER_INTENSITY
+            index_on_world = index[~on_occluder]
+        else:
+            index_on_world = index
+        tags = self.world.tags(hits, index_on_world)
+        incidence = np.abs(np.sum(tags.normal * rays[index_on_world, 3:], axis=1))
+        intensity[index_on_world] = np.clip(
             REFLECTIVITY[tags.material] * (0.4 + 0.6 * incidence)
-            + rng.normal(0.0, 2.0, len(index)), 0.0, 255.0,
+            + rng.normal(0.0, 2.0, len(index_on_world)), 0.0, 255.0,
         )
         points = np.full((len(directions), 3), np.nan, dtype=np.float32)
         points[index] = directions[index] * distance[index, None]

@@ -37,6 +37,8 @@ from vineyard_nav.ros.node_tools import (
     stamp_nanoseconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.sim.camera import organised_cloud
+from vineyard_nav.sim.faults import SensorFaults
 from vineyard_nav.sim.node_messages import (
     LIDAR_FRAME,
     camera_info,
@@ -72,6 +74,18 @@ SPECS = (
     ParameterSpec("fault_drop_fraction", 0.0, "Fault: fraction of frames dropped.", 0.0, 1.0),
     ParameterSpec("fault_latency", 0.0, "Fault: extra delay before a frame is published [s].",
                   0.0, 5.0),
+    ParameterSpec("fault_invalid_depth", False,
+                  "Fault: frames keep coming but every depth value is invalid (empty cloud, "
+                  "all-zero depth image, no lidar returns)."),
+    ParameterSpec("fault_near_occlusion", False,
+                  "Fault: an object 0.3 m in front of the lens fills the camera's view, "
+                  "inside its minimum range (and blocks the lidar's forward beams)."),
+    ParameterSpec("fault_occluded_fraction", 0.0,
+                  "Fault: share of the image covered on the lens, from the bottom up (the "
+                  "lidar's lowest rings).", 0.0, 1.0),
+    ParameterSpec("organised_cloud", False,
+                  "Publish the camera cloud organised, height x width with NaN for no data, as "
+                  "realsense2_camera's pointcloud.ordered_pc."),
     ParameterSpec("odom_topic", "platform/odom/filtered",
                   "Wheel odometry output (relative, as on a Clearpath Jazzy robot).",
                   read_only=True),
@@ -273,20 +287,31 @@ class SimulatorNode(GraphNode):
         if self.rng.random() < values["fault_drop_fraction"]:
             return
         header = make_header(values["camera_frame"], self.get_clock().now().to_msg())
-        frame = self.simulation.capture(with_images=values["publish_depth"])
+        frame = self.simulation.capture(with_images=values["publish_depth"],
+                                        faults=self.sensor_faults())
+        model = self.simulation.camera.model
         messages = []
         if values["publish_cloud"]:
-            cloud = realsense_cloud(frame.points, frame.rgb, header)
+            if values["organised_cloud"]:
+                points, rgb = organised_cloud(frame, model)
+                cloud = realsense_cloud(points, rgb, header, height=model.height)
+            else:
+                cloud = realsense_cloud(frame.points, frame.rgb, header)
             self.last_message = cloud
             messages.append((self.cloud_publisher, cloud))
         if values["publish_depth"]:
-            model = self.simulation.camera.model
             messages.append((self.info_publisher,
                              camera_info(frame, header, model.height, model.width)))
             messages.append((self.depth_publisher, depth_image(frame, header)))
         if values["publish_lidar"]:
             messages.append((self.lidar_publisher, self._lidar_cloud()))
         self._emit(messages)
+
+    def sensor_faults(self) -> SensorFaults:
+        """The faults that spoil frames without stopping them, as the parameters set now."""
+        values = self.parameters.values
+        return SensorFaults(values["fault_invalid_depth"], values["fault_near_occlusion"],
+                            values["fault_occluded_fraction"])
 
     def _emit(self, messages: list) -> None:
         latency = self.parameters.values["fault_latency"]
@@ -316,7 +341,7 @@ class SimulatorNode(GraphNode):
 
     def _lidar_cloud(self) -> PointCloud2:
         header = make_header(LIDAR_FRAME, self.get_clock().now().to_msg())
-        return lidar_cloud(self.simulation.scan(), header)
+        return lidar_cloud(self.simulation.scan(self.sensor_faults()), header)
 
     # Ground truth for the evaluation -------------------------------------------------------
     @property

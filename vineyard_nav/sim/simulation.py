@@ -13,6 +13,7 @@ import numpy as np
 
 from vineyard_nav.core.transforms import CameraMount
 from vineyard_nav.sim.camera import CameraFrame, DepthCamera, DepthCameraModel
+from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.lidar import Lidar, LidarScan
 from vineyard_nav.sim.odometry import OdometrySample, WheelOdometry
 from vineyard_nav.sim.rover import Rover, RoverState, rover_spec
@@ -84,10 +85,10 @@ class Simulation:
         None when the scenario disables it."""
         return None if self.odometry is None else self.odometry.sample
 
-    def capture(self, with_images: bool = False) -> CameraFrame:
-        return self.camera.capture(self.rover.base_to_world(), self.rng, with_images)
+    def capture(self, with_images: bool = False, faults: SensorFaults = NO_FAULTS) -> CameraFrame:
+        return self.camera.capture(self.rover.base_to_world(), self.rng, with_images, faults)
 
-    def scan(self) -> LidarScan:
+    def scan(self, faults: SensorFaults = NO_FAULTS) -> LidarScan:
         if self.lidar is None:
             raise RuntimeError("built without a lidar (with_lidar=False)")
-        return self.lidar.scan(self.rover.base_to_world(), self.rng)
+        return self.lidar.scan(self.rover.base_to_world(), self.rng, faults)

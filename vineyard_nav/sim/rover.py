@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -22,6 +23,11 @@ from vineyard_nav.sim.terrain import Terrain
 from vineyard_nav.sim.world import Pose2D, VineyardWorld
 
 MAX_SUBSTEP = 0.01
+
+
+class MovingObstacles(Protocol):
+    def hits(self, x: float, y: float, yaw: float, half_length: float,
+             half_width: float) -> list[Shape]: ...
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,9 @@ class Rover:
     terrain: Terrain = field(default_factory=Terrain.flat)
     obstacles: CollisionShapes | None = None
     stop_on_collision: bool = True
+    # Obstacles that move (people), checked at their current pose: anything with the
+    # footprint query of CollisionShapes.hits.
+    moving_obstacles: MovingObstacles | None = None
     state: RoverState = field(init=False)
     log: list[tuple] = field(init=False, default_factory=list)
     collided_with: set[str] = field(init=False, default_factory=set)
@@ -150,7 +159,8 @@ class Rover:
         cls, world: VineyardWorld, spec: RoverSpec | None = None, pose: Pose2D | None = None
     ) -> Rover:
         """A rover of the scenario's type at the scenario's start pose."""
-        rover = cls(spec or rover_spec(world.scenario.rover), world.terrain, world.collision)
+        rover = cls(spec or rover_spec(world.scenario.rover), world.terrain, world.collision,
+                    moving_obstacles=world.people or None)
         rover.reset(pose or world.start_pose())
         return rover
 
@@ -220,9 +230,13 @@ class Rover:
         return self.state
 
     def footprint_hits(self, x: float, y: float, yaw: float) -> list[Shape]:
-        if self.obstacles is None or len(self.obstacles) == 0:
-            return []
-        return self.obstacles.hits(x, y, yaw, 0.5 * self.spec.length, 0.5 * self.spec.width)
+        half_length, half_width = 0.5 * self.spec.length, 0.5 * self.spec.width
+        hits = []
+        if self.obstacles is not None and len(self.obstacles):
+            hits = self.obstacles.hits(x, y, yaw, half_length, half_width)
+        if self.moving_obstacles is not None:
+            hits += self.moving_obstacles.hits(x, y, yaw, half_length, half_width)
+        return hits
 
     def base_to_world(self) -> np.ndarray:
         """4x4 pose of base_link in the world, including terrain roll and pitch."""

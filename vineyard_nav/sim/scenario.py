@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from vineyard_nav.core.geometry import LaneMode
-from vineyard_nav.sim.scenario_sections import OdometrySettings
+from vineyard_nav.sim.scenario_sections import OdometrySettings, PersonSettings
 
 ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
@@ -332,6 +332,7 @@ class Scenario:
     start: StartSettings = field(default_factory=StartSettings)
     goal: GoalSettings = field(default_factory=GoalSettings)
     odometry: OdometrySettings = field(default_factory=OdometrySettings)
+    people: tuple[PersonSettings, ...] = ()
 
     def __post_init__(self) -> None:
         _require(bool(self.name), "name must be a non-empty string")
@@ -339,14 +340,17 @@ class Scenario:
         modes = tuple(mode.value for mode in LaneMode)
         _require(self.lane_mode in modes, f"lane_mode must be one of {modes}")
         _require(self.rover in ROVER_TYPES, f"rover must be one of {ROVER_TYPES}")
-        ids = [item.id for item in (*self.obstacles, *self.targets)]
-        _require(len(ids) == len(set(ids)), "obstacle and target ids must be unique")
+        ids = [item.id for item in (*self.obstacles, *self.targets, *self.people)]
+        _require(len(ids) == len(set(ids)), "obstacle, target and person ids must be unique")
         span = (-5.0, self.row.length + 10.0)
         for item in (*self.obstacles, *self.targets):
             _require(
                 span[0] <= item.along <= span[1],
                 f"{item.id}.along must be within [{span[0]}, {span[1]}] m",
             )
+        for person in self.people:
+            _require(all(span[0] <= waypoint.along <= span[1] for waypoint in person.path),
+                     f"{person.id}.path[].along must be within [{span[0]}, {span[1]}] m")
         _require(
             -10.0 <= self.start.along <= self.row.length,
             "start.along must be within [-10, row.length] m",

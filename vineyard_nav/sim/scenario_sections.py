@@ -49,3 +49,63 @@ class OdometrySettings:
                  "odometry.yaw_rate_bias_walk must be in [0, 0.01] rad/s per sqrt(s)")
         _require(abs(self.initial_yaw_rate_bias) <= 0.1,
                  "odometry.initial_yaw_rate_bias must be within +-0.1 rad/s")
+
+
+@dataclass(frozen=True)
+class WaypointSettings:
+    """Where a person is (row coordinates) `time` seconds after their trigger, and how long
+    they then stand still before walking on to the next waypoint."""
+
+    along: float = 0.0
+    lateral: float = 0.0
+    time: float = 0.0
+    wait: float = 0.0
+
+    def __post_init__(self) -> None:
+        _require(0.0 <= self.time <= 3600.0, "people[].path[].time must be in [0, 3600] s")
+        _require(0.0 <= self.wait <= 3600.0, "people[].path[].wait must be in [0, 3600] s")
+
+
+PERSON_TOP_SPEED = 3.0
+
+
+@dataclass(frozen=True)
+class PersonSettings:
+    """A person walking a timed path; size is (width across the shoulders, depth, height).
+
+    Before the trigger the person stands at the first waypoint; the path's times count from
+    the trigger: the rover's progress along the row reaching trigger_along, or the
+    simulation clock reaching trigger_time (neither: the start of the run).
+    """
+
+    id: str = "person"
+    path: tuple[WaypointSettings, ...] = (WaypointSettings(),)
+    trigger_along: float | None = None
+    trigger_time: float | None = None
+    size: tuple[float, float, float] = (0.45, 0.3, 1.7)
+    colour: str = "#3c5a96"
+    trousers_colour: str = "#2e2e3a"
+
+    def __post_init__(self) -> None:
+        from vineyard_nav.sim.scenario import parse_colour  # scenario.py imports this module
+
+        _require(bool(self.id), "people[].id must be a non-empty string")
+        _require(len(self.path) >= 1, "people[].path needs at least one waypoint")
+        _require(self.trigger_along is None or self.trigger_time is None,
+                 "people[] takes trigger_along or trigger_time, not both")
+        if self.trigger_time is not None:
+            _require(self.trigger_time >= 0.0, "people[].trigger_time must be >= 0")
+        width, depth, height = self.size
+        _require(0.2 <= width <= 1.0, "people[].size width must be in [0.2, 1] m")
+        _require(0.15 <= depth <= 0.6, "people[].size depth must be in [0.15, 0.6] m")
+        _require(1.0 <= height <= 2.1, "people[].size height must be in [1, 2.1] m")
+        for before, after in zip(self.path, self.path[1:], strict=False):
+            leaves = before.time + before.wait
+            _require(after.time >= leaves,
+                     "people[].path: each waypoint's time must follow the previous time + wait")
+            distance = ((after.along - before.along) ** 2
+                        + (after.lateral - before.lateral) ** 2) ** 0.5
+            _require(distance <= PERSON_TOP_SPEED * (after.time - leaves) + 1e-9,
+                     f"people[].path: walking faster than {PERSON_TOP_SPEED} m/s")
+        parse_colour(self.colour)
+        parse_colour(self.trousers_colour)

@@ -74,11 +74,31 @@ class Simulation:
         self, command_v: float | None, command_omega: float | None, dt: float, now: float,
         command_time: float | None = None,
     ) -> RoverState:
-        """Advance the rover (and its odometry) from now - dt to now."""
+        """Advance people, rover and odometry from now - dt to now; people move first, so
+        the rover's collision check and the recorded clearances see them where they are."""
+        people = self.world.people
+        if people:
+            progress = None
+            if people.waiting_for_progress:
+                state = self.rover.state
+                progress = float(self.world.progress(state.x, state.y))
+            people.update(now, progress)
         state = self.rover.step(command_v, command_omega, dt, now, command_time)
+        if people:
+            spec = self.rover.spec
+            people.record_clearance(state.x, state.y, state.yaw, 0.5 * spec.length,
+                                    0.5 * spec.width)
+            # The rover stops short of the pose that touched them: contact is zero clearance.
+            people.record_contact(shape.object_id for shape in state.hits
+                                  if shape.kind == "person")
         if self.odometry is not None:
             self.odometry.update(*self.rover.mean_velocity, dt, now)
         return state
+
+    def person_clearances(self) -> dict[str, float]:
+        """Ground truth: the smallest gap [m] so far between the rover's footprint and each
+        person (0 for contact)."""
+        return dict(self.world.people.min_clearance)
 
     def odometry_sample(self) -> OdometrySample | None:
         """The odometry after the last step (time, pose in odom, twist in base_link), or

@@ -16,9 +16,11 @@ import numpy as np
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.sim.centerline import Polyline, centre_line
 from vineyard_nav.sim.collision import CollisionShapes
+from vineyard_nav.sim.dynamic import DynamicScene
 from vineyard_nav.sim.ground import add_grass, add_ground, add_weeds
 from vineyard_nav.sim.meshes import MeshBuilder
 from vineyard_nav.sim.objects import PlacedObject, add_obstacle, add_target
+from vineyard_nav.sim.people import People, add_people
 from vineyard_nav.sim.plants import Plant, add_pergola, add_plants, add_posts
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.scene import HitTags, RayHits, TaggedScene
@@ -26,7 +28,8 @@ from vineyard_nav.sim.terrain import Terrain
 
 HEADLAND = 4.0
 SIDE_MARGIN = 1.5
-STREAMS = ("terrain", "plants", "posts", "pergola", "ground", "grass", "weeds", "objects")
+STREAMS = ("terrain", "plants", "posts", "pergola", "ground", "grass", "weeds", "objects",
+           "people")
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,7 @@ class VineyardWorld:
         collision: CollisionShapes,
         builders: dict[str, MeshBuilder],
         object_names: tuple[str, ...],
+        people: People | None = None,
     ) -> None:
         self.scenario = scenario
         self.terrain = terrain
@@ -62,6 +66,9 @@ class VineyardWorld:
         self.collision = collision
         self.object_names = object_names
         self.scene = TaggedScene(builders)
+        self.people = people or People()
+        # Sensors cast into the static scene plus whoever walks through it.
+        self.caster = DynamicScene(self.scene, self.people.meshes)
 
     @classmethod
     def build(cls, scenario: Scenario | None = None) -> VineyardWorld:
@@ -111,16 +118,18 @@ class VineyardWorld:
                                             streams["objects"])
             targets.append(placed)
             boxes.append(shape)
+        people = add_people(names, scenario.people, centre, terrain, streams["people"])
         return cls(scenario, terrain, centre, rows, vines.plants, tuple(obstacles),
-                   tuple(targets), CollisionShapes.build(circles, boxes), builders, tuple(names))
+                   tuple(targets), CollisionShapes.build(circles, boxes), builders, tuple(names),
+                   people)
 
     # --- ray casting -------------------------------------------------------------------------
 
     def cast(self, rays: np.ndarray) -> RayHits:
-        return self.scene.cast(rays)
+        return self.caster.cast(rays)
 
     def tags(self, hits: RayHits, rays: np.ndarray) -> HitTags:
-        return self.scene.tags(hits, rays)
+        return self.caster.tags(hits, rays)
 
     # --- ground truth ------------------------------------------------------------------------
 

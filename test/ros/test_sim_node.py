@@ -115,3 +115,39 @@ def test_spoiled_frames_keep_coming_and_the_cloud_can_be_organised(ros_context, 
     rows = bytes(depth.data)
     assert any(rows[: len(rows) // 2]) and not any(rows[len(rows) // 2:])
     simulator.stop()
+
+
+def test_a_lidar_rover_publishes_its_scans_without_being_asked(ros_context, executor):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import PointCloud2
+
+    from vineyard_nav.sim.node import SimulatorNode
+    from vineyard_nav.sim.scenario import Scenario
+
+    scenario = Scenario.from_dict({"sensor": "lidar"})
+    simulator = SimulatorNode(scenario, context=ros_context, start=False, parameter_overrides=[
+        Parameter("publish_cloud", value=False), Parameter("camera_rate", value=1.0)])
+    assert not simulator.parameters.values["publish_lidar"]
+    listener = rclpy.create_node("lidar_listener", context=ros_context)
+    scans: list[PointCloud2] = []
+    listener.create_subscription(PointCloud2, "/velodyne_points", scans.append, 10)
+    executor.add_node(simulator)
+    executor.add_node(listener)
+    assert spin_until(executor, lambda: simulator.lidar_publisher.get_subscription_count() > 0,
+                      timeout=10.0)
+    simulator.start()
+    assert spin_until(executor, lambda: len(scans) >= 3, timeout=10.0)
+    first, started = simulator.scans_published, time.monotonic()
+    spin_until(executor, lambda: False, timeout=1.5)
+    rate = (simulator.scans_published - first) / (time.monotonic() - started)
+    assert 6.0 < rate < 11.0
+    scan = scans[-1]
+    assert (scan.header.frame_id, scan.height, scan.width) == ("velodyne", 16, 1800)
+    assert simulator.frames_published == 0
+    simulator.set_parameters([Parameter("fault_blackout", value=True)])
+    spin_until(executor, lambda: False, timeout=0.3)
+    count = len(scans)
+    spin_until(executor, lambda: False, timeout=0.5)
+    assert len(scans) == count
+    simulator.stop()

@@ -6,6 +6,7 @@ beam returned nothing) so code written for the real driver's layout can be fed d
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ from vineyard_nav.core.transforms import CameraMount
 from vineyard_nav.sim.faults import NO_FAULTS, OCCLUDER_INTENSITY, SensorFaults, lidar_occlusion
 from vineyard_nav.sim.linalg import rows_times
 from vineyard_nav.sim.meshes import REFLECTIVITY
+from vineyard_nav.sim.scenario_sections import LidarMountSettings, LidarSettings
 from vineyard_nav.sim.scene import RayCaster
 
 
@@ -30,6 +32,12 @@ class LidarModel:
     range_noise: float = 0.01
     rotation_rate_hz: float = 10.0
     dropout_fraction: float = 0.0
+
+    @classmethod
+    def from_settings(cls, settings: LidarSettings) -> LidarModel:
+        return cls(settings.rings, settings.min_elevation_deg, settings.max_elevation_deg,
+                   settings.azimuth_step_deg, settings.min_range, settings.max_range,
+                   settings.range_noise, settings.rate, settings.dropout_fraction)
 
     @property
     def columns(self) -> int:
@@ -49,6 +57,12 @@ class LidarModel:
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
              np.sin(elevation)], axis=-1,
         ).astype(np.float32)
+
+
+def lidar_mount(settings: LidarMountSettings) -> CameraMount:
+    """The scenario's lidar mount as a body-frame mount (radians)."""
+    return CameraMount(settings.x, settings.y, settings.z, math.radians(settings.roll_deg),
+                       math.radians(settings.pitch_deg), math.radians(settings.yaw_deg))
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,13 +1,15 @@
 """simulator: a synthetic vineyard that behaves like the rover on the other end of DDS.
 
 Publishes the camera at camera_rate in wall-clock time (realsense2_camera layout and
-optical frame, optionally the depth image + CameraInfo, optionally a VLP-16 cloud),
+optical frame, optionally the depth image + CameraInfo), a VLP-16-like cloud at the lidar's
+rate when asked for or when the scenario's sensor is the lidar (frame velodyne),
 takes cmd_vel (Twist or TwistStamped), integrates the rover at physics_rate, publishes the
 base's wheel odometry (nav_msgs/Odometry on platform/odom/filtered, odom -> base_link, with
 drift) and records ground truth: sim/ground_truth (nav_msgs/Odometry, world frame) and
 sim/outcome (std_msgs/String: running, goal_reached, collision). Faults can be injected at
-runtime through parameters (blackout, frozen stream, dropped frames, added latency, lost or
-corrupt odometry).
+runtime through parameters: stream faults (blackout, frozen stream, dropped frames, added
+latency), frames that arrive spoiled (no valid depth, a near occluder, a partly covered
+lens) and lost or corrupt odometry.
 """
 
 from __future__ import annotations
@@ -67,10 +69,13 @@ SPECS = (
     ParameterSpec("publish_depth", False, "Publish the depth image and CameraInfo too."),
     ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image output."),
     ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info", "CameraInfo output."),
-    ParameterSpec("publish_lidar", False, "Publish a VLP-16-like organised cloud."),
+    ParameterSpec("publish_lidar", False,
+                  "Publish the scenario's lidar (VLP-16-like organised cloud) at its rate; "
+                  "always on when the scenario's sensor is the lidar."),
     ParameterSpec("lidar_topic", "/velodyne_points", "Lidar PointCloud2 output."),
-    ParameterSpec("fault_blackout", False, "Fault: publish no camera data at all."),
-    ParameterSpec("fault_freeze", False, "Fault: republish the last frame, stamp and all."),
+    ParameterSpec("fault_blackout", False, "Fault: publish no camera or lidar data at all."),
+    ParameterSpec("fault_freeze", False,
+                  "Fault: republish the last cloud and scan, stamp and all."),
     ParameterSpec("fault_drop_fraction", 0.0, "Fault: fraction of frames dropped.", 0.0, 1.0),
     ParameterSpec("fault_latency", 0.0, "Fault: extra delay before a frame is published [s].",
                   0.0, 5.0),
@@ -114,6 +119,8 @@ class SimulatorNode(GraphNode):
         self.scenario = scenario or load_scenario(values["scenario"], values["seed"])
         self.simulation = Simulation.from_scenario(self.scenario,
                                                    with_lidar=values["publish_lidar"])
+        # With sensor: lidar the lidar is what the rover navigates by: always published.
+        self.lidar_is_main = self.scenario.sensor == "lidar"
         self.world = self.simulation.world
         self.goal = self.world.goal(self.world.lane_mode)
         self.goal_progress = float(self.world.progress(*self.goal))
@@ -132,8 +139,12 @@ class SimulatorNode(GraphNode):
         # supervisor's cloud-to-command latency includes (it starts at the stamp).
         self.frame_delays = array.array("d")
         self.last_message: PointCloud2 | None = None
-        self.delayed: deque[tuple[float, list]] = deque()
+        self.scans_published = 0
+        self.scan_delays = array.array("d")
+        self.last_scan: PointCloud2 | None = None
+        self.delayed: deque[tuple[float, str, list]] = deque()
         self.rng = np.random.default_rng(self.scenario.seed + 7)
+        self.lidar_rng = np.random.default_rng(self.scenario.seed + 11)
         self.cloud_publisher = self.create_publisher(PointCloud2, values["cloud_topic"], 10)
         self.depth_publisher = self.create_publisher(Image, values["depth_topic"], 10)
         self.info_publisher = self.create_publisher(CameraInfo, values["camera_info_topic"], 10)
@@ -146,7 +157,7 @@ class SimulatorNode(GraphNode):
         kind = TwistStamped if values["cmd_vel_stamped"] else Twist
         self.create_subscription(kind, values["cmd_vel_topic"], self._on_command, 10,
                                  event_callbacks=external_subscription_events())
-        # Physics and camera on threads of their own: the rover keeps moving and taking
+        # Physics and sensors on threads of their own: the rover keeps moving and taking
         # commands while a frame renders (20-40 ms of CPU), as a real rover's wheels do while
         # its camera exposes; see PeriodicThread for why not rclpy timers.
         self.threads = [
@@ -154,12 +165,16 @@ class SimulatorNode(GraphNode):
                            self._on_physics, self._on_thread_error),
             PeriodicThread("sim-camera", lambda: self.parameters.values["camera_rate"],
                            self._on_camera, self._on_thread_error),
+            PeriodicThread("sim-lidar", lambda: self.scenario.lidar.rate, self._on_lidar,
+                           self._on_thread_error),
         ]
+        sensor = (f"lidar {self.scenario.lidar.rings} rings at {self.scenario.lidar.rate} Hz"
+                  if self.lidar_is_main else
+                  f"camera {self.simulation.camera.model.width}x"
+                  f"{self.simulation.camera.model.height} at {values['camera_rate']} Hz")
         self.get_logger().info(
             f"simulating '{self.scenario.name}' (seed {self.scenario.seed}, "
-            f"{self.scenario.rover}, {self.simulation.camera.model.width}x"
-            f"{self.simulation.camera.model.height} at {values['camera_rate']} Hz); goal "
-            f"{self.goal_progress:.1f} m along the row")
+            f"{self.scenario.rover}, {sensor}); goal {self.goal_progress:.1f} m along the row")
         if start:
             self.start()
 
@@ -286,6 +301,8 @@ class SimulatorNode(GraphNode):
             return
         if self.rng.random() < values["fault_drop_fraction"]:
             return
+        if not (values["publish_cloud"] or values["publish_depth"]):
+            return
         header = make_header(values["camera_frame"], self.get_clock().now().to_msg())
         frame = self.simulation.capture(with_images=values["publish_depth"],
                                         faults=self.sensor_faults())
@@ -303,9 +320,23 @@ class SimulatorNode(GraphNode):
             messages.append((self.info_publisher,
                              camera_info(frame, header, model.height, model.width)))
             messages.append((self.depth_publisher, depth_image(frame, header)))
-        if values["publish_lidar"]:
-            messages.append((self.lidar_publisher, self._lidar_cloud()))
         self._emit(messages)
+
+    def _on_lidar(self) -> None:
+        """A scan per revolution, under the same stream faults as the camera's frames."""
+        values = self.parameters.values
+        if self.simulation.lidar is None or not (values["publish_lidar"] or self.lidar_is_main):
+            return
+        if values["fault_blackout"]:
+            return
+        if values["fault_freeze"] and self.last_scan is not None:
+            self._emit([(self.lidar_publisher, self.last_scan)], "lidar")
+            return
+        if self.lidar_rng.random() < values["fault_drop_fraction"]:
+            return
+        header = make_header(LIDAR_FRAME, self.get_clock().now().to_msg())
+        self.last_scan = lidar_cloud(self.simulation.scan(self.sensor_faults()), header)
+        self._emit([(self.lidar_publisher, self.last_scan)], "lidar")
 
     def sensor_faults(self) -> SensorFaults:
         """The faults that spoil frames without stopping them, as the parameters set now."""
@@ -313,35 +344,35 @@ class SimulatorNode(GraphNode):
         return SensorFaults(values["fault_invalid_depth"], values["fault_near_occlusion"],
                             values["fault_occluded_fraction"])
 
-    def _emit(self, messages: list) -> None:
+    def _emit(self, messages: list, stream: str = "camera") -> None:
         latency = self.parameters.values["fault_latency"]
         if latency > 0.0:
-            self.delayed.append((time.monotonic() + latency, messages))
+            self.delayed.append((time.monotonic() + latency, stream, messages))
             return
-        for publisher, message in messages:
-            publisher.publish(message)
-        self.frames_published += 1
-        self._note_delay(messages)
+        self._publish(messages, stream)
 
     def _flush_delayed(self) -> None:
         now = time.monotonic()
         while self.delayed and self.delayed[0][0] <= now:
-            messages = self.delayed.popleft()[1]
-            for publisher, message in messages:
-                publisher.publish(message)
-            self.frames_published += 1
-            self._note_delay(messages)
+            _, stream, messages = self.delayed.popleft()
+            self._publish(messages, stream)
 
-    def _note_delay(self, messages: list) -> None:
+    def _publish(self, messages: list, stream: str) -> None:
+        for publisher, message in messages:
+            publisher.publish(message)
+        if stream == "lidar":
+            self.scans_published += 1
+            self._note_delay(messages, self.scan_delays)
+        else:
+            self.frames_published += 1
+            self._note_delay(messages, self.frame_delays)
+
+    def _note_delay(self, messages: list, delays: array.array) -> None:
         if not messages:
             return
         stamp = messages[0][1].header.stamp
         now = self.get_clock().now().nanoseconds
-        self.frame_delays.append((now - stamp_nanoseconds(stamp)) * 1e-6)
-
-    def _lidar_cloud(self) -> PointCloud2:
-        header = make_header(LIDAR_FRAME, self.get_clock().now().to_msg())
-        return lidar_cloud(self.simulation.scan(self.sensor_faults()), header)
+        delays.append((now - stamp_nanoseconds(stamp)) * 1e-6)
 
     # Ground truth for the evaluation -------------------------------------------------------
     @property

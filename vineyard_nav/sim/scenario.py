@@ -23,7 +23,12 @@ from typing import Any
 import yaml
 
 from vineyard_nav.core.geometry import LaneMode
-from vineyard_nav.sim.scenario_sections import OdometrySettings, PersonSettings
+from vineyard_nav.sim.scenario_sections import (
+    SENSORS,
+    LidarSettings,
+    OdometrySettings,
+    PersonSettings,
+)
 
 ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
@@ -333,6 +338,8 @@ class Scenario:
     goal: GoalSettings = field(default_factory=GoalSettings)
     odometry: OdometrySettings = field(default_factory=OdometrySettings)
     people: tuple[PersonSettings, ...] = ()
+    sensor: str = "camera"
+    lidar: LidarSettings = field(default_factory=LidarSettings)
 
     def __post_init__(self) -> None:
         _require(bool(self.name), "name must be a non-empty string")
@@ -340,6 +347,7 @@ class Scenario:
         modes = tuple(mode.value for mode in LaneMode)
         _require(self.lane_mode in modes, f"lane_mode must be one of {modes}")
         _require(self.rover in ROVER_TYPES, f"rover must be one of {ROVER_TYPES}")
+        _require(self.sensor in SENSORS, f"sensor must be one of {SENSORS}")
         ids = [item.id for item in (*self.obstacles, *self.targets, *self.people)]
         _require(len(ids) == len(set(ids)), "obstacle, target and person ids must be unique")
         span = (-5.0, self.row.length + 10.0)

@@ -8,7 +8,7 @@ dataclass is built so a typo fails with the field's dotted path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 def _require(condition: bool, message: str) -> None:
@@ -109,3 +109,57 @@ class PersonSettings:
                      f"people[].path: walking faster than {PERSON_TOP_SPEED} m/s")
         parse_colour(self.colour)
         parse_colour(self.trousers_colour)
+
+
+SENSORS = ("camera", "lidar")
+
+
+@dataclass(frozen=True)
+class LidarMountSettings:
+    """Pose of the lidar in base_link (metres, degrees); base_link is on the ground, so z is
+    the height of the optical centre above it."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 1.5
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        _require(abs(self.x) <= 2.0 and abs(self.y) <= 2.0,
+                 "lidar.mount.x and lidar.mount.y must be within +-2 m")
+        _require(0.1 <= self.z <= 3.0, "lidar.mount.z must be within [0.1, 3] m")
+        _require(abs(self.roll_deg) <= 45.0 and abs(self.pitch_deg) <= 45.0,
+                 "lidar.mount.roll_deg and pitch_deg must be within +-45")
+        _require(abs(self.yaw_deg) <= 180.0, "lidar.mount.yaw_deg must be within +-180")
+
+
+@dataclass(frozen=True)
+class LidarSettings:
+    """A spinning multi-beam lidar; the defaults are a Velodyne VLP-16 on a 1.5 m mast."""
+
+    rings: int = 16
+    min_elevation_deg: float = -15.0
+    max_elevation_deg: float = 15.0
+    azimuth_step_deg: float = 0.2
+    min_range: float = 0.4
+    max_range: float = 100.0
+    range_noise: float = 0.01
+    dropout_fraction: float = 0.0
+    rate: float = 10.0
+    mount: LidarMountSettings = field(default_factory=LidarMountSettings)
+
+    def __post_init__(self) -> None:
+        _require(1 <= self.rings <= 128, "lidar.rings must be within [1, 128]")
+        _require(-60.0 <= self.min_elevation_deg <= self.max_elevation_deg <= 60.0,
+                 "lidar needs -60 <= min_elevation_deg <= max_elevation_deg <= 60")
+        _require(self.rings == 1 or self.max_elevation_deg > self.min_elevation_deg,
+                 "lidar with several rings needs max_elevation_deg > min_elevation_deg")
+        _require(0.05 <= self.azimuth_step_deg <= 5.0,
+                 "lidar.azimuth_step_deg must be within [0.05, 5]")
+        _require(0.0 < self.min_range < self.max_range <= 300.0,
+                 "lidar needs 0 < min_range < max_range <= 300 m")
+        _require(0.0 <= self.range_noise <= 0.5, "lidar.range_noise must be in [0, 0.5] m")
+        _require(0.0 <= self.dropout_fraction < 1.0, "lidar.dropout_fraction must be in [0, 1)")
+        _require(1.0 <= self.rate <= 40.0, "lidar.rate must be within [1, 40] Hz")

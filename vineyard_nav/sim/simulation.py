@@ -14,7 +14,7 @@ import numpy as np
 from vineyard_nav.core.transforms import CameraMount
 from vineyard_nav.sim.camera import CameraFrame, DepthCamera, DepthCameraModel
 from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
-from vineyard_nav.sim.lidar import Lidar, LidarScan
+from vineyard_nav.sim.lidar import Lidar, LidarModel, LidarScan, lidar_mount
 from vineyard_nav.sim.odometry import OdometrySample, WheelOdometry
 from vineyard_nav.sim.rover import Rover, RoverState, rover_spec
 from vineyard_nav.sim.scenario import MountSettings, Scenario
@@ -44,7 +44,8 @@ def mount_from_settings(settings: MountSettings | None, preset: CameraMount) -> 
 
 @dataclass
 class Simulation:
-    """World plus rover plus camera (plus an optional lidar), all from one scenario."""
+    """World plus rover plus camera (plus a lidar when asked for or when the scenario makes it
+    the navigation sensor), all from one scenario."""
 
     world: VineyardWorld
     rover: Rover
@@ -62,7 +63,10 @@ class Simulation:
         rover = Rover.in_world(world, spec)
         mount = mount_from_settings(scenario.camera.mount, spec.camera_mount)
         camera = DepthCamera(world, DepthCameraModel.from_settings(scenario.camera), mount)
-        lidar = Lidar(world) if with_lidar else None
+        lidar = None
+        if with_lidar or scenario.sensor == "lidar":
+            lidar = Lidar(world, LidarModel.from_settings(scenario.lidar),
+                          lidar_mount(scenario.lidar.mount))
         seed = scenario.seed + 1 if sensor_seed is None else sensor_seed
         odometry = None
         if scenario.odometry.enabled:
@@ -110,5 +114,5 @@ class Simulation:
 
     def scan(self, faults: SensorFaults = NO_FAULTS) -> LidarScan:
         if self.lidar is None:
-            raise RuntimeError("built without a lidar (with_lidar=False)")
+            raise RuntimeError("built without a lidar (with_lidar=False, sensor camera)")
         return self.lidar.scan(self.rover.base_to_world(), self.rng, faults)

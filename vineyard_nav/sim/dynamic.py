@@ -66,16 +66,20 @@ def rays_near_cylinder(rays: np.ndarray, axis: np.ndarray, radius: float,
     if not len(near):
         return near
     # Where along each remaining ray its plan view is inside the circle: [enter, leave].
+    # A vertical ray stays at one plan point: inside for all of it, or not at all.
     planar = planar[near].astype(np.float64)
-    middle = (offset_x[near] * direction_x[near] + offset_y[near] * direction_y[near]) / planar
-    half = np.sqrt(np.maximum(radius_squared * planar - cross[near] ** 2, 0.0)) / planar
-    enter, leave = middle - half, middle + half
+    vertical = planar < 1e-12
+    inside = (offset_x[near] ** 2 + offset_y[near] ** 2 <= radius_squared)
+    safe = np.where(vertical, 1.0, planar)
+    middle = (offset_x[near] * direction_x[near] + offset_y[near] * direction_y[near]) / safe
+    half = np.sqrt(np.maximum(radius_squared * planar - cross[near] ** 2, 0.0)) / safe
+    enter = np.where(vertical, 0.0, middle - half)
+    leave = np.where(vertical, np.where(inside, np.inf, -np.inf), middle + half)
     height, rise = rays[near, 2], rays[near, 5]
-    z_enter, z_leave = height + enter * rise, height + leave * rise
+    z_enter = height + enter * rise
+    z_leave = np.where(vertical, np.where(rise > 0, np.inf, -np.inf), height + leave * rise)
     low, high = np.minimum(z_enter, z_leave), np.maximum(z_enter, z_leave)
-    vertical = np.abs(planar) < 1e-12  # a ray straight up or down stays at one plan point
     keep = (leave > 0.0) & (enter < limit[near]) & (high >= z_range[0]) & (low <= z_range[1])
-    keep |= vertical & (limit[near] > 0.0)
     return near[keep]
 
 

@@ -29,10 +29,12 @@ class Material(IntEnum):
     OBSTACLE = 8
     TARGET = 9
     PERSON = 10
+    HEDGE = 11
+    FENCE = 12
 
 
 # Lidar intensity per material (0-255), roughly: foliage bright in NIR, soil darker.
-REFLECTIVITY = np.array([0, 25, 60, 55, 35, 70, 45, 65, 90, 120, 50], dtype=np.float32)
+REFLECTIVITY = np.array([0, 25, 60, 55, 35, 70, 45, 65, 90, 120, 50, 65, 80], dtype=np.float32)
 
 NO_OBJECT = -1
 CYLINDER_SIDES = 8

@@ -25,6 +25,8 @@ import yaml
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.sim.scenario_sections import (
     SENSORS,
+    BlockSettings,
+    HeadlandSettings,
     LidarSettings,
     OdometrySettings,
     PersonSettings,
@@ -340,6 +342,8 @@ class Scenario:
     people: tuple[PersonSettings, ...] = ()
     sensor: str = "camera"
     lidar: LidarSettings = field(default_factory=LidarSettings)
+    block: BlockSettings = field(default_factory=BlockSettings)
+    headland: HeadlandSettings = field(default_factory=HeadlandSettings)
 
     def __post_init__(self) -> None:
         _require(bool(self.name), "name must be a non-empty string")
@@ -367,11 +371,24 @@ class Scenario:
             abs(self.start.offset) < 0.5 * self.row.spacing,
             "start.offset must lie inside the lane (|offset| < row.spacing / 2)",
         )
+        right, left = self.block.rows_on_sides(self.row.rows_per_side)
         for row, _ in self.plants.missing:
             _require(
-                abs(row) <= self.row.rows_per_side,
-                f"plants.missing row {row} exceeds row.rows_per_side",
+                -right <= row <= left,
+                f"plants.missing row {row} exceeds row.rows_per_side and the block",
             )
+        for row, offset in self.block.row_end_offsets:
+            _require(-right <= row <= left, f"block.row_end_offsets row {row} is not in the block")
+            _require(offset > -self.row.length + 2.0,
+                     "block.row_end_offsets must leave every row at least 2 m long")
+        _require(self.block.row_length_jitter <= 0.5 * self.row.length,
+                 "block.row_length_jitter must be at most half of row.length")
+        if self.row.shape == "arc":
+            _require(abs(self.row.arc_radius) > (max(right, left) - 0.5) * self.row.spacing + 1.0,
+                     "row.arc_radius must exceed the block's outermost row offset by 1 m")
+        if self.headland.start_boundary:
+            _require(self.start.along > 1.0 - self.headland.depth,
+                     "start.along must lie at least 1 m inside the start-end boundary")
 
     @property
     def lane(self) -> LaneMode:

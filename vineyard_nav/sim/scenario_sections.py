@@ -163,3 +163,63 @@ class LidarSettings:
         _require(0.0 <= self.range_noise <= 0.5, "lidar.range_noise must be in [0, 0.5] m")
         _require(0.0 <= self.dropout_fraction < 1.0, "lidar.dropout_fraction must be in [0, 1)")
         _require(1.0 <= self.rate <= 40.0, "lidar.rate must be within [1, 40] Hz")
+
+
+@dataclass(frozen=True)
+class BlockSettings:
+    """More lanes beside the start lane (lane 0), for missions that turn into the next rows,
+    and rows whose far ends do not line up.
+
+    lanes_left / lanes_right count the lanes on each side of the start lane; the block gets
+    the plant rows that bound them (at least row.rows_per_side on each side). Each row's far
+    end moves by a uniform draw within +-row_length_jitter, and row_end_offsets sets it for
+    named rows as [row, metres] pairs (positive: longer), so row ends are not all aligned.
+    """
+
+    lanes_left: int = 0
+    lanes_right: int = 0
+    row_length_jitter: float = 0.0
+    row_end_offsets: tuple[tuple[int, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        _require(0 <= self.lanes_left <= 8, "block.lanes_left must be within [0, 8]")
+        _require(0 <= self.lanes_right <= 8, "block.lanes_right must be within [0, 8]")
+        _require(0.0 <= self.row_length_jitter <= 5.0,
+                 "block.row_length_jitter must be within [0, 5] m")
+        rows = [row for row, _ in self.row_end_offsets]
+        _require(0 not in rows, "block.row_end_offsets: row index 0 does not exist")
+        _require(len(rows) == len(set(rows)), "block.row_end_offsets: a row is listed twice")
+        _require(all(-20.0 <= offset <= 5.0 for _, offset in self.row_end_offsets),
+                 "block.row_end_offsets: offsets must be within [-20, 5] m")
+
+    def rows_on_sides(self, rows_per_side: int) -> tuple[int, int]:
+        """(right, left) plant row counts: enough to bound every lane of the block."""
+        return max(rows_per_side, self.lanes_right + 1), max(rows_per_side, self.lanes_left + 1)
+
+
+HEADLAND_BOUNDARIES = ("none", "hedge", "fence")
+
+
+@dataclass(frozen=True)
+class HeadlandSettings:
+    """Open ground past both row ends, optionally bounded by a hedge or a fence.
+
+    depth is the open ground from the furthest row end to the boundary (and before the row
+    starts); the boundary stands at the far end, and also at the start end when
+    start_boundary is set. A hedge is a dense green wall hedge_height tall; a fence is posts
+    and wires; both collide.
+    """
+
+    depth: float = 4.0
+    boundary: str = "none"
+    start_boundary: bool = False
+    hedge_height: float = 1.8
+
+    def __post_init__(self) -> None:
+        _require(3.0 <= self.depth <= 8.0, "headland.depth must be within [3, 8] m")
+        _require(self.boundary in HEADLAND_BOUNDARIES,
+                 f"headland.boundary must be one of {HEADLAND_BOUNDARIES}")
+        _require(not self.start_boundary or self.boundary != "none",
+                 "headland.start_boundary needs a headland.boundary")
+        _require(1.5 <= self.hedge_height <= 2.0,
+                 "headland.hedge_height must be within [1.5, 2] m")

@@ -14,22 +14,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.geometry import LaneMode
+from vineyard_nav.sim.block import BlockLane, BlockLayout, block_layout, row_lateral
 from vineyard_nav.sim.centerline import Polyline, centre_line
-from vineyard_nav.sim.collision import CollisionShapes
+from vineyard_nav.sim.collision import CollisionShapes, Shape
 from vineyard_nav.sim.dynamic import DynamicScene
 from vineyard_nav.sim.ground import add_grass, add_ground, add_weeds
+from vineyard_nav.sim.headland import HeadlandBoundary, add_boundary
 from vineyard_nav.sim.meshes import MeshBuilder
 from vineyard_nav.sim.objects import PlacedObject, add_obstacle, add_target
 from vineyard_nav.sim.people import People, add_people
-from vineyard_nav.sim.plants import Plant, add_pergola, add_plants, add_posts
-from vineyard_nav.sim.scenario import Scenario
+from vineyard_nav.sim.plants import Plant, PlantGeometry, add_pergola, add_plants, add_posts
+from vineyard_nav.sim.scenario import HeadlandSettings, Scenario
 from vineyard_nav.sim.scene import HitTags, RayHits, TaggedScene
 from vineyard_nav.sim.terrain import Terrain
 
-HEADLAND = 4.0
 SIDE_MARGIN = 1.5
+# Ground beyond a hedge or fence, so it stands on the ground rather than at its edge.
+BOUNDARY_MARGIN = 1.0
 STREAMS = ("terrain", "plants", "posts", "pergola", "ground", "grass", "weeds", "objects",
-           "people")
+           "people", "block", "headland")
+Circle = tuple[float, float, float, Shape]
+Box = tuple[float, float, float, float, float, Shape]
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,8 @@ class VineyardWorld:
         builders: dict[str, MeshBuilder],
         object_names: tuple[str, ...],
         people: People | None = None,
+        layout: BlockLayout | None = None,
+        boundaries: tuple[HeadlandBoundary, ...] = (),
     ) -> None:
         self.scenario = scenario
         self.terrain = terrain
@@ -67,6 +74,11 @@ class VineyardWorld:
         self.object_names = object_names
         self.scene = TaggedScene(builders)
         self.people = people or People()
+        self.layout = layout or BlockLayout(
+            rows, dict.fromkeys(rows, scenario.row.length),
+            {0: BlockLane(0, centre, -1, 1, 0.0, scenario.row.length)})
+        self.lanes: dict[int, BlockLane] = self.layout.lanes
+        self.boundaries = boundaries
         # Sensors cast into the static scene plus whoever walks through it.
         self.caster = DynamicScene(self.scene, self.people.meshes)
 
@@ -82,28 +94,28 @@ class VineyardWorld:
         row = scenario.row
         terrain = Terrain.from_settings(scenario.terrain, streams["terrain"])
         centre = centre_line(row.shape, row.length, row.arc_radius, row.s_curve_amplitude)
-        rows = {}
-        for k in range(1, row.rows_per_side + 1):
-            lateral = (k - 0.5) * row.spacing
-            rows[k] = centre.offset(lateral)
-            rows[-k] = centre.offset(-lateral)
+        layout = block_layout(scenario, centre, streams["block"])
+        rows = layout.rows
         names: list[str] = []
         builders = {name: MeshBuilder() for name in
-                    ("ground", "grass", "plants", "posts", "pergola", "objects")}
-        bounds = _ground_bounds(centre, rows, row.length, scenario.start.along)
+                    ("ground", "grass", "plants", "posts", "pergola", "objects", "headland")}
+        bounds = _ground_bounds(centre, rows, layout.far_end, scenario.start.along,
+                                scenario.headland)
         add_ground(builders["ground"], names, terrain, bounds, scenario.terrain.resolution,
                    scenario.grass.density > 0, streams["ground"])
         add_grass(builders["grass"], names, terrain, bounds, scenario.grass, streams["grass"])
         add_weeds(builders["grass"], names, terrain, centre, row.length, row.spacing,
                   scenario.grass, streams["weeds"])
-        vines = add_plants(builders["plants"], names, rows, centre, row.length, scenario.plants,
-                           scenario.pergola, terrain, streams["plants"])
-        post_circles = add_posts(builders["posts"], names, rows, centre, row.length,
-                                 scenario.plants, scenario.posts, scenario.pergola, terrain,
-                                 streams["posts"])
+        vines = _add_vines(builders["plants"], names, layout, centre, scenario, terrain,
+                           streams["plants"])
+        post_circles: list[Circle] = []
+        for index in sorted(rows):  # row by row, each its own length, one shared stream
+            post_circles += add_posts(builders["posts"], names, {index: rows[index]}, centre,
+                                      layout.row_ends[index], scenario.plants, scenario.posts,
+                                      scenario.pergola, terrain, streams["posts"])
         if scenario.pergola.enabled:
-            extent = (row.rows_per_side - 0.5) * row.spacing + 0.6
-            add_pergola(builders["pergola"], names, centre, extent, row.length,
+            extent = max(abs(row_lateral(index, row.spacing)) for index in rows) + 0.6
+            add_pergola(builders["pergola"], names, centre, extent, layout.far_end,
                         scenario.pergola, terrain, streams["pergola"])
         circles, boxes = [*vines.circles, *post_circles], list(vines.boxes)
         obstacles, targets = [], []
@@ -118,10 +130,12 @@ class VineyardWorld:
                                             streams["objects"])
             targets.append(placed)
             boxes.append(shape)
+        boundaries = _add_boundaries(builders["headland"], names, layout, centre, scenario,
+                                     terrain, streams["headland"], circles, boxes)
         people = add_people(names, scenario.people, centre, terrain, streams["people"])
         return cls(scenario, terrain, centre, rows, vines.plants, tuple(obstacles),
                    tuple(targets), CollisionShapes.build(circles, boxes), builders, tuple(names),
-                   people)
+                   people, layout, boundaries)
 
     # --- ray casting -------------------------------------------------------------------------
 
@@ -145,18 +159,64 @@ class VineyardWorld:
     def row_length(self) -> float:
         return self.scenario.row.length
 
-    def lane_centre_line(self, mode: LaneMode | str | None = None) -> Polyline:
-        """Centre of the full row or of its left / right half lane."""
-        mode = self._mode(mode)
-        if mode is LaneMode.CENTRE:
-            return self.centre_line
-        sign = 1.0 if mode is LaneMode.LEFT else -1.0
-        return self.centre_line.offset(sign * 0.25 * self.spacing)
+    def lane_centre_line(self, lane: int | LaneMode | str | None = None,
+                         mode: LaneMode | str | None = None) -> Polyline:
+        """Centre of a lane of the block, or of its left / right half lane (mode, default the
+        scenario's). lane is a lane index (0 the start lane, +1 the next lane to the left,
+        -1 to the right); lane_centre_line(mode) still means the start lane."""
+        if lane is None or isinstance(lane, LaneMode | str):
+            if mode is not None and lane is not None:
+                raise ValueError("give the mode once: lane_centre_line(lane_index, mode)")
+            lane, mode = 0, lane if mode is None else mode
+        line = self.lane(lane).centre_line
+        shift = self._lane_shift(mode)
+        return line if shift == 0.0 else line.offset(shift)
 
-    def lateral_offset(self, x, y, mode: LaneMode | str | None = None):
-        """Signed perpendicular distance to the (lane) centre line, positive to the left."""
+    def lateral_offset(self, x, y, mode: LaneMode | str | None = None, lane: int = 0):
+        """Signed perpendicular distance to the (half) lane's centre line, positive to the
+        left; lanes are parallel to the start lane, so one projection serves them all."""
         lateral = self.centre_line.project(x, y)[1]
-        return lateral - self._lane_shift(mode)
+        return lateral - lane * self.spacing - self._lane_shift(mode)
+
+    # --- lanes of the block ------------------------------------------------------------------
+
+    @property
+    def lane_indices(self) -> tuple[int, ...]:
+        """Every lane of the block, right to left (-lanes_right .. lanes_left)."""
+        return tuple(sorted(self.lanes))
+
+    def lane(self, index: int) -> BlockLane:
+        try:
+            return self.lanes[int(index)]
+        except KeyError:
+            raise KeyError(f"no lane {index}; the block has lanes {self.lane_indices}") from None
+
+    def lane_at(self, x: float, y: float) -> int | None:
+        """The lane whose strip (between its two bounding rows, extended through the
+        headlands) holds the point, or None outside the block."""
+        lateral = float(self.centre_line.project(x, y)[1])
+        index = math.floor(lateral / self.spacing + 0.5)
+        return index if index in self.lanes else None
+
+    def lane_rows(self, index: int) -> tuple[int, int]:
+        """(right, left) plant row indices bounding a lane (keys of row_lines)."""
+        return self.lane(index).rows
+
+    def lane_start(self, index: int) -> np.ndarray:
+        """Where a lane's rows begin, on its centre line."""
+        return self.lane(index).start_point
+
+    def lane_end(self, index: int) -> np.ndarray:
+        """Where the longer of a lane's two rows ends, on its centre line."""
+        return self.lane(index).end_point
+
+    def lane_progress(self, x, y, index: int):
+        """Arc length along a lane's centre line from its start (negative before it)."""
+        return self.lane(index).centre_line.project(x, y)[0]
+
+    def row_end(self, row: int) -> float:
+        """Start-lane arc length level with a plant row's far end (row.length + offset)."""
+        return self.layout.row_ends[row]
 
     def paper_lateral_offset(self, x, y, mode: LaneMode | str | None = None):
         """The paper's metric: y minus the midpoint of the two bounding plant rows interpolated
@@ -190,8 +250,9 @@ class VineyardWorld:
                       heading + math.radians(start.heading_deg))
 
     def goal(self, mode: LaneMode | str | None = None) -> np.ndarray:
-        """Row end: on the (lane) centre line, goal.beyond_end past the last plant."""
-        along = self.row_length + self.scenario.goal.beyond_end
+        """Row end: on the (lane) centre line, goal.beyond_end past the last plant of the
+        longer of the two rows bounding the start lane."""
+        along = self.lanes[0].end + self.scenario.goal.beyond_end
         return self._row_point(along, self._lane_shift(mode))
 
     def _row_point(self, along: float, lateral: float) -> np.ndarray:
@@ -216,11 +277,60 @@ class VineyardWorld:
         return (0.25 if mode is LaneMode.LEFT else -0.25) * self.spacing
 
 
+def _add_vines(builder: MeshBuilder, names: list[str], layout: BlockLayout, centre: Polyline,
+               scenario: Scenario, terrain: Terrain, rng: np.random.Generator) -> PlantGeometry:
+    """Vines row by row, each row to its own end; rows in index order from one stream draw
+    exactly what a single call over all rows would."""
+    plants: list[Plant] = []
+    circles: list[Circle] = []
+    boxes: list[Box] = []
+    for index in sorted(layout.rows):
+        row = add_plants(builder, names, {index: layout.rows[index]}, centre,
+                         layout.row_ends[index], scenario.plants, scenario.pergola, terrain, rng)
+        plants += row.plants
+        circles += row.circles
+        boxes += row.boxes
+    return PlantGeometry(tuple(plants), circles, boxes)
+
+
+def _add_boundaries(builder: MeshBuilder, names: list[str], layout: BlockLayout,
+                    centre: Polyline, scenario: Scenario, terrain: Terrain,
+                    rng: np.random.Generator, circles: list[Circle], boxes: list[Box]
+                    ) -> tuple[HeadlandBoundary, ...]:
+    """The hedge or fence past the far row ends (and before the row starts if asked for),
+    across the block and its side margins; their collision shapes join circles and boxes."""
+    headland = scenario.headland
+    if headland.boundary == "none":
+        return ()
+    spacing = scenario.row.spacing
+    lateral = (row_lateral(min(layout.rows), spacing) - SIDE_MARGIN,
+               row_lateral(max(layout.rows), spacing) + SIDE_MARGIN)
+    ends = [("far", layout.far_end + headland.depth)]
+    if headland.start_boundary:
+        ends.append(("start", -headland.depth))
+    boundaries = []
+    for end, along in ends:
+        boundary, new_circles, new_boxes = add_boundary(
+            builder, names, headland.boundary, f"{headland.boundary}_{end}", along, centre,
+            lateral, headland.hedge_height, terrain, rng)
+        boundaries.append(boundary)
+        circles += new_circles
+        boxes += new_boxes
+    return tuple(boundaries)
+
+
 def _ground_bounds(
-    centre: Polyline, rows: dict[int, Polyline], length: float, start_along: float
+    centre: Polyline, rows: dict[int, Polyline], far_end: float, start_along: float,
+    headland: HeadlandSettings,
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Axis-aligned ground extent covering every row plus headlands and the start pose."""
-    along = np.linspace(min(-HEADLAND, start_along - 3.0), length + HEADLAND, 64)
+    near = min(-headland.depth, start_along - 3.0)
+    far = far_end + headland.depth
+    if headland.boundary != "none":
+        far += BOUNDARY_MARGIN
+        if headland.start_boundary:
+            near = min(near, -headland.depth - BOUNDARY_MARGIN)
+    along = np.linspace(near, far, 64)
     points = [centre.point_at(along)]
     for row in rows.values():
         points.append(row.point_at(along))

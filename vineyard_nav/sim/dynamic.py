@@ -10,6 +10,8 @@ rays that can reach the object, so a person out of view costs a fraction of a mi
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import open3d as o3d
 
@@ -42,36 +44,56 @@ class MovingMesh:
         self.pose = np.array(matrix, dtype=np.float64)
 
 
-def plan_columns(rays: np.ndarray) -> np.ndarray:
-    """Origin x, y and direction x, y of every ray as four contiguous rows, the inputs of the
-    plan-view cull (contiguous rows make its arithmetic about a third faster)."""
-    return np.ascontiguousarray(rays[:, [0, 1, 3, 4]].T)
+@dataclass(frozen=True, eq=False)
+class PlanView:
+    """The plan-view (x, y) parts of a ray set, computed once per cast for every moving mesh.
+    A sensor's rays share one origin, which then is kept as a scalar: the cull's arithmetic
+    per ray halves."""
+
+    origin_x: np.ndarray | np.float32
+    origin_y: np.ndarray | np.float32
+    direction_x: np.ndarray
+    direction_y: np.ndarray
+    planar: np.ndarray
+
+    @classmethod
+    def of(cls, rays: np.ndarray) -> PlanView:
+        origin_x, origin_y = rays[:, 0], rays[:, 1]
+        if len(rays) and (origin_x == origin_x[0]).all() and (origin_y == origin_y[0]).all():
+            origin_x, origin_y = origin_x[0], origin_y[0]
+        direction_x, direction_y = rays[:, 3], rays[:, 4]
+        planar = direction_x * direction_x
+        planar += direction_y * direction_y
+        return cls(origin_x, origin_y, direction_x, direction_y, planar)
+
+
+def _pick(values: np.ndarray | np.float32, index: np.ndarray) -> np.ndarray | np.float32:
+    return values if np.ndim(values) == 0 else values[index]
 
 
 def rays_near_cylinder(rays: np.ndarray, axis: np.ndarray, radius: float,
                        z_range: tuple[float, float], limit: np.ndarray,
-                       columns: np.ndarray | None = None) -> np.ndarray:
+                       plan: PlanView | None = None) -> np.ndarray:
     """Indices of the rays that enter the vertical cylinder (axis x y, radius, z range) ahead
     of their origin and before their static hit (limit, in units of the ray's length)."""
-    columns = plan_columns(rays) if columns is None else columns
-    offset_x = np.float32(axis[0]) - columns[0]
-    offset_y = np.float32(axis[1]) - columns[1]
-    direction_x, direction_y = columns[2], columns[3]
-    cross = offset_x * direction_y
-    cross -= offset_y * direction_x
-    planar = direction_x * direction_x
-    planar += direction_y * direction_y
+    plan = PlanView.of(rays) if plan is None else plan
+    offset_x = np.float32(axis[0]) - plan.origin_x
+    offset_y = np.float32(axis[1]) - plan.origin_y
+    cross = offset_x * plan.direction_y
+    cross -= offset_y * plan.direction_x
     radius_squared = np.float32(radius * radius)
-    near = np.flatnonzero(cross * cross <= radius_squared * planar)
+    near = np.flatnonzero(cross * cross <= radius_squared * plan.planar)
     if not len(near):
         return near
     # Where along each remaining ray its plan view is inside the circle: [enter, leave].
     # A vertical ray stays at one plan point: inside for all of it, or not at all.
-    planar = planar[near].astype(np.float64)
+    planar = plan.planar[near].astype(np.float64)
+    offset_x, offset_y = _pick(offset_x, near), _pick(offset_y, near)
+    direction_x, direction_y = plan.direction_x[near], plan.direction_y[near]
     vertical = planar < 1e-12
-    inside = (offset_x[near] ** 2 + offset_y[near] ** 2 <= radius_squared)
+    inside = offset_x**2 + offset_y**2 <= radius_squared
     safe = np.where(vertical, 1.0, planar)
-    middle = (offset_x[near] * direction_x[near] + offset_y[near] * direction_y[near]) / safe
+    middle = (offset_x * direction_x + offset_y * direction_y) / safe
     half = np.sqrt(np.maximum(radius_squared * planar - cross[near] ** 2, 0.0)) / safe
     enter = np.where(vertical, 0.0, middle - half)
     leave = np.where(vertical, np.where(inside, np.inf, -np.inf), middle + half)
@@ -98,13 +120,13 @@ class DynamicScene:
             return hits
         # The arrays are this cast's own (fresh Open3D outputs), so they are updated in place.
         depth, geometry, primitive, normal = hits.depth, hits.geometry, hits.primitive, hits.normal
-        columns = plan_columns(rays)
+        plan = PlanView.of(rays)
         for number, mesh in enumerate(self.moving):
             pose = mesh.pose
             rotation, translation = pose[:3, :3], pose[:3, 3]
             axis = rotation[:2, :2] @ mesh.axis + translation[:2]
             z_range = (mesh.bottom + translation[2], mesh.top + translation[2])
-            candidates = rays_near_cylinder(rays, axis, mesh.radius, z_range, depth, columns)
+            candidates = rays_near_cylinder(rays, axis, mesh.radius, z_range, depth, plan)
             if not len(candidates):
                 continue
             local = np.empty((len(candidates), 6), dtype=np.float32)

@@ -107,17 +107,23 @@ class Lidar:
             (np.arange(shape[1]) / shape[1] * period).astype(np.float32), shape
         ).copy()
 
+    def rays(self, base_to_world: np.ndarray) -> np.ndarray:
+        """World-frame rays (N, 6) of one revolution from the base pose, ring-major."""
+        lidar_to_world = base_to_world @ self.lidar_to_base
+        directions = self._directions.reshape(-1, 3)
+        rays = np.empty((len(directions), 6), dtype=np.float32)
+        rays[:, :3] = lidar_to_world[:3, 3]
+        rays[:, 3:] = rows_times(directions, lidar_to_world[:3, :3].T)
+        return rays
+
     def scan(self, base_to_world: np.ndarray, rng: np.random.Generator,
              faults: SensorFaults = NO_FAULTS) -> LidarScan:
         """One full revolution from a fixed pose (motion during the sweep is not modelled).
         Faults act as on the camera: an occluder's range on the beams it covers (the minimum
         range rejects it), or no return at all for invalid_depth."""
         model = self.model
-        lidar_to_world = base_to_world @ self.lidar_to_base
         directions = self._directions.reshape(-1, 3)
-        rays = np.empty((len(directions), 6), dtype=np.float32)
-        rays[:, :3] = lidar_to_world[:3, 3]
-        rays[:, 3:] = rows_times(directions, lidar_to_world[:3, :3].T)
+        rays = self.rays(base_to_world)
         hits = self.world.cast(rays)
         occlusion = lidar_occlusion(self._directions, faults) if faults.active else None
         depth = hits.depth if occlusion is None else np.minimum(hits.depth, occlusion.range)

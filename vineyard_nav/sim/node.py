@@ -165,9 +165,10 @@ class SimulatorNode(GraphNode):
                            self._on_physics, self._on_thread_error),
             PeriodicThread("sim-camera", lambda: self.parameters.values["camera_rate"],
                            self._on_camera, self._on_thread_error),
-            PeriodicThread("sim-lidar", lambda: self.scenario.lidar.rate, self._on_lidar,
-                           self._on_thread_error),
         ]
+        if self.simulation.lidar is not None:
+            self.threads.append(PeriodicThread("sim-lidar", lambda: self.scenario.lidar.rate,
+                                               self._on_lidar, self._on_thread_error))
         sensor = (f"lidar {self.scenario.lidar.rings} rings at {self.scenario.lidar.rate} Hz"
                   if self.lidar_is_main else
                   f"camera {self.simulation.camera.model.width}x"
@@ -325,7 +326,7 @@ class SimulatorNode(GraphNode):
     def _on_lidar(self) -> None:
         """A scan per revolution, under the same stream faults as the camera's frames."""
         values = self.parameters.values
-        if self.simulation.lidar is None or not (values["publish_lidar"] or self.lidar_is_main):
+        if not (values["publish_lidar"] or self.lidar_is_main):
             return
         if values["fault_blackout"]:
             return

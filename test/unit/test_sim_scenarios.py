@@ -28,6 +28,7 @@ def test_each_file_is_named_after_itself_and_explains_itself(name):
     assert text.startswith("# ")
     scenario = load(name)
     assert scenario.name == name and scenario.description
+    assert Scenario.from_dict(scenario.to_dict()) == scenario
 
 
 def test_the_person_steps_out_a_metre_ahead_stands_and_goes_back_through_the_gap():

@@ -137,6 +137,8 @@ def test_a_hedge_is_a_dense_wall_past_the_furthest_row_end(block):
     far = 17.0 + 5.0  # the longest row ends at 17 m
     (hedge_far,) = [b for b in block.boundaries if b.object_id == "hedge_far"]
     assert hedge_far.along == pytest.approx(far) and hedge_far.kind == "hedge"
+    assert hedge_far.distance(far - 3.0, 1.0) == pytest.approx(3.0)
+    assert hedge_far.distance(far, 8.5) == pytest.approx(2.0)  # past its end at 6.5 m
     heights = np.linspace(0.15, 1.6, 12)
     lateral = np.linspace(-4.0, 6.0, 21)
     grid_z, grid_y = np.meshgrid(heights, lateral)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -22,6 +23,11 @@ from vineyard_nav.sim.terrain import Terrain
 from vineyard_nav.sim.world import Pose2D, VineyardWorld
 
 MAX_SUBSTEP = 0.01
+
+
+class MovingObstacles(Protocol):
+    def hits(self, x: float, y: float, yaw: float, half_length: float,
+             half_width: float) -> list[Shape]: ...
 
 
 @dataclass(frozen=True)
@@ -135,9 +141,14 @@ class Rover:
     terrain: Terrain = field(default_factory=Terrain.flat)
     obstacles: CollisionShapes | None = None
     stop_on_collision: bool = True
+    # Obstacles that move (people), checked at their current pose: anything with the
+    # footprint query of CollisionShapes.hits.
+    moving_obstacles: MovingObstacles | None = None
     state: RoverState = field(init=False)
     log: list[tuple] = field(init=False, default_factory=list)
     collided_with: set[str] = field(init=False, default_factory=set)
+    # True mean body velocities (m/s, rad/s) over the last step: what the wheels turned.
+    mean_velocity: tuple[float, float] = field(init=False, default=(0.0, 0.0))
     _command: _Command = field(init=False, default_factory=_Command)
 
     def __post_init__(self) -> None:
@@ -148,7 +159,8 @@ class Rover:
         cls, world: VineyardWorld, spec: RoverSpec | None = None, pose: Pose2D | None = None
     ) -> Rover:
         """A rover of the scenario's type at the scenario's start pose."""
-        rover = cls(spec or rover_spec(world.scenario.rover), world.terrain, world.collision)
+        rover = cls(spec or rover_spec(world.scenario.rover), world.terrain, world.collision,
+                    moving_obstacles=world.people or None)
         rover.reset(pose or world.start_pose())
         return rover
 
@@ -156,6 +168,7 @@ class Rover:
         self._command = _Command()
         self.log.clear()
         self.collided_with.clear()
+        self.mean_velocity = (0.0, 0.0)
         hits = self.footprint_hits(pose.x, pose.y, pose.yaw)
         self.state = self._posed(time, pose.x, pose.y, pose.yaw, 0.0, 0.0, hits)
         self._record(self.state)
@@ -187,6 +200,7 @@ class Rover:
         x, y, yaw, v, omega = state.x, state.y, state.yaw, state.v, state.omega
         ground_factor = math.cos(state.pitch)
         hits: list[Shape] = []
+        travelled = turned = 0.0
         steps = max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9))
         h = dt / steps
         for index in range(steps):
@@ -207,15 +221,22 @@ class Rover:
                     v = omega = 0.0
                     continue
             x, y, yaw = new_x, new_y, new_yaw
+            travelled += v * h
+            turned += omega * h
+        self.mean_velocity = (travelled / dt, turned / dt)
         self.collided_with.update(shape.object_id for shape in hits)
         self.state = self._posed(now, x, y, yaw, v, omega, hits)
         self._record(self.state)
         return self.state
 
     def footprint_hits(self, x: float, y: float, yaw: float) -> list[Shape]:
-        if self.obstacles is None or len(self.obstacles) == 0:
-            return []
-        return self.obstacles.hits(x, y, yaw, 0.5 * self.spec.length, 0.5 * self.spec.width)
+        half_length, half_width = 0.5 * self.spec.length, 0.5 * self.spec.width
+        hits = []
+        if self.obstacles is not None and len(self.obstacles):
+            hits = self.obstacles.hits(x, y, yaw, half_length, half_width)
+        if self.moving_obstacles is not None:
+            hits += self.moving_obstacles.hits(x, y, yaw, half_length, half_width)
+        return hits
 
     def base_to_world(self) -> np.ndarray:
         """4x4 pose of base_link in the world, including terrain roll and pitch."""

@@ -91,3 +91,16 @@ class DepthProjector:
         valid = np.isfinite(depth) & (depth > self.min_range) & (depth < self.max_range)
         z = depth[valid]
         return np.stack((self._ray_x[valid] * z, self._ray_y[valid] * z, z), axis=1)
+
+
+def without_origin_points(points: np.ndarray) -> np.ndarray:
+    """The points other than (0, 0, 0).
+
+    realsense2_camera's organised cloud (pointcloud.ordered_pc) keeps one point per pixel and
+    marks pixels without depth by the sensor origin, which no real return can be; dropping
+    them keeps the valid-point counts of the blind-view check honest.
+    """
+    if len(points) == 0:
+        return points
+    origin = (points[:, 0] == 0) & (points[:, 1] == 0) & (points[:, 2] == 0)
+    return points[~origin] if origin.any() else points

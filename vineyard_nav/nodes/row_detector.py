@@ -62,17 +62,21 @@ from vineyard_nav.ros.node_tools import (
     stamp_seconds,
 )
 from vineyard_nav.ros.parameters import ParameterSet
-from vineyard_nav.ros.sensor_input import SensorFrame, SensorInput
+from vineyard_nav.ros.sensor_input import INPUTS, SensorFrame, SensorInput
 
 SHARED = {"safety_margin", "lane_mode"}
 FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
 MEMORY_PREFIX = "obstacle_memory_"
 MEMORY = dataclass_specs(ObstacleMemoryConfig, prefix=MEMORY_PREFIX)
 NODE = (
-    ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo.",
-                  choices=("cloud", "depth")),
+    ParameterSpec("input", "cloud", "Camera input: the PointCloud2, or depth image + CameraInfo "
+                  "(raw Image, or image_transport's compressedDepth CompressedImage).",
+                  choices=INPUTS),
     ParameterSpec("cloud_topic", "/camera/camera/depth/color/points", "PointCloud2 input."),
     ParameterSpec("depth_topic", "/camera/camera/depth/image_rect_raw", "Depth image input."),
+    ParameterSpec("compressed_depth_topic",
+                  "/camera/camera/depth/image_rect_raw/compressedDepth",
+                  "compressedDepth CompressedImage input (16UC1 or 32FC1, png)."),
     ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info",
                   "CameraInfo of the depth image."),
     ParameterSpec("depth_stride", 1, "Use every n-th depth pixel (1 = all).", 1, 8),

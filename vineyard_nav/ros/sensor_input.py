@@ -1,4 +1,5 @@
-"""The depth sensor's frames as points: a PointCloud2, or a depth image with its CameraInfo.
+"""The depth sensor's frames as points: a PointCloud2, or a depth image with its CameraInfo
+(raw, or image_transport's compressedDepth as most field bags hold it).
 
 The row detector and the supervisor's collision guard both read the raw sensor, each on its
 own subscription (so neither depends on the other being alive), and both need the same
@@ -13,10 +14,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 
 from vineyard_nav.core.cloud_codec import decode_cloud
-from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
+from vineyard_nav.core.compressed_depth import decode_compressed_depth
+from vineyard_nav.core.depth import (
+    DepthProjector,
+    Intrinsics,
+    depth_image_metres,
+    without_origin_points,
+)
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
 
 
@@ -34,11 +41,16 @@ class SensorFrame:
     info: dict
 
 
+# The `input` parameter's choices: what each reads.
+INPUTS = ("cloud", "depth", "compressed_depth")
+
+
 class SensorInput:
     """One subscription (two for depth: the image and its CameraInfo) on a node.
 
     values: the node's parameters; reads input, cloud_topic, depth_topic,
-    camera_info_topic, depth_stride, qos_reliability and qos_depth.
+    compressed_depth_topic (for input compressed_depth), camera_info_topic, depth_stride,
+    qos_reliability and qos_depth.
     """
 
     def __init__(self, node, values: dict[str, Any], on_frame: Callable[[SensorFrame], None],
@@ -54,10 +66,18 @@ class SensorInput:
         self.projector: DepthProjector | None = None
         qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
         events = external_subscription_events()
-        if self.kind == "depth":
-            self.topic = values["depth_topic"]
-            node.create_subscription(Image, self.topic, self._on_depth, qos,
-                                     event_callbacks=events, callback_group=callback_group)
+        if self.kind not in INPUTS:
+            raise ValueError(f"input must be one of {', '.join(INPUTS)}, got '{self.kind}'")
+        if self.kind in ("depth", "compressed_depth"):
+            if self.kind == "depth":
+                self.topic = values["depth_topic"]
+                node.create_subscription(Image, self.topic, self._on_depth, qos,
+                                         event_callbacks=events, callback_group=callback_group)
+            else:
+                self.topic = values["compressed_depth_topic"]
+                node.create_subscription(CompressedImage, self.topic, self._on_compressed_depth,
+                                         qos, event_callbacks=events,
+                                         callback_group=callback_group)
             node.create_subscription(CameraInfo, values["camera_info_topic"],
                                      self._on_camera_info, qos,
                                      event_callbacks=external_subscription_events(),
@@ -74,7 +94,13 @@ class SensorInput:
             self.on_reject(message.header, f"malformed cloud: {error}")
             return
         pixels = cloud.total_points if cloud.organised else None
-        self.on_frame(SensorFrame(message.header, cloud.xyz, cloud.packed_rgb, pixels,
+        points, colours = cloud.xyz, cloud.packed_rgb
+        kept = without_origin_points(points)
+        if kept is not points:  # an ordered RealSense cloud: (0, 0, 0) is a pixel without depth
+            if colours is not None:
+                colours = colours[np.any(points != 0, axis=1)]
+            points = kept
+        self.on_frame(SensorFrame(message.header, points, colours, pixels,
                                   info if isinstance(info, dict) else {}))
 
     def _on_camera_info(self, message: CameraInfo) -> None:
@@ -89,13 +115,22 @@ class SensorInput:
             self.projector = DepthProjector(intrinsics, stride=self.stride)
 
     def _on_depth(self, message: Image, info: dict) -> None:
+        self._depth_frame(message, info, depth_image_metres, "depth image")
+
+    def _on_compressed_depth(self, message: CompressedImage, info: dict) -> None:
+        self._depth_frame(message, info, lambda m: decode_compressed_depth(m)[0],
+                          "compressed depth image")
+
+    def _depth_frame(self, message: Any, info: dict, metres: Callable[[Any], np.ndarray],
+                     what: str) -> None:
+        """Decode (cheap next to the fit) and back-project one depth frame of either kind."""
         if self.projector is None:
-            self.on_reject(message.header, "no CameraInfo received yet for the depth image")
+            self.on_reject(message.header, f"no CameraInfo received yet for the {what}")
             return
         try:
-            points = self.projector.points(depth_image_metres(message))
+            points = self.projector.points(metres(message))
         except ValueError as error:
-            self.on_reject(message.header, f"malformed depth image: {error}")
+            self.on_reject(message.header, f"malformed {what}: {error}")
             return
         intrinsics = self.projector.intrinsics
         pixels = len(range(0, intrinsics.width, self.stride)) * len(

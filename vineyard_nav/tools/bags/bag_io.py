@@ -8,8 +8,6 @@ contract is "clear message, exit 2", not a traceback.
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -32,13 +30,25 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
 from vineyard_nav.core.cloud_codec import decode_cloud
-from vineyard_nav.core.depth import DepthProjector, Intrinsics, depth_image_metres
+from vineyard_nav.core.compressed_depth import (
+    decode_compressed_depth,
+    is_compressed_depth,
+    parse_format,
+)
+from vineyard_nav.core.depth import (
+    DepthProjector,
+    Intrinsics,
+    depth_image_metres,
+    without_origin_points,
+)
 from vineyard_nav.core.transforms import rotation_from_quaternion
 from vineyard_nav.tools.bags.cloud_cdr import cloud_xyz, parse_pointcloud2, standard_layout
 from vineyard_nav.tools.bags.mcap_chunks import ChunkReader
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+CAMERA_TYPES = (POINTCLOUD2, IMAGE, COMPRESSED_IMAGE)
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
@@ -116,11 +126,12 @@ def first_message(reader: AnyReader, topic: str) -> Any | None:
 # Choosing the camera stream -------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class CameraSource:
-    """What replay reads: a cloud topic, or a depth image topic with its CameraInfo."""
+    """What replay reads: a cloud topic, or a depth image topic (raw or compressedDepth) with
+    its CameraInfo."""
 
-    kind: str  # "cloud" or "depth"
+    kind: str  # "cloud", "depth" or "compressed_depth" (the row detector's input choices)
     topic: str
-    layout: str  # realsense, velodyne, generic cloud, or the depth encoding
+    layout: str  # realsense, velodyne, generic cloud, the depth encoding or the format
     frame_id: str
     info_topic: str | None = None
 
@@ -143,8 +154,11 @@ def cloud_layout(message: Any) -> str:
 
 
 def _camera_info_for(image_topic: str, topics: dict[str, Any]) -> str | None:
-    """realsense2_camera and most drivers publish camera_info beside the image."""
+    """realsense2_camera and most drivers publish camera_info beside the image; an
+    image_transport topic (.../image_rect_raw/compressedDepth) sits one level below it."""
     infos = [name for name, info in topics.items() if info.msgtype == CAMERA_INFO]
+    if topics[image_topic].msgtype == COMPRESSED_IMAGE:
+        image_topic = image_topic.rsplit("/", 1)[0]
     sibling = image_topic.rsplit("/", 1)[0] + "/camera_info"
     if sibling in infos:
         return sibling
@@ -156,7 +170,7 @@ def _camera_info_for(image_topic: str, topics: dict[str, Any]) -> str | None:
 
 def _candidate(reader: AnyReader, topic: str, msgtype: str) -> tuple[int, CameraSource] | None:
     """A rank (lower is better) and source for a topic that replay can use, else None."""
-    if msgtype not in (POINTCLOUD2, IMAGE) or reader.topics[topic].msgcount == 0:
+    if msgtype not in CAMERA_TYPES or reader.topics[topic].msgcount == 0:
         return None
     if any(word in topic for word in OUTPUT_TOPIC_WORDS):
         return None
@@ -168,13 +182,34 @@ def _candidate(reader: AnyReader, topic: str, msgtype: str) -> tuple[int, Camera
         layout = cloud_layout(message)
         camera_like = layout != "velodyne" and (
             frame_id.endswith("optical_frame") or "camera" in topic or "depth" in topic)
-        return (0 if camera_like else 2), CameraSource("cloud", topic, layout, frame_id)
-    if msgtype == IMAGE and str(message.encoding) in DEPTH_ENCODINGS:
-        info = _camera_info_for(topic, reader.topics)
-        if info is None:
-            return None
-        return 1, CameraSource("depth", topic, str(message.encoding), frame_id, info)
+        return (0 if camera_like else 3), CameraSource("cloud", topic, layout, frame_id)
+    depth = _depth_source(topic, msgtype, message, reader.topics)
+    if isinstance(depth, CameraSource):
+        return (1 if depth.kind == "depth" else 2), depth
     return None
+
+
+def _depth_source(topic: str, msgtype: str, message: Any,
+                  topics: dict[str, Any]) -> CameraSource | str:
+    """The depth image source on a topic, or why the topic is none."""
+    if msgtype == IMAGE:
+        kind, layout = "depth", str(message.encoding)
+        if layout not in DEPTH_ENCODINGS:
+            return (f"image topic {topic} has encoding {layout}, not a depth encoding "
+                    f"({', '.join(DEPTH_ENCODINGS)})")
+    else:
+        kind, layout = "compressed_depth", str(message.format)
+        if not is_compressed_depth(layout):
+            return (f"compressed image topic {topic} has format '{layout}', not "
+                    f"compressedDepth")
+        try:
+            parse_format(layout)
+        except ValueError as error:
+            return str(error)
+    info = _camera_info_for(topic, topics)
+    if info is None:
+        return f"depth image topic {topic} has no CameraInfo topic in the bag"
+    return CameraSource(kind, topic, layout, str(message.header.frame_id), info)
 
 
 def find_camera_source(reader: AnyReader, topic: str | None = None) -> CameraSource:
@@ -192,8 +227,9 @@ def find_camera_source(reader: AnyReader, topic: str | None = None) -> CameraSou
             ranked.append(found)
     if not ranked:
         listing = ", ".join(f"{s.name} ({s.msgtype})" for s in topic_summaries(reader))
-        raise InputError(f"no usable camera topic (a PointCloud2, or a depth Image with "
-                         f"CameraInfo) in the bag; it has: {listing}")
+        raise InputError(f"no usable camera topic (a PointCloud2, or a depth Image or "
+                         f"compressedDepth CompressedImage with CameraInfo) in the bag; it "
+                         f"has: {listing}")
     return min(ranked, key=lambda item: item[0])[1]
 
 
@@ -202,9 +238,10 @@ def _given_topic(reader: AnyReader, topic: str) -> CameraSource:
     if topic not in topics:
         raise InputError(f"topic {topic} is not in the bag (topics: {', '.join(sorted(topics))})")
     msgtype = topics[topic].msgtype or ""
-    if msgtype not in (POINTCLOUD2, IMAGE):
+    if msgtype not in CAMERA_TYPES:
         raise InputError(f"topic {topic} has message type {msgtype}, which replay cannot use "
-                         f"(needs {POINTCLOUD2} or a depth {IMAGE})")
+                         f"(needs {POINTCLOUD2}, a depth {IMAGE} or a compressedDepth "
+                         f"{COMPRESSED_IMAGE})")
     if topics[topic].msgcount == 0:
         raise InputError(f"topic {topic} has no messages")
     message = first_message(reader, topic)
@@ -212,14 +249,10 @@ def _given_topic(reader: AnyReader, topic: str) -> CameraSource:
         raise InputError(f"the first message on {topic} cannot be read")
     if msgtype == POINTCLOUD2:
         return CameraSource("cloud", topic, cloud_layout(message), str(message.header.frame_id))
-    if str(message.encoding) not in DEPTH_ENCODINGS:
-        raise InputError(f"image topic {topic} has encoding {message.encoding}, not a depth "
-                         f"encoding ({', '.join(DEPTH_ENCODINGS)})")
-    info = _camera_info_for(topic, topics)
-    if info is None:
-        raise InputError(f"depth image topic {topic} has no CameraInfo topic in the bag")
-    return CameraSource("depth", topic, str(message.encoding), str(message.header.frame_id),
-                        info)
+    depth = _depth_source(topic, msgtype, message, topics)
+    if not isinstance(depth, CameraSource):
+        raise InputError(depth)
+    return depth
 
 
 # Frames -------------------------------------------------------------------------------------
@@ -310,8 +343,12 @@ class FrameReader:
                 points = cloud_xyz(message)
                 if points is None:  # a layout the fast copy does not cover
                     points = decode_cloud(message).xyz
+                # An ordered RealSense cloud marks pixels without depth by the origin.
+                points = without_origin_points(points)
             elif self._projector is None:
                 return BadFrame(index, log_time, "depth image before any CameraInfo")
+            elif self.source.kind == "compressed_depth":
+                points = self._projector.points(decode_compressed_depth(message)[0])
             else:
                 points = self._projector.points(depth_image_metres(message))
             stamp = message.header.stamp
@@ -369,45 +406,6 @@ def chain_to_base(transforms: dict[str, tuple[str, np.ndarray]], base_frame: str
         frame, parent_matrix = transforms[frame]
         matrix = parent_matrix @ matrix
     return None
-
-
-# Ground-truth sidecar (bags made by vineyard_nav.tools.bags.record) -------------------------
-def read_ground_truth(directory: Path) -> dict[float, dict[str, Any]] | None:
-    """Truth frames by stamp (microseconds), or None when the bag has no sidecar."""
-    path = directory / "ground_truth.json"
-    if not path.is_file():
-        return None
-    try:
-        frames = json.loads(path.read_text())["frames"]
-    except (ValueError, KeyError, TypeError):
-        return None
-    return {round(float(item["stamp"]), 6): item for item in frames}
-
-
-def compare_to_truth(records: list[dict[str, Any]],
-                     truth: dict[float, dict[str, Any]]) -> dict[str, Any]:
-    """Per-frame border errors against the recorded truth, matched by stamp (OK fits)."""
-    errors: dict[str, list[float]] = {key: [] for key in (
-        "left_intercept", "right_intercept", "left_angle_deg", "right_angle_deg")}
-    for record in records:
-        true = truth.get(round(record["stamp"], 6))
-        if true is None or record["status"] != "ok":
-            continue
-        for side in ("left", "right"):
-            line = true[f"{side}_border"]
-            intercept_error = abs(record[f"{side}_intercept"] - line["intercept"])
-            angle_error = abs(math.degrees(math.atan(record[f"{side}_slope"])
-                                           - math.atan(line["slope"])))
-            record[f"{side}_intercept_error"] = intercept_error
-            record[f"{side}_angle_error_deg"] = angle_error
-            errors[f"{side}_intercept"].append(intercept_error)
-            errors[f"{side}_angle_deg"].append(angle_error)
-    compared = len(errors["left_intercept"])
-    result: dict[str, Any] = {"frames_compared": compared}
-    for key, values in errors.items():
-        result[f"{key}_error_median"] = float(np.median(values)) if values else None
-        result[f"{key}_error_max"] = float(np.max(values)) if values else None
-    return result
 
 
 # Writing --------------------------------------------------------------------------------------

@@ -20,13 +20,12 @@ from vineyard_nav.tools.bags.bag_io import (
     Frame,
     FrameReader,
     InputError,
-    compare_to_truth,
     find_camera_source,
     open_bag,
-    read_ground_truth,
     resolve_bag,
     static_transforms,
 )
+from vineyard_nav.tools.bags.truth import compare_to_truth, read_ground_truth
 from vineyard_nav.tools.replay import PROGRAM
 from vineyard_nav.tools.replay.extrinsics import Extrinsics, mount_parameters
 from vineyard_nav.tools.replay.frame_processor import FrameProcessor

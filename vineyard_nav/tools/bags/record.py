@@ -1,21 +1,21 @@
 """Record the built-in simulator into a ROS 2 bag, with the ground truth the bag alone lacks.
 
     python -m vineyard_nav.tools.bags.record --scenario straight_1p5 --frames 30 \
-        --output bags/straight_cloud [--storage mcap|sqlite3] [--cloud] [--depth] [--lidar] \
-        [--resolution 424x240]
+        --output bags/straight_cloud [--storage mcap|sqlite3] [--cloud] [--ordered-cloud] \
+        [--depth] [--compressed-depth] [--aligned-depth] [--lidar] [--resolution 424x240]
 
 Drives Simulation directly (no ROS graph, so it is deterministic and as fast as the ray
 caster) with a small lateral P-law on the true pose, which keeps the rover in its row without
 involving the code under test. The bag holds what the rover would record: the camera stream
-(realsense2_camera topics and layouts), a Velodyne cloud, /tf_static, /cmd_vel and the true
-pose on /sim/ground_truth. ground_truth.json inside the bag folder gives, per frame, the true
-inner row borders in the rover frame, so offline replay can be scored.
+(realsense2_camera topics and layouts, camera_messages), a Velodyne cloud, /tf_static,
+/cmd_vel, the odometry on /platform/odom/filtered and the true pose on /sim/ground_truth.
+ground_truth.json inside the bag folder gives, per frame, the true inner row borders in the
+rover frame, so offline replay can be scored.
 """
 
 from __future__ import annotations
 
 import argparse
-import array
 import json
 import math
 import shutil
@@ -26,25 +26,35 @@ from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import CameraInfo, Image
 
 from vineyard_nav.core.transforms import OPTICAL_TO_BODY, CameraMount
 from vineyard_nav.paths import scenario_file
-from vineyard_nav.ros.messages import columns_to_cloud, make_header, make_twist, realsense_cloud
-from vineyard_nav.sim.camera import CameraFrame
-from vineyard_nav.sim.lidar import Lidar, LidarModel, LidarScan
+from vineyard_nav.ros.messages import make_header, make_twist, realsense_cloud
+from vineyard_nav.sim.lidar import Lidar, LidarModel
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.sim.world import VineyardWorld
 from vineyard_nav.tools.bags.bag_io import TYPESTORE, BagWriter, InputError, qos
+from vineyard_nav.tools.bags.camera_messages import (
+    ALIGNED_DEPTH_TOPIC,
+    ALIGNED_INFO_TOPIC,
+    CLOUD_TOPIC,
+    COLOUR_OPTICAL_FRAME,
+    COMPRESSED_DEPTH_TOPIC,
+    DEPTH_TOPIC,
+    INFO_TOPIC,
+    LIDAR_FRAME,
+    LIDAR_TOPIC,
+    OPTICAL_FRAME,
+    compressed_depth_messages,
+    depth_messages,
+    ordered_cloud,
+    stamped,
+    velodyne_cloud,
+)
+from vineyard_nav.tools.bags.field_recording import ODOMETRY_FRAME, ODOMETRY_TOPIC
 
-CLOUD_TOPIC = "/camera/camera/depth/color/points"
-DEPTH_TOPIC = "/camera/camera/depth/image_rect_raw"
-INFO_TOPIC = "/camera/camera/depth/camera_info"
-LIDAR_TOPIC = "/velodyne_points"
-OPTICAL_FRAME = "camera_depth_optical_frame"
 CAMERA_FRAME = "camera_link"
-LIDAR_FRAME = "velodyne"
 BASE_FRAME = "base_link"
 WORLD_FRAME = "world"
 # Fixed start of the recorded clock: the same command records the same messages.
@@ -54,7 +64,9 @@ START_NS = 1_750_000_000 * 10**9
 INNER_FACE_FRACTION = 0.425
 # Where the true border lines are fitted ahead of the rover: what the camera sees of a row.
 TRUTH_X_RANGE = (1.0, 5.0)
-STREAMS = ("cloud", "depth", "lidar")
+STREAMS = ("cloud", "ordered_cloud", "depth", "compressed_depth", "aligned_depth", "lidar")
+CAMERA_STREAMS = frozenset(STREAMS) - {"lidar"}
+IMAGE_STREAMS = frozenset(("ordered_cloud", "depth", "compressed_depth", "aligned_depth"))
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,7 @@ class RecordOptions:
     resolution: tuple[int, int] | None = None
     rate: float = 30.0
     lidar_rate: float = 10.0
+    compressed_encoding: str = "16UC1"
     speed: float = 0.4
     seed: int | None = None
     compress: bool = True
@@ -118,11 +131,6 @@ def steering(world: VineyardWorld, pose: tuple[float, float, float], speed: floa
 
 
 # Messages -------------------------------------------------------------------------------------
-def _stamp(header, nanoseconds: int):
-    header.stamp.sec, header.stamp.nanosec = divmod(nanoseconds, 10**9)
-    return header
-
-
 def quaternion_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation matrix (Shepperd's method, stable for every angle)."""
     m = rotation
@@ -157,9 +165,11 @@ def _transform(parent: str, child: str, matrix: np.ndarray, nanoseconds: int):
                                                        transform=transform)
 
 
-def tf_static(camera: CameraMount | None, lidar_to_base: np.ndarray | None, nanoseconds: int):
-    """base_link -> camera_link -> camera_depth_optical_frame, as realsense2_camera's URDF,
-    and base_link -> velodyne."""
+def tf_static(camera: CameraMount | None, lidar_to_base: np.ndarray | None, nanoseconds: int,
+              colour: bool = False):
+    """base_link -> camera_link -> camera_depth_optical_frame (and, with colour,
+    camera_color_optical_frame at the same pose: the simulator has one view), as
+    realsense2_camera's URDF, and base_link -> velodyne."""
     transforms = []
     if camera is not None:
         optical = np.eye(4)
@@ -167,41 +177,17 @@ def tf_static(camera: CameraMount | None, lidar_to_base: np.ndarray | None, nano
         transforms.append(_transform(BASE_FRAME, CAMERA_FRAME, camera.matrix(optical=False),
                                      nanoseconds))
         transforms.append(_transform(CAMERA_FRAME, OPTICAL_FRAME, optical, nanoseconds))
+        if colour:
+            transforms.append(_transform(CAMERA_FRAME, COLOUR_OPTICAL_FRAME, optical,
+                                         nanoseconds))
     if lidar_to_base is not None:
         transforms.append(_transform(BASE_FRAME, LIDAR_FRAME, lidar_to_base, nanoseconds))
     return TYPESTORE.types["tf2_msgs/msg/TFMessage"](transforms=transforms)
 
 
-def depth_messages(frame: CameraFrame, nanoseconds: int) -> tuple[Image, CameraInfo]:
-    """realsense2_camera's depth stream: 16UC1 millimetres plus its CameraInfo."""
-    depth = np.ascontiguousarray(frame.depth_image, dtype=np.uint16)
-    height, width = depth.shape
-    header = _stamp(make_header(OPTICAL_FRAME), nanoseconds)
-    image = Image(header=header, height=height, width=width, encoding="16UC1",
-                  is_bigendian=0, step=2 * width)
-    image.data = array.array("B", depth.tobytes())
-    k = frame.intrinsics
-    info = CameraInfo(header=header, height=height, width=width,
-                      distortion_model="plumb_bob")
-    info.d = [0.0] * 5
-    info.k = [float(v) for v in k.reshape(-1)]
-    info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    info.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
-    return image, info
-
-
-def velodyne_cloud(scan: LidarScan, nanoseconds: int):
-    """The velodyne driver's organised layout: x y z intensity (f4), ring (u2), time (f4)."""
-    columns = {"x": scan.x.ravel(), "y": scan.y.ravel(), "z": scan.z.ravel(),
-               "intensity": scan.intensity.ravel(), "ring": scan.ring.ravel(),
-               "time": scan.time.ravel()}
-    return columns_to_cloud(columns, _stamp(make_header(LIDAR_FRAME), nanoseconds),
-                            height=scan.x.shape[0])
-
-
-def odometry(state, nanoseconds: int) -> Odometry:
+def odometry(state, nanoseconds: int, frame_id: str = WORLD_FRAME) -> Odometry:
     message = Odometry()
-    message.header = _stamp(make_header(WORLD_FRAME), nanoseconds)
+    message.header = stamped(make_header(frame_id), nanoseconds)
     message.child_frame_id = BASE_FRAME
     position = message.pose.pose.position
     position.x, position.y, position.z = float(state.x), float(state.y), float(state.z)
@@ -241,11 +227,16 @@ def record(options: RecordOptions) -> Recording:
         raise InputError(f"streams must be among {', '.join(STREAMS)}, got {options.streams}")
     if options.frames < 1:
         raise InputError("--frames must be at least 1")
+    if {"cloud", "ordered_cloud"} <= set(options.streams):
+        raise InputError("--cloud and --ordered-cloud are one topic: record one of them")
+    if options.compressed_encoding not in ("16UC1", "32FC1"):
+        raise InputError(f"--compressed-encoding must be 16UC1 or 32FC1, got "
+                         f"{options.compressed_encoding}")
     _prepare_output(options)
     scenario = _scenario(options)
     simulation = Simulation.from_scenario(scenario)
     world = simulation.world
-    with_camera = bool({"cloud", "depth"} & set(options.streams))
+    with_camera = bool(CAMERA_STREAMS & set(options.streams))
     lidar = None
     if "lidar" in options.streams:
         # A VLP-16 turns 0.2 degrees per firing cycle at 10 Hz, 0.4 at 20 Hz.
@@ -256,7 +247,8 @@ def record(options: RecordOptions) -> Recording:
     with BagWriter(options.output, options.storage, options.compress) as bag:
         bag.write("/tf_static", "tf2_msgs/msg/TFMessage", START_NS,
                   tf_static(simulation.camera.mount if with_camera else None,
-                            lidar.lidar_to_base if lidar else None, START_NS),
+                            lidar.lidar_to_base if lidar else None, START_NS,
+                            colour="aligned_depth" in options.streams),
                   offered=qos(latched=True, depth=1))
         next_lidar = 0.0
         for index in range(options.frames):
@@ -265,7 +257,7 @@ def record(options: RecordOptions) -> Recording:
             state = simulation.rover.state
             pose = (state.x, state.y, state.yaw)
             if with_camera:
-                _write_camera(bag, simulation, options.streams, stamp)
+                _write_camera(bag, simulation, options, stamp)
             if lidar is not None and now >= next_lidar - 1e-9:
                 scan = lidar.scan(simulation.rover.base_to_world(), simulation.rng)
                 bag.write(LIDAR_TOPIC, "sensor_msgs/msg/PointCloud2", stamp,
@@ -273,6 +265,9 @@ def record(options: RecordOptions) -> Recording:
                 next_lidar += 1.0 / options.lidar_rate
             bag.write("/sim/ground_truth", "nav_msgs/msg/Odometry", stamp,
                       odometry(state, stamp))
+            # The rover's own odometry: the simulated wheels slip nothing, so the true motion.
+            bag.write(ODOMETRY_TOPIC, "nav_msgs/msg/Odometry", stamp,
+                      odometry(state, stamp, ODOMETRY_FRAME))
             linear, angular = steering(world, pose, options.speed)
             bag.write("/cmd_vel", "geometry_msgs/msg/Twist", stamp, make_twist(linear, angular))
             truth_frames.append({
@@ -288,17 +283,29 @@ def record(options: RecordOptions) -> Recording:
     return Recording(options.output, options.frames, size, truth_path)
 
 
-def _write_camera(bag: BagWriter, simulation: Simulation, streams: tuple[str, ...],
+def _write_camera(bag: BagWriter, simulation: Simulation, options: RecordOptions,
                   stamp: int) -> None:
-    frame = simulation.capture(with_images="depth" in streams)
+    streams = options.streams
+    frame = simulation.capture(with_images=bool(IMAGE_STREAMS & set(streams)))
     if "cloud" in streams:
-        header = _stamp(make_header(OPTICAL_FRAME), stamp)
+        header = stamped(make_header(OPTICAL_FRAME), stamp)
         bag.write(CLOUD_TOPIC, "sensor_msgs/msg/PointCloud2", stamp,
                   realsense_cloud(frame.points, frame.rgb, header))
-    if "depth" in streams:
+    elif "ordered_cloud" in streams:  # one driver publishes one of the two layouts
+        bag.write(CLOUD_TOPIC, "sensor_msgs/msg/PointCloud2", stamp, ordered_cloud(frame, stamp))
+    if "depth" in streams or "compressed_depth" in streams:
         image, info = depth_messages(frame, stamp)
         bag.write(INFO_TOPIC, "sensor_msgs/msg/CameraInfo", stamp, info)
-        bag.write(DEPTH_TOPIC, "sensor_msgs/msg/Image", stamp, image)
+        if "depth" in streams:
+            bag.write(DEPTH_TOPIC, "sensor_msgs/msg/Image", stamp, image)
+        if "compressed_depth" in streams:
+            compressed, _ = compressed_depth_messages(frame, stamp, options.compressed_encoding)
+            bag.write(COMPRESSED_DEPTH_TOPIC, "sensor_msgs/msg/CompressedImage", stamp,
+                      compressed)
+    if "aligned_depth" in streams:
+        image, info = depth_messages(frame, stamp, COLOUR_OPTICAL_FRAME)
+        bag.write(ALIGNED_INFO_TOPIC, "sensor_msgs/msg/CameraInfo", stamp, info)
+        bag.write(ALIGNED_DEPTH_TOPIC, "sensor_msgs/msg/Image", stamp, image)
 
 
 def _sidecar(options: RecordOptions, scenario: Scenario, simulation: Simulation,
@@ -309,6 +316,7 @@ def _sidecar(options: RecordOptions, scenario: Scenario, simulation: Simulation,
         "streams": list(options.streams),
         "resolution": [scenario.camera.width, scenario.camera.height],
         "rate": options.rate, "lidar_rate": options.lidar_rate,
+        "compressed_encoding": options.compressed_encoding,
         "camera_mount": {"x": mount.x, "y": mount.y, "z": mount.z, "roll": mount.roll,
                          "pitch": mount.pitch, "yaw": mount.yaw},
         "border_definition": (
@@ -338,7 +346,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", type=Path, required=True, help="bag directory to create")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--cloud", action="store_true", help="RealSense PointCloud2 (default)")
+    parser.add_argument("--ordered-cloud", action="store_true",
+                        help="RealSense organised PointCloud2 (ordered_pc), NaN without depth")
     parser.add_argument("--depth", action="store_true", help="16UC1 depth image + CameraInfo")
+    parser.add_argument("--compressed-depth", action="store_true",
+                        help="compressedDepth CompressedImage (image_transport) + CameraInfo")
+    parser.add_argument("--compressed-encoding", choices=("16UC1", "32FC1"), default="16UC1",
+                        help="what the compressedDepth stream encodes")
+    parser.add_argument("--aligned-depth", action="store_true",
+                        help="aligned_depth_to_color 16UC1 image + its CameraInfo")
     parser.add_argument("--lidar", action="store_true", help="Velodyne VLP-16 PointCloud2")
     parser.add_argument("--resolution", type=_resolution, default=None,
                         help="camera WIDTHxHEIGHT (default: the scenario's, 424x240)")
@@ -357,7 +373,8 @@ def options_from(arguments: argparse.Namespace) -> RecordOptions:
     return RecordOptions(
         scenario=arguments.scenario, frames=arguments.frames, output=arguments.output,
         storage=arguments.storage, streams=streams, resolution=arguments.resolution,
-        rate=arguments.rate, lidar_rate=arguments.lidar_rate, speed=arguments.speed,
+        rate=arguments.rate, lidar_rate=arguments.lidar_rate,
+        compressed_encoding=arguments.compressed_encoding, speed=arguments.speed,
         seed=arguments.seed, compress=not arguments.no_compress, overwrite=arguments.overwrite)
 
 

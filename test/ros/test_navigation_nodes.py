@@ -195,3 +195,88 @@ def test_fallback_node_turns_toward_the_last_trusted_row(executor, ros_context):
     last = peer.received["fallback/cmd_vel"][-1].twist
     assert last.angular.z == pytest.approx(0.4, abs=0.05) and last.linear.x == 0.0
     assert not peer.received["fallback/aligned"][-1].data
+
+
+@pytest.fixture(scope="module")
+def simulated_frame():
+    """One 424x240 capture of the default row, with its depth image, as the recorder takes it."""
+    from vineyard_nav.paths import scenario_file
+    from vineyard_nav.sim.scenario import Scenario
+    from vineyard_nav.sim.simulation import Simulation
+
+    simulation = Simulation.from_scenario(Scenario.from_yaml(scenario_file("straight_1p5")))
+    return simulation.capture(with_images=True)
+
+
+def test_row_detector_reads_compressed_depth_with_its_camera_info(executor, ros_context,
+                                                                 simulated_frame):
+    from sensor_msgs.msg import CameraInfo, CompressedImage
+
+    from vineyard_nav.tools.bags.camera_messages import compressed_depth_messages
+
+    detector = RowDetector(context=ros_context, parameter_overrides=[
+        Parameter("input", value="compressed_depth"),
+        *(Parameter(name, value=value) for name, value in CAMERA.items())])
+    executor.add_node(detector)
+    assert detector.sensor.topic == "/camera/camera/depth/image_rect_raw/compressedDepth"
+    peer = Peer(executor, ros_context)
+    peer.listen(String, "row/status")
+    peer.listen(PolygonStamped, "row/borders")
+    image_publisher = peer.node.create_publisher(CompressedImage, detector.sensor.topic, 10)
+    info_publisher = peer.node.create_publisher(CameraInfo, "/camera/camera/depth/camera_info",
+                                                10)
+    assert spin_until(executor, lambda: image_publisher.get_subscription_count() > 0
+                      and info_publisher.get_subscription_count() > 0)
+
+    def publish(format_text=None):
+        image, info = compressed_depth_messages(simulated_frame,
+                                                peer.node.get_clock().now().nanoseconds)
+        if format_text is not None:
+            image.format = format_text
+        info_publisher.publish(info)
+        spin_until(executor, lambda: detector.sensor.projector is not None, timeout=2.0)
+        image_publisher.publish(image)
+
+    publish()
+    assert peer.wait("row/status") and peer.wait("row/borders")
+    assert peer.received["row/status"][-1].data == "ok"
+    borders = polygon_to_lane(peer.received["row/borders"][-1])
+    assert 0.35 < borders.left.intercept < 0.75 and -0.75 < borders.right.intercept < -0.35
+    publish("16UC1; compressedDepth rvl")  # refused by name, the node carries on
+    assert spin_until(executor,
+                      lambda: peer.received["row/status"][-1].data == "invalid_input")
+    publish()
+    assert spin_until(executor, lambda: peer.received["row/status"][-1].data == "ok")
+    assert detector.rejected == 1
+
+
+class _QuietNode:
+    """Just what SensorInput asks of a node, to call its callbacks without DDS."""
+
+    def create_subscription(self, *arguments, **options):
+        return None
+
+
+def test_sensor_input_drops_the_origin_points_of_an_ordered_cloud(simulated_frame):
+    from vineyard_nav.ros.sensor_input import SensorInput
+    from vineyard_nav.tools.bags.camera_messages import ordered_cloud
+
+    frames, rejected = [], []
+    sensor = SensorInput(_QuietNode(), {"input": "cloud", "cloud_topic": "points",
+                                        "qos_reliability": "reliable", "qos_depth": 5},
+                         frames.append, lambda header, reason: rejected.append(reason),
+                         colour=True)
+    cloud = ordered_cloud(simulated_frame, 10**18)
+    records = np.frombuffer(bytes(cloud.data), "<f4").reshape(-1, 5).copy()
+    records[np.isnan(records[:, 0]), :3] = 0.0  # no depth as (0, 0, 0), not NaN
+    cloud.data = array.array("B", records.tobytes())
+    sensor._on_cloud(cloud, {})
+    assert not rejected
+    frame = frames[-1]
+    assert frame.pixels == 424 * 240
+    assert len(frame.points) == len(simulated_frame.points) < frame.pixels
+    assert not (frame.points == 0).all(axis=1).any()
+    assert len(frame.colours) == len(frame.points)
+    with pytest.raises(ValueError, match="input must be one of"):
+        SensorInput(_QuietNode(), {"input": "colour", "qos_reliability": "reliable",
+                                   "qos_depth": 5}, frames.append, print)

@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 
 from conftest import REPOSITORY, as_a_background_job, spin_until
 from vineyard_nav.cli import main as cli
-from vineyard_nav.tools.bags.bag_io import BagWriter, InputError, open_bag
+from vineyard_nav.tools.bags.bag_io import TYPESTORE, BagWriter, InputError, open_bag
 from vineyard_nav.tools.benchmarks.bench_replay import bench_replay, format_bench
 from vineyard_nav.tools.replay.extrinsics import mount_parameters
 from vineyard_nav.tools.replay.publish import _restamped
@@ -28,7 +28,11 @@ from vineyard_nav.tools.replay.settings import load_parameter_file
 BAGS = REPOSITORY / "bags"
 CLOUD_BAG, DEPTH_BAG, LIDAR_BAG = (BAGS / name for name in (
     "straight_cloud_mcap", "misaligned_depth_db3", "gappy_velodyne_mcap"))
+COMPRESSED_BAG, ORDERED_BAG, ALIGNED_BAG = (BAGS / name for name in (
+    "compressed_depth_mcap", "ordered_cloud_mcap", "aligned_depth_mcap"))
 CLOUD_TOPIC = "/camera/camera/depth/color/points"
+DEPTH_TOPIC = "/camera/camera/depth/image_rect_raw"
+COMPRESSED_TOPIC = DEPTH_TOPIC + "/compressedDepth"
 
 
 def replay(*arguments) -> int:
@@ -67,7 +71,8 @@ def median_errors(output: Path, bag: Path) -> dict[str, float]:
 
 
 # Offline --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("bag", [CLOUD_BAG, DEPTH_BAG, LIDAR_BAG], ids=lambda b: b.name)
+@pytest.mark.parametrize("bag", [CLOUD_BAG, DEPTH_BAG, LIDAR_BAG, COMPRESSED_BAG, ORDERED_BAG,
+                                 ALIGNED_BAG], ids=lambda b: b.name)
 def test_offline_replay_matches_ground_truth_and_writes_everything(bag, tmp_path, capsys):
     assert replay(bag, "--offline", "--output", tmp_path) == 0
     errors = median_errors(tmp_path, bag)
@@ -121,6 +126,99 @@ def test_depth_in_32fc1_metres_replays_like_16uc1_millimetres(tmp_path):
     assert replay(bag, "--offline", "--output", output) == 0
     summary = json.loads((output / "summary.json").read_text())
     assert summary["layout"] == "32FC1" and summary["bad_frames"] == 0
+    errors = median_errors(output, bag)
+    assert errors["intercept"] <= 0.10 and errors["angle"] <= 3.0
+
+
+def test_compressed_depth_in_32fc1_inverse_depth_replays_like_16uc1(tmp_path):
+    """The raw 16UC1 bag re-encoded as image_transport encodes a 32FC1 metres image."""
+    from vineyard_nav.core.compressed_depth import encode_compressed_depth
+
+    bag = tmp_path / "inverse_depth"
+    with open_bag(DEPTH_BAG) as reader, BagWriter(bag, "mcap") as writer:
+        for connection, timestamp, raw in reader.messages():
+            if connection.topic != DEPTH_TOPIC:
+                writer.write(connection.topic, connection.msgtype, timestamp, bytes(raw))
+                continue
+            image = reader.deserialize(raw, "sensor_msgs/msg/Image")
+            millimetres = image.data.view("<u2").reshape(image.height, image.width)
+            metres = np.where(millimetres > 0, millimetres * np.float32(1e-3), np.nan)
+            format_text, data = encode_compressed_depth(metres.astype(np.float32), "32FC1")
+            types = TYPESTORE.types
+            stamp = types["builtin_interfaces/msg/Time"](sec=image.header.stamp.sec,
+                                                         nanosec=image.header.stamp.nanosec)
+            compressed = types["sensor_msgs/msg/CompressedImage"](
+                header=types["std_msgs/msg/Header"](stamp=stamp,
+                                                    frame_id=image.header.frame_id),
+                format=format_text, data=np.frombuffer(data, np.uint8))
+            writer.write(COMPRESSED_TOPIC, "sensor_msgs/msg/CompressedImage", timestamp,
+                         compressed)
+    shutil.copy(DEPTH_BAG / "ground_truth.json", bag)
+    output = tmp_path / "out"
+    assert replay(bag, "--offline", "--output", output) == 0
+    summary = json.loads((output / "summary.json").read_text())
+    assert summary["kind"] == "compressed_depth" and summary["bad_frames"] == 0
+    assert summary["layout"] == "32FC1; compressedDepth png"
+    errors = median_errors(output, bag)
+    assert errors["intercept"] <= 0.10 and errors["angle"] <= 3.0
+
+
+def test_ordered_cloud_with_zero_points_for_no_depth_replays_like_nan(tmp_path):
+    """realsense2_camera marks pixels without depth by (0, 0, 0) as well as by NaN."""
+    def nan_to_zero(topic, index, raw, reader):
+        if topic != CLOUD_TOPIC:
+            return bytes(raw)
+        cloud = reader.deserialize(raw, "sensor_msgs/msg/PointCloud2")
+        records = cloud.data.view("<f4").reshape(-1, 5).copy()
+        assert np.isnan(records[:, :3]).any()
+        records[np.isnan(records[:, 0]), :3] = 0.0
+        cloud.data = records.view(np.uint8).reshape(-1)
+        return bytes(reader.typestore.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+
+    bag = copy_bag(ORDERED_BAG, tmp_path / "zeros", nan_to_zero)
+    shutil.copy(ORDERED_BAG / "ground_truth.json", bag)
+    outputs = {}
+    for name, source in (("nan", ORDERED_BAG), ("zero", bag)):
+        outputs[name] = tmp_path / name
+        assert replay(source, "--offline", "--output", outputs[name]) == 0
+    nan, zero = (json.loads((outputs[name] / "frames.json").read_text()) for name in outputs)
+    # Same points (the origin ones dropped), same fits.
+    assert [r["points"] for r in zero] == [r["points"] for r in nan]
+    for with_nan, with_zero in zip(nan, zero, strict=True):
+        assert with_zero["left_intercept"] == pytest.approx(with_nan["left_intercept"])
+        assert with_zero["right_slope"] == pytest.approx(with_nan["right_slope"])
+    assert median_errors(outputs["zero"], bag)["intercept"] <= 0.10
+
+
+def test_rvl_compressed_depth_frames_are_refused_by_name(tmp_path):
+    def to_rvl(topic, index, raw, reader):
+        if topic != COMPRESSED_TOPIC or index not in (4, 7):
+            return bytes(raw)
+        image = reader.deserialize(raw, "sensor_msgs/msg/CompressedImage")
+        image.format = "16UC1; compressedDepth rvl"
+        return bytes(reader.typestore.serialize_cdr(image, "sensor_msgs/msg/CompressedImage"))
+
+    bag = copy_bag(COMPRESSED_BAG, tmp_path / "rvl", to_rvl)
+    output = tmp_path / "out"
+    assert replay(bag, "--offline", "--output", output) == 0
+    summary = json.loads((output / "summary.json").read_text())
+    assert (summary["frames"], summary["bad_frames"]) == (10, 2)
+    assert "RVL" in " ".join(summary["bad_frame_reasons"])
+
+
+def test_a_bag_with_exactly_the_field_topics_replays(tmp_path):
+    from vineyard_nav.tools.bags.field_recording import field_topics
+
+    with open_bag(COMPRESSED_BAG) as reader:
+        extra = set(reader.topics) - set(field_topics())
+    bag = copy_bag(COMPRESSED_BAG, tmp_path / "field", skip_topics=extra)
+    with open_bag(bag) as reader:
+        assert set(reader.topics) == set(field_topics())
+    shutil.copy(COMPRESSED_BAG / "ground_truth.json", bag)  # to score it; replay needs none
+    output = tmp_path / "out"
+    assert replay(bag, "--offline", "--output", output) == 0
+    summary = json.loads((output / "summary.json").read_text())
+    assert summary["extrinsics"] == "tf_static" and summary["bad_frames"] == 0
     errors = median_errors(output, bag)
     assert errors["intercept"] <= 0.10 and errors["angle"] <= 3.0
 
@@ -285,7 +383,10 @@ def _interrupt(player: subprocess.Popen, grace: float = 30.0) -> str:
 @pytest.mark.parametrize(("bag", "overrides", "flags", "background"), [
     (CLOUD_BAG, {"max_frame_age": 0.0}, (), False),
     (DEPTH_BAG, {"input": "depth"}, ("--restamp",), True),
-], ids=["cloud_raw_bytes", "depth_restamped_background_job"])
+    (COMPRESSED_BAG, {"input": "compressed_depth"}, ("--restamp",), False),
+    (ORDERED_BAG, {"max_frame_age": 0.0}, (), False),
+], ids=["cloud_raw_bytes", "depth_restamped_background_job", "compressed_depth_restamped",
+        "ordered_cloud_raw_bytes"])
 def test_publish_mode_feeds_a_live_row_detector_and_stops_on_ctrl_c(
         bag, overrides, flags, background, executor, ros_context):
     from rclpy.node import Node

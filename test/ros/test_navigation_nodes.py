@@ -242,7 +242,7 @@ def test_row_detector_reads_compressed_depth_with_its_camera_info(executor, ros_
     assert peer.received["row/status"][-1].data == "ok"
     borders = polygon_to_lane(peer.received["row/borders"][-1])
     assert 0.35 < borders.left.intercept < 0.75 and -0.75 < borders.right.intercept < -0.35
-    publish("16UC1; compressedDepth rvl")  # refused by name, the node carries on
+    publish("16UC1; compressedDepth rvl")  # PNG bytes read as RVL: refused, the node carries on
     assert spin_until(executor,
                       lambda: peer.received["row/status"][-1].data == "invalid_input")
     publish()

@@ -190,20 +190,31 @@ def test_ordered_cloud_with_zero_points_for_no_depth_replays_like_nan(tmp_path):
     assert median_errors(outputs["zero"], bag)["intercept"] <= 0.10
 
 
-def test_rvl_compressed_depth_frames_are_refused_by_name(tmp_path):
+def test_rvl_compressed_depth_replays_like_png_and_broken_rvl_frames_are_named(tmp_path):
+    from vineyard_nav.core.compressed_depth import decode_compressed_depth, encode_compressed_depth
+
     def to_rvl(topic, index, raw, reader):
-        if topic != COMPRESSED_TOPIC or index not in (4, 7):
+        if topic != COMPRESSED_TOPIC:
             return bytes(raw)
         image = reader.deserialize(raw, "sensor_msgs/msg/CompressedImage")
-        image.format = "16UC1; compressedDepth rvl"
+        millimetres = np.round(decode_compressed_depth(image)[0] * 1000).astype(np.uint16)
+        image.format, data = encode_compressed_depth(millimetres, codec="rvl")
+        image.data = np.frombuffer(data if index != 7 else data[:200], np.uint8)
         return bytes(reader.typestore.serialize_cdr(image, "sensor_msgs/msg/CompressedImage"))
 
     bag = copy_bag(COMPRESSED_BAG, tmp_path / "rvl", to_rvl)
-    output = tmp_path / "out"
-    assert replay(bag, "--offline", "--output", output) == 0
-    summary = json.loads((output / "summary.json").read_text())
-    assert (summary["frames"], summary["bad_frames"]) == (10, 2)
+    outputs = {}
+    for name, source in (("png", COMPRESSED_BAG), ("rvl", bag)):
+        outputs[name] = tmp_path / name
+        assert replay(source, "--offline", "--output", outputs[name]) == 0
+    summary = json.loads((outputs["rvl"] / "summary.json").read_text())
+    assert summary["layout"] == "16UC1; compressedDepth rvl"
+    assert (summary["frames"], summary["bad_frames"]) == (11, 1)
     assert "RVL" in " ".join(summary["bad_frame_reasons"])
+    png, rvl = (json.loads((outputs[name] / "frames.json").read_text()) for name in outputs)
+    del png[7]  # the frame cut short in the RVL copy
+    assert [r["points"] for r in rvl] == [r["points"] for r in png]
+    assert [r["left_intercept"] for r in rvl] == pytest.approx([r["left_intercept"] for r in png])
 
 
 def test_a_bag_with_exactly_the_field_topics_replays(tmp_path):

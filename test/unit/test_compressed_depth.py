@@ -21,6 +21,7 @@ from vineyard_nav.core.compressed_depth import (
     quantisation,
 )
 from vineyard_nav.core.depth import without_origin_points
+from vineyard_nav.core.rvl import decode_rvl, decode_rvl_image, encode_rvl
 
 
 def message(format_text: str, data: bytes) -> SimpleNamespace:
@@ -116,8 +117,11 @@ def test_compressed_depth_is_told_from_ordinary_compressed_images():
 
 
 @pytest.mark.parametrize(("text", "data", "reason"), [
-    ("16UC1; compressedDepth rvl", b"\x00" * 40, "RVL"),
-    ("32FC1; compressedDepth rvl", b"\x00" * 40, "RVL"),
+    ("16UC1; compressedDepth rvl", b"\x00" * 40, "contains zero"),
+    ("16UC1; compressedDepth rvl", b"\x00" * 12 + struct.pack("<II", 1000, 1000) + b"\x00" * 8,
+     "more than its"),
+    ("16UC1; compressedDepth rvl", b"\x00" * 12 + struct.pack("<II", 4, 2) + b"\x00" * 8,
+     "ends after"),
     ("16UC1; compressedDepth zstd", b"\x00" * 40, "unsupported compressed depth format"),
     ("rgb8; compressedDepth png", b"\x00" * 40, "encoding 'rgb8'"),
     ("16UC1; compressedDepth png", b"\x00" * 12, "holds no image"),
@@ -148,3 +152,43 @@ def test_origin_points_are_no_data():
     np.testing.assert_array_equal(without_origin_points(points), points[1:3])
     assert without_origin_points(points[1:3]) is not None
     assert len(without_origin_points(np.zeros((0, 3), np.float32))) == 0
+
+
+def test_rvl_stream_worked_out_by_hand_decodes():
+    # Pixels 0 0 5 6: zeros 2 -> nibble 2; non-zeros 2 -> 2; delta +5 -> zigzag 10 -> nibbles
+    # 0xA (low 3 bits 2, more) then 1; delta +1 -> zigzag 2 -> 2. Five nibbles from the high
+    # end of one little-endian int32 word, zero padded: 0x22A12000.
+    stream = struct.pack("<I", 0x22A12000)
+    np.testing.assert_array_equal(decode_rvl(stream, 4), [0, 0, 5, 6])
+    assert encode_rvl(np.array([[0, 0], [5, 6]]))[8:] == stream
+    # A falling value: delta -6 -> zigzag 11 -> nibbles 0xB, 1.
+    np.testing.assert_array_equal(
+        decode_rvl(encode_rvl(np.array([[7, 1]]))[8:], 2), [7, 1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rvl_round_trips_runs_of_zeros_and_values_like_the_plugin_test(seed):
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(0, 10, size=2000)
+    values = rng.integers(0, 10, size=2000) * rng.integers(1, 6000, size=2000)
+    flat = np.repeat(values, lengths)[: 60 * 50].astype(np.uint16)
+    image = np.pad(flat, (0, 60 * 50 - flat.size)).reshape(60, 50)
+    image[0, :3] = (65535, 1, 65535)  # wrap-around deltas
+    np.testing.assert_array_equal(decode_rvl_image(encode_rvl(image)), image)
+    assert (decode_rvl_image(encode_rvl(np.zeros((3, 4), np.uint16))) == 0).all()
+
+
+def test_rvl_compressed_depth_decodes_like_png_in_both_encodings():
+    rng = np.random.default_rng(9)
+    millimetres = rng.integers(300, 9000, size=(30, 40)).astype(np.uint16)
+    millimetres[:10] = 0
+    png = decode_compressed_depth(message(*encode_compressed_depth(millimetres)))[0]
+    rvl_format, rvl_data = encode_compressed_depth(millimetres, codec="rvl")
+    assert rvl_format == "16UC1; compressedDepth rvl"
+    np.testing.assert_array_equal(decode_compressed_depth(message(rvl_format, rvl_data))[0], png)
+    metres = np.where(millimetres > 0, millimetres / np.float32(1000), np.nan).astype(np.float32)
+    png = decode_compressed_depth(message(*encode_compressed_depth(metres, "32FC1")))[0]
+    rvl = decode_compressed_depth(message(*encode_compressed_depth(metres, "32FC1",
+                                                                   codec="rvl")))[0]
+    np.testing.assert_array_equal(np.isnan(rvl), np.isnan(png))
+    np.testing.assert_allclose(rvl[~np.isnan(rvl)], png[~np.isnan(png)])

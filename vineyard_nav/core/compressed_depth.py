@@ -7,12 +7,12 @@ follows the plugin's codec.cpp and compression_common.h:
 
     int32   format           compressionFormat: INV_DEPTH = 0 (UNDEFINED = -1)
     float32 depthParam[2]    depthQuantA, depthQuantB (meaningful for 32FC1 only)
-    ...     PNG of a 16UC1 image
+    ...     PNG of a 16UC1 image, or for rvl: uint32 cols, uint32 rows, the RVL stream
 
 For 16UC1 the PNG holds the millimetres as they are (the plugin leaves the quantisation
 parameters unset, so they are ignored here). For 32FC1 it holds quantised inverse depth,
 v = A / depth + B with A = z0 (z0 + 1) and B = 1 - A / depth_max, so depth = A / (v - B)
-and v = 0 means no data. The RVL codec is not decoded: such frames are refused by name.
+and v = 0 means no data. RVL streams are decoded by core.rvl.
 
 The format string and the header are read from plain attributes (`format`, `data`), so the
 decoder takes rclpy messages, rosbags messages and test doubles alike.
@@ -26,6 +26,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+from vineyard_nav.core.rvl import decode_rvl_image, encode_rvl
 
 # compression_common.h: enum compressionFormat { UNDEFINED = -1, INV_DEPTH };
 INV_DEPTH = 0
@@ -102,16 +104,13 @@ def decode_compressed_depth(message: Any) -> tuple[np.ndarray, DepthFormat]:
     """A compressedDepth CompressedImage as float32 metres (NaN or 0 where there is no data:
     NaN for 32FC1, 0 for 16UC1, as the plugin's decoded Image has them) and its format.
 
-    Raises ValueError naming the problem for anything the plugin itself would not decode,
-    and for RVL, which this decoder does not implement.
+    Raises ValueError naming the problem for anything the plugin itself would not decode.
     """
     depth_format = parse_format(message.format)
-    if depth_format.codec == "rvl":
-        raise ValueError(f"compressed depth format '{message.format}' uses the RVL codec, "
-                         f"which is not supported (republish with png)")
     data = memoryview(message.data).cast("B") if len(message.data) else memoryview(b"")
     compression, quant_a, quant_b = read_header(data)
-    raw = _decode_png(data[HEADER_BYTES:])
+    payload = data[HEADER_BYTES:]
+    raw = _decode_png(payload) if depth_format.codec == "png" else decode_rvl_image(payload)
     if depth_format.encoding == "16UC1":
         return raw.astype(np.float32) * np.float32(0.001), depth_format
     if compression != INV_DEPTH:
@@ -142,7 +141,7 @@ def quantisation(depth_max: float = DEPTH_MAX,
 def encode_compressed_depth(depth: np.ndarray, encoding: str = "16UC1",
                             depth_max: float = DEPTH_MAX,
                             depth_quantization: float = DEPTH_QUANTIZATION,
-                            png_level: int = PNG_LEVEL) -> tuple[str, bytes]:
+                            png_level: int = PNG_LEVEL, codec: str = "png") -> tuple[str, bytes]:
     """(format, data) as the plugin's publisher makes them from a depth image.
 
     16UC1 takes uint16 millimetres, and values beyond depth_max become 0 as the plugin does;
@@ -165,8 +164,12 @@ def encode_compressed_depth(depth: np.ndarray, encoding: str = "16UC1",
         raise ValueError(f"compressed depth encodes 16UC1 or 32FC1, got '{encoding}'")
     if image.ndim != 2 or image.size == 0:
         raise ValueError(f"depth image must be a non-empty 2-D array, got shape {image.shape}")
+    header = HEADER.pack(INV_DEPTH, quant_a, quant_b)
+    if codec == "rvl":
+        return DepthFormat(encoding, "rvl").text(), header + encode_rvl(image)
+    if codec != "png":
+        raise ValueError(f"compressed depth codec must be png or rvl, got '{codec}'")
     ok, png = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, int(png_level)])
     if not ok:
         raise ValueError("PNG encoding of the depth image failed")
-    header = HEADER.pack(INV_DEPTH, quant_a, quant_b)
     return DepthFormat(encoding, "png").text(), header + png.tobytes()

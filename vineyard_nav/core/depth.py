@@ -93,14 +93,20 @@ class DepthProjector:
         return np.stack((self._ray_x[valid] * z, self._ray_y[valid] * z, z), axis=1)
 
 
-def without_origin_points(points: np.ndarray) -> np.ndarray:
-    """The points other than (0, 0, 0).
+def origin_free(points: np.ndarray) -> np.ndarray | None:
+    """The mask of the points other than (0, 0, 0), or None when there is none to drop.
 
     realsense2_camera's organised cloud (pointcloud.ordered_pc) keeps one point per pixel and
     marks pixels without depth by the sensor origin, which no real return can be; dropping
     them keeps the valid-point counts of the blind-view check honest.
     """
     if len(points) == 0:
-        return points
+        return None
     origin = (points[:, 0] == 0) & (points[:, 1] == 0) & (points[:, 2] == 0)
-    return points[~origin] if origin.any() else points
+    return ~origin if origin.any() else None
+
+
+def without_origin_points(points: np.ndarray) -> np.ndarray:
+    """The points other than (0, 0, 0) (see origin_free)."""
+    keep = origin_free(points)
+    return points if keep is None else points[keep]

@@ -22,7 +22,7 @@ from vineyard_nav.core.depth import (
     DepthProjector,
     Intrinsics,
     depth_image_metres,
-    without_origin_points,
+    origin_free,
 )
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
 
@@ -64,28 +64,24 @@ class SensorInput:
         self.stride = int(values.get("depth_stride", 1))
         self.camera_info: Intrinsics | None = None
         self.projector: DepthProjector | None = None
-        qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
-        events = external_subscription_events()
         if self.kind not in INPUTS:
             raise ValueError(f"input must be one of {', '.join(INPUTS)}, got '{self.kind}'")
-        if self.kind in ("depth", "compressed_depth"):
-            if self.kind == "depth":
-                self.topic = values["depth_topic"]
-                node.create_subscription(Image, self.topic, self._on_depth, qos,
-                                         event_callbacks=events, callback_group=callback_group)
-            else:
-                self.topic = values["compressed_depth_topic"]
-                node.create_subscription(CompressedImage, self.topic, self._on_compressed_depth,
-                                         qos, event_callbacks=events,
-                                         callback_group=callback_group)
+        qos = sensor_qos(values["qos_reliability"], values["qos_depth"])
+        message_type, topic_parameter, callback = {
+            "cloud": (PointCloud2, "cloud_topic", self._on_cloud),
+            "depth": (Image, "depth_topic", self._on_depth),
+            "compressed_depth": (CompressedImage, "compressed_depth_topic",
+                                 self._on_compressed_depth),
+        }[self.kind]
+        self.topic = values[topic_parameter]
+        node.create_subscription(message_type, self.topic, callback, qos,
+                                 event_callbacks=external_subscription_events(),
+                                 callback_group=callback_group)
+        if self.kind != "cloud":
             node.create_subscription(CameraInfo, values["camera_info_topic"],
                                      self._on_camera_info, qos,
                                      event_callbacks=external_subscription_events(),
                                      callback_group=callback_group)
-        else:
-            self.topic = values["cloud_topic"]
-            node.create_subscription(PointCloud2, self.topic, self._on_cloud, qos,
-                                     event_callbacks=events, callback_group=callback_group)
 
     def _on_cloud(self, message: PointCloud2, info: dict) -> None:
         try:
@@ -95,11 +91,10 @@ class SensorInput:
             return
         pixels = cloud.total_points if cloud.organised else None
         points, colours = cloud.xyz, cloud.packed_rgb
-        kept = without_origin_points(points)
-        if kept is not points:  # an ordered RealSense cloud: (0, 0, 0) is a pixel without depth
-            if colours is not None:
-                colours = colours[np.any(points != 0, axis=1)]
-            points = kept
+        keep = origin_free(points)  # an ordered RealSense cloud's pixels without depth
+        if keep is not None:
+            points = points[keep]
+            colours = colours[keep] if colours is not None else None
         self.on_frame(SensorFrame(message.header, points, colours, pixels,
                                   info if isinstance(info, dict) else {}))
 

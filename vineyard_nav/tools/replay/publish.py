@@ -75,7 +75,8 @@ def publish(bag: Path, options: PublishOptions, context=None) -> int:
             stamps = (", re-stamped" if options.restamp else " with the recorded stamps (the "
                       "row detector then needs max_frame_age 0)")
             print(f"{PROGRAM}: playing {source.describe()} at {options.rate:g}x"
-                  f"{', looping' if options.loop else ''}{stamps}", file=sys.stderr, flush=True)
+                  f"{', looping' if options.loop else ''}{stamps}; the row detector reads it "
+                  f"with input {source.kind}", file=sys.stderr, flush=True)
             while passes == 0 or options.loop:
                 _play_once(reader, publishers, options, published)
                 passes += 1

@@ -217,19 +217,27 @@ def test_rvl_compressed_depth_replays_like_png_and_broken_rvl_frames_are_named(t
     assert [r["left_intercept"] for r in rvl] == pytest.approx([r["left_intercept"] for r in png])
 
 
-def test_a_bag_with_exactly_the_field_topics_replays(tmp_path):
+@pytest.mark.parametrize("camera", ["compressed_depth", "depth", "aligned_depth", "cloud"])
+def test_a_bag_with_exactly_the_field_topics_replays(camera, tmp_path):
+    """What `ros2 bag record` with the documented topics gives, for each camera stream."""
     from vineyard_nav.tools.bags.field_recording import field_topics
+    from vineyard_nav.tools.bags.record import RecordOptions, record
 
-    with open_bag(COMPRESSED_BAG) as reader:
-        extra = set(reader.topics) - set(field_topics())
-    bag = copy_bag(COMPRESSED_BAG, tmp_path / "field", skip_topics=extra)
+    recorded = tmp_path / "recorded"
+    record(RecordOptions(frames=5, output=recorded, streams=(camera,), rate=10.0,
+                         resolution=(212, 120) if camera == "cloud" else None))
+    with open_bag(recorded) as reader:
+        extra = set(reader.topics) - set(field_topics(camera))
+    bag = copy_bag(recorded, tmp_path / "field", skip_topics=extra)
     with open_bag(bag) as reader:
-        assert set(reader.topics) == set(field_topics())
-    shutil.copy(COMPRESSED_BAG / "ground_truth.json", bag)  # to score it; replay needs none
+        assert set(reader.topics) == set(field_topics(camera))
+    shutil.copy(recorded / "ground_truth.json", bag)  # to score it; replay needs none
     output = tmp_path / "out"
     assert replay(bag, "--offline", "--output", output) == 0
     summary = json.loads((output / "summary.json").read_text())
+    assert summary["kind"] == ("depth" if camera == "aligned_depth" else camera)
     assert summary["extrinsics"] == "tf_static" and summary["bad_frames"] == 0
+    assert summary["frames"] == 5
     errors = median_errors(output, bag)
     assert errors["intercept"] <= 0.10 and errors["angle"] <= 3.0
 

@@ -33,6 +33,7 @@ COMPRESSED_BAG, ORDERED_BAG, ALIGNED_BAG = (BAGS / name for name in (
 CLOUD_TOPIC = "/camera/camera/depth/color/points"
 DEPTH_TOPIC = "/camera/camera/depth/image_rect_raw"
 COMPRESSED_TOPIC = DEPTH_TOPIC + "/compressedDepth"
+ALIGNED_TOPIC = "/camera/camera/aligned_depth_to_color/image_raw"
 
 
 def replay(*arguments) -> int:
@@ -404,8 +405,11 @@ def _interrupt(player: subprocess.Popen, grace: float = 30.0) -> str:
     (DEPTH_BAG, {"input": "depth"}, ("--restamp",), True),
     (COMPRESSED_BAG, {"input": "compressed_depth"}, ("--restamp",), False),
     (ORDERED_BAG, {"max_frame_age": 0.0}, (), False),
+    (ALIGNED_BAG, {"input": "depth", "depth_topic": ALIGNED_TOPIC,
+                   "camera_info_topic": ALIGNED_TOPIC.rsplit("/", 1)[0] + "/camera_info"},
+     ("--restamp",), False),
 ], ids=["cloud_raw_bytes", "depth_restamped_background_job", "compressed_depth_restamped",
-        "ordered_cloud_raw_bytes"])
+        "ordered_cloud_raw_bytes", "aligned_depth_restamped"])
 def test_publish_mode_feeds_a_live_row_detector_and_stops_on_ctrl_c(
         bag, overrides, flags, background, executor, ros_context):
     from rclpy.node import Node

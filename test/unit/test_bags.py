@@ -208,3 +208,23 @@ def test_field_recording_line_is_the_one_documented():
         assert " ".join(field_topics(camera)[:-3]) in readme
     with pytest.raises(ValueError, match="camera stream"):
         field_topics("colour")
+
+
+def test_a_colour_compressed_image_is_no_depth_source(tmp_path):
+    from sensor_msgs.msg import CameraInfo, CompressedImage
+
+    from vineyard_nav.tools.bags.bag_io import BagWriter
+
+    path = tmp_path / "colour"
+    with BagWriter(path, "mcap") as writer:
+        image = CompressedImage(format="rgb8; jpeg compressed bgr8")
+        image.data = b"\xff\xd8\xff" + bytes(40)
+        writer.write("/camera/camera/color/image_raw/compressed",
+                     "sensor_msgs/msg/CompressedImage", 1, image)
+        writer.write("/camera/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", 1,
+                     CameraInfo(width=4, height=3, k=[1.0, 0, 2, 0, 1.0, 1.5, 0, 0, 1]))
+    with open_bag(path) as reader:
+        with pytest.raises(InputError, match="no usable camera topic"):
+            find_camera_source(reader)
+        with pytest.raises(InputError, match="not compressedDepth"):
+            find_camera_source(reader, "/camera/camera/color/image_raw/compressed")

@@ -214,7 +214,8 @@ def _depth_source(topic: str, msgtype: str, message: Any,
 
 def find_camera_source(reader: AnyReader, topic: str | None = None) -> CameraSource:
     """The camera stream: the given topic, else a camera cloud, a depth image + CameraInfo,
-    or any other cloud (a lidar), in that order of preference."""
+    a compressedDepth image + CameraInfo, or any other cloud (a lidar), in that order of
+    preference. Colour CompressedImages (jpeg, png of rgb8) are never a camera source."""
     topics = reader.topics
     if not topics or reader.message_count == 0:
         raise InputError("the bag is empty (no messages)")

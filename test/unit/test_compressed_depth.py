@@ -93,6 +93,13 @@ def test_round_trips_on_an_rclpy_message():
     assert (np.abs(depth[valid] - metres[valid]) <= metres[valid] ** 2 / 10100.0 + 1e-4).all()
 
 
+def test_mono16_is_millimetres_like_16uc1():
+    format_text, data = encode_compressed_depth(np.array([[1500, 0]], np.uint16), "mono16")
+    assert format_text == "mono16; compressedDepth png"
+    depth, _ = decode_compressed_depth(message(format_text, data))
+    np.testing.assert_allclose(depth, [[1.5, 0.0]])
+
+
 def test_16uc1_beyond_depth_max_becomes_no_data_as_the_plugin_does():
     _, data = encode_compressed_depth(np.array([[9999, 10001]], np.uint16), depth_max=10.0)
     depth, _ = decode_compressed_depth(message("16UC1; compressedDepth png", data))
@@ -105,6 +112,7 @@ def test_16uc1_beyond_depth_max_becomes_no_data_as_the_plugin_does():
     ("16UC1; compressedDepth", ("16UC1", "png")),  # a bare name means png
     ("16UC1", ("16UC1", "png")),  # the oldest publishers wrote no codec at all
     ("16UC1; compressedDepth rvl", ("16UC1", "rvl")),
+    ("mono16; compressedDepth png", ("mono16", "png")),  # any 16-bit encoding, as codec.cpp
 ])
 def test_format_strings_read_as_codec_cpp_reads_them(text, expected):
     parsed = parse_format(text)

@@ -39,7 +39,9 @@ HEADER_BYTES = HEADER.size  # 12
 DEPTH_MAX = 10.0
 DEPTH_QUANTIZATION = 100.0
 PNG_LEVEL = 3
-ENCODINGS = ("16UC1", "32FC1")
+# codec.cpp goes by bit depth: any single-channel 16-bit encoding is millimetres.
+MILLIMETRE_ENCODINGS = ("16UC1", "mono16")
+ENCODINGS = (*MILLIMETRE_ENCODINGS, "32FC1")
 CODECS = ("png", "rvl")
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -48,7 +50,7 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 class DepthFormat:
     """What the `format` string says: the depth image's encoding and the codec inside."""
 
-    encoding: str  # 16UC1 or 32FC1
+    encoding: str  # 16UC1 (or mono16) or 32FC1
     codec: str  # png or rvl
 
     def text(self) -> str:
@@ -111,7 +113,7 @@ def decode_compressed_depth(message: Any) -> tuple[np.ndarray, DepthFormat]:
     compression, quant_a, quant_b = read_header(data)
     payload = data[HEADER_BYTES:]
     raw = _decode_png(payload) if depth_format.codec == "png" else decode_rvl_image(payload)
-    if depth_format.encoding == "16UC1":
+    if depth_format.encoding in MILLIMETRE_ENCODINGS:
         return raw.astype(np.float32) * np.float32(0.001), depth_format
     if compression != INV_DEPTH:
         raise ValueError(f"32FC1 compressed depth has compression format {compression}, "
@@ -147,7 +149,7 @@ def encode_compressed_depth(depth: np.ndarray, encoding: str = "16UC1",
     16UC1 takes uint16 millimetres, and values beyond depth_max become 0 as the plugin does;
     32FC1 takes float32 metres, and non-finite, non-positive or too far values become 0.
     """
-    if encoding == "16UC1":
+    if encoding in MILLIMETRE_ENCODINGS:
         millimetres = np.array(depth, dtype=np.uint16, copy=True)
         millimetres[millimetres > np.uint16(int(depth_max * 1000.0))] = 0
         image, quant_a, quant_b = millimetres, 0.0, 0.0
@@ -161,7 +163,7 @@ def encode_compressed_depth(depth: np.ndarray, encoding: str = "16UC1",
         # C++ converts float to unsigned short by truncation.
         image[valid] = np.clip(values, 0, 65535).astype(np.uint16)
     else:
-        raise ValueError(f"compressed depth encodes 16UC1 or 32FC1, got '{encoding}'")
+        raise ValueError(f"compressed depth encodes {', '.join(ENCODINGS)}, got '{encoding}'")
     if image.ndim != 2 or image.size == 0:
         raise ValueError(f"depth image must be a non-empty 2-D array, got shape {image.shape}")
     header = HEADER.pack(INV_DEPTH, quant_a, quant_b)

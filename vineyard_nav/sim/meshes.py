@@ -117,6 +117,23 @@ def rotation_z(yaw: np.ndarray) -> np.ndarray:
     )
 
 
+def rotation_z_to(directions: np.ndarray) -> np.ndarray:
+    """Stack of rotations (K, 3, 3) taking +z to each unit direction (K, 3), by Rodrigues'
+    formula about z x d; a template built along z (cylinders) then points along d."""
+    directions = np.asarray(directions, dtype=np.float64)
+    directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    axis_x, axis_y, cosine = -directions[:, 1], directions[:, 0], directions[:, 2]
+    zero = np.zeros_like(cosine)
+    skew = np.stack(
+        [np.stack([zero, zero, axis_y], -1), np.stack([zero, zero, -axis_x], -1),
+         np.stack([-axis_y, axis_x, zero], -1)],
+        axis=-2,
+    )
+    # 1 / (1 + cos) blows up for d = -z; no template here ever points straight down.
+    factor = 1.0 / np.maximum(1.0 + cosine, 1e-9)
+    return np.eye(3)[None] + skew + (skew @ skew) * factor[:, None, None]
+
+
 def instance(
     template: tuple[np.ndarray, np.ndarray],
     scale: np.ndarray,

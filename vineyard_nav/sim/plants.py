@@ -1,8 +1,8 @@
 """Vines, trellis posts and the pergola roof: the geometry a row follower must see through.
 
-A vine is a thin trunk plus a canopy of overlapping lumpy ellipsoids; fewer, smaller blobs at
-low density leave the holes through which a depth camera sees the next row, which is what
-makes real vine walls hard to fit lines to.
+A vine is a thin trunk, possibly leaning, plus a canopy of overlapping lumpy ellipsoids
+(sim.canopy); fewer, smaller blobs at low density leave the holes through which a depth camera
+sees the next row, which is what makes real vine walls hard to fit lines to.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vineyard_nav.sim.canopy import CANOPY_COLOURS, ELLIPSOID, add_canopy, plant_canopies
 from vineyard_nav.sim.centerline import Polyline
 from vineyard_nav.sim.collision import Shape
 from vineyard_nav.sim.meshes import (
@@ -19,25 +20,21 @@ from vineyard_nav.sim.meshes import (
     Material,
     MeshBuilder,
     cylinder_template,
-    ellipsoid_template,
     instance,
     rotation_z,
+    rotation_z_to,
     vary_colour,
 )
 from vineyard_nav.sim.scenario import PergolaSettings, PlantSettings, PostSettings
 from vineyard_nav.sim.terrain import Terrain
 
-ELLIPSOID = ellipsoid_template()
 CYLINDER = cylinder_template(CYLINDER_SIDES)
 TRUNK_COLOUR = (95, 70, 50)
 POST_COLOUR = (120, 105, 85)
-CANOPY_COLOURS = np.array([(55, 110, 35), (75, 130, 40), (45, 95, 30), (90, 140, 55)])
 PERGOLA_CELL = 0.7
-CANOPY_CELL_LENGTH = 0.4
-CANOPY_CELL_HEIGHT = 0.33
 SUNK = 0.05
-# The solid part of a blob for collisions: its outer shell is a few leaves a rover brushes.
-CANOPY_COLLISION_FRACTION = 0.6
+# A leaning trunk's collision circle sits where it crosses this height (a rover's bumper).
+BUMPER_HEIGHT = 0.2
 
 
 @dataclass(frozen=True)
@@ -77,11 +74,20 @@ def add_plants(
     terrain: Terrain,
     rng: np.random.Generator,
 ) -> PlantGeometry:
-    """Place vines on every row, add their meshes, return their layout and collision shapes."""
+    """Place vines on every row, add their meshes, return their layout and collision shapes.
+
+    Plant-to-plant variety (canopy shapes, trunk lean) draws from a stream of its
+    own spawned from rng, and so do the canopies of a varied or non-vsp row, so how much the
+    vines vary never moves one (the uniform vsp row keeps drawing its canopies from rng, as it
+    always has).
+    """
     explicit_missing = set(settings.missing)
     plants: list[Plant] = []
     circles: list[tuple[float, float, float, Shape]] = []
     boxes: list[tuple[float, float, float, float, float, Shape]] = []
+    variety_rng, own_canopy_rng = rng.spawn(2)
+    plain = settings.variety.uniform_canopy and settings.trellis == "vsp"
+    canopy_rng = rng if plain else own_canopy_rng
     trunk_top = max(settings.trunk_height, pergola.height if pergola.enabled else 0.0)
     for row_index in sorted(rows):
         row = rows[row_index]
@@ -93,6 +99,8 @@ def add_plants(
         )
         lateral_jitter = rng.normal(0.0, 0.25 * settings.jitter, count)
         random_missing = rng.random(count) < settings.missing_fraction
+        canopies = plant_canopies(settings, count, variety_rng)
+        leans = _trunk_leans(settings.variety.trunk_lean_deg, count, variety_rng)
         for index in range(count):
             if random_missing[index] or (row_index, index) in explicit_missing:
                 continue
@@ -105,13 +113,21 @@ def add_plants(
             plants.append(Plant(name, row_index, index, float(x), float(y), float(along[index]),
                                 heading))
             radius = settings.trunk_radius * rng.uniform(0.8, 1.2)
-            _add_trunk(builder, x, y, radius, trunk_top, terrain, object_number, rng)
-            circles.append((float(x), float(y), radius, Shape(name, "trunk")))
-            footprint = _add_canopy(
-                builder, x, y, heading, settings, terrain, object_number, rng
-            )
+            foot = _add_trunk(builder, x, y, radius, trunk_top, leans[index], terrain,
+                              object_number, rng)
+            circles.append((*foot, radius, Shape(name, "trunk")))
+            footprint = add_canopy(builder, x, y, heading, canopies[index], settings, terrain,
+                                   object_number, canopy_rng, variety_rng)
             boxes.append((*footprint, Shape(name, "canopy")))
     return PlantGeometry(tuple(plants), circles, boxes)
+
+
+def _trunk_leans(largest_deg: float, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(count, 2) tilt from vertical (uniform up to the largest) and azimuth, in radians."""
+    if largest_deg <= 0.0:
+        return np.zeros((count, 2))
+    tilt = rng.uniform(0.0, math.radians(largest_deg), count)
+    return np.stack([tilt, rng.uniform(0.0, 2.0 * math.pi, count)], axis=1)
 
 
 def _add_trunk(
@@ -120,99 +136,42 @@ def _add_trunk(
     y: float,
     radius: float,
     height: float,
+    lean: np.ndarray,
     terrain: Terrain,
     object_number: int,
     rng: np.random.Generator,
-) -> None:
+) -> tuple[float, float]:
+    """Add a trunk whose top is at (x, y), where the vine is tied to its wire; a leaning trunk
+    (lean: tilt, azimuth) stands with its foot displaced. Returns the plan-view position of
+    the trunk at BUMPER_HEIGHT, where a rover would hit it."""
     base = float(terrain.height(x, y)) - SUNK
     # Two stacked, slightly offset segments make the trunk gnarled instead of a perfect rod.
     kink = rng.normal(0.0, 0.3 * radius, 2)
     lower = height * rng.uniform(0.4, 0.6)
     scales = np.array([[radius, radius, lower + SUNK], [radius * 0.9, radius * 0.9,
                                                           height - lower + 0.02]])
-    translations = np.array([[x, y, base], [x + kink[0], y + kink[1], base + lower + SUNK]])
-    vertices, triangles = instance(CYLINDER, scales, rotation_z(np.zeros(2)), translations)
+    tilt, azimuth = float(lean[0]), float(lean[1])
+    if tilt == 0.0:
+        translations = np.array([[x, y, base], [x + kink[0], y + kink[1], base + lower + SUNK]])
+        rotations = rotation_z(np.zeros(2))
+        foot = (float(x), float(y))
+    else:
+        # Lengths along the tilted axis stretch by 1 / cos(tilt) so the top keeps its height.
+        axis = np.array([math.sin(tilt) * math.cos(azimuth), math.sin(tilt) * math.sin(azimuth),
+                         math.cos(tilt)])
+        stretch = 1.0 / axis[2]
+        scales[:, 2] *= stretch
+        start = np.array([x, y, base]) - (height + SUNK) * stretch * axis
+        start[2] = base
+        joint = start + (lower + SUNK) * stretch * axis + np.array([kink[0], kink[1], 0.0])
+        translations = np.stack([start, joint])
+        rotations = rotation_z_to(np.stack([axis, axis]))
+        at_bumper = start + (BUMPER_HEIGHT + SUNK) * stretch * axis
+        foot = (float(at_bumper[0]), float(at_bumper[1]))
+    vertices, triangles = instance(CYLINDER, scales, rotations, translations)
     colours = vary_colour(TRUNK_COLOUR, len(triangles), 0.1, rng)
     builder.add(vertices, triangles, Material.TRUNK, colours, object_number)
-
-
-def _add_canopy(
-    builder: MeshBuilder,
-    x: float,
-    y: float,
-    heading: float,
-    settings: PlantSettings,
-    terrain: Terrain,
-    object_number: int,
-    rng: np.random.Generator,
-) -> tuple[float, float, float, float, float]:
-    """A hedge-like foliage wall over the plant's stretch of row; returns its solid
-    plan-view footprint box.
-
-    Blobs sit on a jittered grid (cells along the row x layers up the canopy band) so the wall
-    is continuous like a trained vertical shoot position canopy; each cell is filled with
-    probability rising with density, and a few shoots stick out into the lane, so the inner
-    edge is ragged and low density leaves see-through holes.
-    """
-    density = settings.canopy_density
-    band_bottom, band_top = settings.canopy_bottom, settings.canopy_top
-    columns = max(2, round(settings.spacing / CANOPY_CELL_LENGTH))
-    layers = max(2, round((band_top - band_bottom) / CANOPY_CELL_HEIGHT))
-    cell_length = settings.spacing / columns
-    cell_height = (band_top - band_bottom) / layers
-    column, layer = (g.ravel() for g in np.meshgrid(np.arange(columns), np.arange(layers)))
-    filled = rng.random(len(column)) < 0.3 + 0.7 * density
-    filled[rng.integers(0, len(column))] = True
-    column, layer = column[filled], layer[filled]
-    shoots = rng.poisson(1.5 * density + 0.5)
-    count = len(column) + shoots
-    along = np.concatenate([
-        (column + 0.5) * cell_length - 0.5 * settings.spacing
-        + rng.uniform(-0.3, 0.3, len(column)) * cell_length,
-        rng.uniform(-0.5, 0.5, shoots) * settings.spacing,
-    ])
-    height = np.concatenate([
-        band_bottom + (layer + 0.5) * cell_height + rng.uniform(-0.3, 0.3, len(column))
-        * cell_height,
-        rng.uniform(band_bottom + 0.3 * cell_height, band_top - 0.3 * cell_height, shoots),
-    ])
-    size = 0.75 + 0.25 * density
-    half_along = rng.uniform(0.55, 0.85, count) * cell_length * size
-    half_height = rng.uniform(0.5, 0.8, count) * cell_height * size
-    half_across = rng.uniform(0.35, 0.5, count) * settings.canopy_width
-    across = rng.normal(0.0, 0.08 * settings.canopy_width, count)
-    shoot_side = rng.choice([-1.0, 1.0], shoots)
-    across[len(column):] = shoot_side * rng.uniform(0.2, 0.35, shoots) * settings.canopy_width
-    cos_h, sin_h = math.cos(heading), math.sin(heading)
-    centre_x = x + along * cos_h - across * sin_h
-    centre_y = y + along * sin_h + across * cos_h
-    ground = float(terrain.height(x, y))
-    translations = np.stack([centre_x, centre_y, ground + height], axis=1)
-    scales = np.stack([half_along, half_across, half_height], axis=1)
-    yaws = heading + rng.uniform(-0.3, 0.3, count)
-    jitter = rng.uniform(0.75, 1.25, (count, len(ELLIPSOID[0])))
-    vertices, triangles = instance(ELLIPSOID, scales, rotation_z(yaws), translations, jitter)
-    base_colours = CANOPY_COLOURS[rng.integers(0, len(CANOPY_COLOURS), count)]
-    per_triangle = np.repeat(base_colours, len(ELLIPSOID[1]), axis=0)
-    colours = np.clip(
-        per_triangle * rng.normal(1.0, 0.12, (len(triangles), 1)), 0, 255
-    ).astype(np.uint8)
-    builder.add(vertices, triangles, Material.CANOPY, colours, object_number)
-    # Shoots are a few soft leaves a rover brushes aside: only the wall counts as solid.
-    wall = slice(0, len(column))
-    solid = CANOPY_COLLISION_FRACTION
-    along_min = float(np.min(along[wall] - solid * half_along[wall]))
-    along_max = float(np.max(along[wall] + solid * half_along[wall]))
-    across_min = float(np.min(across[wall] - solid * half_across[wall]))
-    across_max = float(np.max(across[wall] + solid * half_across[wall]))
-    middle_along, middle_across = 0.5 * (along_min + along_max), 0.5 * (across_min + across_max)
-    return (
-        x + middle_along * cos_h - middle_across * sin_h,
-        y + middle_along * sin_h + middle_across * cos_h,
-        0.5 * (along_max - along_min),
-        0.5 * (across_max - across_min),
-        heading,
-    )
+    return foot
 
 
 def add_posts(

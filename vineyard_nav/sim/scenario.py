@@ -23,6 +23,10 @@ from typing import Any
 import yaml
 
 from vineyard_nav.core.geometry import LaneMode
+from vineyard_nav.sim.variety import (
+    TRELLIS_FORMS,
+    VarietySettings,
+)
 
 ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
@@ -92,7 +96,11 @@ class RowSettings:
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """Vine layout and appearance; canopy heights are above the local ground."""
+    """Vine layout and appearance; canopy heights are above the local ground.
+
+    trellis picks the canopy form (TRELLIS_FORMS) and variety the plant-to-plant variation;
+    their defaults are a uniform vertical-shoot-positioned row.
+    """
 
     spacing: float = 1.1
     jitter: float = 0.08
@@ -104,8 +112,11 @@ class PlantSettings:
     canopy_density: float = 0.8
     missing_fraction: float = 0.0
     missing: tuple[tuple[int, int], ...] = ()
+    trellis: str = "vsp"
+    variety: VarietySettings = field(default_factory=VarietySettings)
 
     def __post_init__(self) -> None:
+        _require(self.trellis in TRELLIS_FORMS, f"plants.trellis must be one of {TRELLIS_FORMS}")
         _require(0.3 <= self.spacing <= 5.0, "plants.spacing must be within [0.3, 5] m")
         _require(
             0.0 <= self.jitter <= 0.4 * self.spacing,

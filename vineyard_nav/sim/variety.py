@@ -1,0 +1,53 @@
+"""Scenario settings for vegetation variety: uneven vines in several trellis forms.
+
+Every default reproduces the uniform summer vineyard the simulator started with, so a scenario
+file that does not mention these settings builds exactly the world it always built. They live
+beside scenario.py (which nests them) to keep each module short.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# vsp: vertical shoot positioning, a narrow trained wall; hedge: a taller, wider, box-trimmed
+# wall filled across its width; sprawl: shoots left to hang from a high wire, so the canopy
+# widens upward and is narrow at rover height.
+TRELLIS_FORMS = ("vsp", "hedge", "sprawl")
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+@dataclass(frozen=True)
+class VarietySettings:
+    """Plant-to-plant variation of the vines; zero everywhere is a row of identical twins.
+
+    vigour_spread is the standard deviation of a per-plant vigour scale around 1 (vigour sizes
+    the canopy band, its width and its leaf density); weak_fraction is the share of weak vines
+    with vigour 0.25-0.55; width_spread and height_spread vary canopy width (relative) and the
+    canopy bottom and top (metres) per plant; lumpiness (0-1) makes blobs uneven in size and
+    shape; trunk_lean_deg is the largest tilt of a trunk from vertical.
+    """
+
+    vigour_spread: float = 0.0
+    weak_fraction: float = 0.0
+    width_spread: float = 0.0
+    height_spread: float = 0.0
+    lumpiness: float = 0.0
+    trunk_lean_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        _require(0.0 <= self.vigour_spread <= 0.5, "plants.variety.vigour_spread in [0, 0.5]")
+        _require(0.0 <= self.weak_fraction <= 0.6, "plants.variety.weak_fraction in [0, 0.6]")
+        _require(0.0 <= self.width_spread <= 0.5, "plants.variety.width_spread in [0, 0.5]")
+        _require(0.0 <= self.height_spread <= 0.4, "plants.variety.height_spread in [0, 0.4] m")
+        _require(0.0 <= self.lumpiness <= 1.0, "plants.variety.lumpiness must be in [0, 1]")
+        _require(0.0 <= self.trunk_lean_deg <= 30.0, "plants.variety.trunk_lean_deg in [0, 30]")
+
+    @property
+    def uniform_canopy(self) -> bool:
+        """True when every canopy is drawn from the plant settings alone."""
+        return not (self.vigour_spread or self.weak_fraction or self.width_spread
+                    or self.height_spread)

@@ -1,5 +1,5 @@
 """Vegetation variety in the simulated world, checked with the real ray caster: uneven vines,
-leaning trunks and trellis forms."""
+leaning trunks, winter vines on their trellis and trellis forms."""
 
 from __future__ import annotations
 
@@ -17,6 +17,12 @@ from vineyard_nav.sim.world import VineyardWorld
 
 VARIED = {"vigour_spread": 0.3, "weak_fraction": 0.2, "width_spread": 0.3,
           "height_spread": 0.15, "lumpiness": 0.8}
+WINTER = {
+    "row": {"spacing": 2.0, "length": 15.0},
+    "plants": {"spacing": 1.0, "jitter": 0.0, "trunk_height": 0.95,
+               "leafless": {"enabled": True, "cordon_height": 0.95, "canes_per_plant": 5}},
+    "posts": {"line_post_every": 5, "wire_heights": [0.95, 1.3, 1.65]},
+}
 
 
 def world_from(data: dict) -> VineyardWorld:
@@ -56,7 +62,8 @@ def test_spelling_out_every_new_default_builds_the_same_world():
     spelled = Scenario.from_dict({
         "plants": {"trellis": "vsp", "variety": {"vigour_spread": 0.0, "lumpiness": 0.0,
                                                  "trunk_lean_deg": 0.0},
-},
+                   "leafless": {"enabled": False}},
+        "posts": {"wire_heights": []},
     })
     assert spelled == Scenario()
     default, again = VineyardWorld.build(Scenario()), VineyardWorld.build(spelled)
@@ -104,6 +111,45 @@ def test_leaning_trunks_collide_where_their_mesh_is():
     material, depth = cast_materials(world, rays)
     assert np.mean(material == Material.TRUNK) > 0.9
     assert np.median(depth[material == Material.TRUNK]) == pytest.approx(0.3 - 0.04, abs=0.03)
+
+
+# --- winter vines ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def winter() -> VineyardWorld:
+    return world_from(WINTER)
+
+
+def test_winter_vines_have_wood_and_wires_but_no_leaves(winter):
+    row = winter.row_lines[1]
+    along = np.linspace(0.5, 14.5, 400)
+    # Exactly over the row line the top wire is hit first; 1.5 cm beside it, the cordon.
+    material, depth = cast_materials(winter, down_rays(row.point_at(along)))
+    assert np.mean(material == Material.WIRE) > 0.9
+    assert np.median(4.0 - depth[material == Material.WIRE]) == pytest.approx(1.65, abs=0.01)
+    beside = row.point_at(along) + np.array([0.0, 0.015])
+    material, depth = cast_materials(winter, down_rays(beside))
+    found = set(np.unique(material))
+    assert Material.CANOPY not in found and Material.CORDON in found
+    cordon_tops = 4.0 - depth[material == Material.CORDON]
+    # Canes rise above the cordon; the cordon's top is at its height plus its radius.
+    assert np.any(np.abs(cordon_tops - (0.95 + 0.03)) < 0.02)
+    assert np.any(cordon_tops > 1.2)
+
+
+def test_winter_trunks_posts_and_cordon_stop_a_rover(winter):
+    kinds = {shape.kind for shape in (*winter.collision.circle_shapes,
+                                      *winter.collision.box_shapes)}
+    assert kinds == {"trunk", "post", "cordon"}
+    line_posts = [s for s in winter.collision.circle_shapes if "_line_" in s.object_id]
+    assert len(line_posts) == 4 * 3  # 16 vines per row: a line post after every fifth
+    # Straddling the row line midway between two vines: only the cordon is in the way.
+    first, second = [p for p in winter.plants if p.row == 1][:2]
+    x, y = winter.row_lines[1].point_at(0.5 * (first.along + second.along))
+    hits = winter.collision.hits(float(x), float(y), math.pi / 2, 0.2, 0.1)
+    assert {shape.kind for shape in hits} == {"cordon"}
+    assert not winter.collision.hits(5.0, 0.0, 0.0, 0.25, 0.2)
 
 
 # --- trellis forms -------------------------------------------------------------------------

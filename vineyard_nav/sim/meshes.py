@@ -28,10 +28,13 @@ class Material(IntEnum):
     PERGOLA = 7
     OBSTACLE = 8
     TARGET = 9
+    CORDON = 10
+    WIRE = 11
 
 
-# Lidar intensity per material (0-255), roughly: foliage bright in NIR, soil darker.
-REFLECTIVITY = np.array([0, 25, 60, 55, 35, 70, 45, 65, 90, 120], dtype=np.float32)
+# Lidar intensity per material (0-255), roughly: foliage bright in NIR, soil darker, wood
+# like the trunks, galvanised wire bright.
+REFLECTIVITY = np.array([0, 25, 60, 55, 35, 70, 45, 65, 90, 120, 35, 100], dtype=np.float32)
 
 NO_OBJECT = -1
 CYLINDER_SIDES = 8
@@ -132,6 +135,19 @@ def rotation_z_to(directions: np.ndarray) -> np.ndarray:
     # 1 / (1 + cos) blows up for d = -z; no template here ever points straight down.
     factor = 1.0 / np.maximum(1.0 + cosine, 1e-9)
     return np.eye(3)[None] + skew + (skew @ skew) * factor[:, None, None]
+
+
+def segments(
+    template: tuple[np.ndarray, np.ndarray], starts: np.ndarray, ends: np.ndarray,
+    radii: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of a unit z template (a cylinder) stretched from each start to each end point."""
+    starts, ends = np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)
+    axis = ends - starts
+    lengths = np.linalg.norm(axis, axis=1)
+    radii = np.broadcast_to(np.asarray(radii, dtype=np.float64), lengths.shape)
+    scale = np.stack([radii, radii, lengths], axis=1)
+    return instance(template, scale, rotation_z_to(axis), starts)
 
 
 def instance(

@@ -2,7 +2,8 @@
 
 A vine is a thin trunk, possibly leaning, plus a canopy of overlapping lumpy ellipsoids
 (sim.canopy); fewer, smaller blobs at low density leave the holes through which a depth camera
-sees the next row, which is what makes real vine walls hard to fit lines to.
+sees the next row, which is what makes real vine walls hard to fit lines to. A leafless winter
+vine has a cordon and canes instead of a canopy (sim.trellis).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from vineyard_nav.sim.meshes import (
 )
 from vineyard_nav.sim.scenario import PergolaSettings, PlantSettings, PostSettings
 from vineyard_nav.sim.terrain import Terrain
+from vineyard_nav.sim.trellis import add_leafless_vine, add_wires
 
 CYLINDER = cylinder_template(CYLINDER_SIDES)
 TRUNK_COLOUR = (95, 70, 50)
@@ -76,7 +78,7 @@ def add_plants(
 ) -> PlantGeometry:
     """Place vines on every row, add their meshes, return their layout and collision shapes.
 
-    Plant-to-plant variety (canopy shapes, trunk lean) draws from a stream of its
+    Plant-to-plant variety (canopy shapes, trunk lean, winter wood) draws from a stream of its
     own spawned from rng, and so do the canopies of a varied or non-vsp row, so how much the
     vines vary never moves one (the uniform vsp row keeps drawing its canopies from rng, as it
     always has).
@@ -88,7 +90,9 @@ def add_plants(
     variety_rng, own_canopy_rng = rng.spawn(2)
     plain = settings.variety.uniform_canopy and settings.trellis == "vsp"
     canopy_rng = rng if plain else own_canopy_rng
-    trunk_top = max(settings.trunk_height, pergola.height if pergola.enabled else 0.0)
+    leafless = settings.leafless
+    trunk_top = leafless.cordon_height if leafless.enabled else settings.trunk_height
+    trunk_top = max(trunk_top, pergola.height if pergola.enabled else 0.0)
     for row_index in sorted(rows):
         row = rows[row_index]
         row_length = row_length_on(row, centre, length)
@@ -116,6 +120,11 @@ def add_plants(
             foot = _add_trunk(builder, x, y, radius, trunk_top, leans[index], terrain,
                               object_number, rng)
             circles.append((*foot, radius, Shape(name, "trunk")))
+            if leafless.enabled:
+                cordon = add_leafless_vine(builder, x, y, heading, settings.spacing, leafless,
+                                           terrain, object_number, variety_rng)
+                boxes.append((*cordon, Shape(name, "cordon")))
+                continue
             footprint = add_canopy(builder, x, y, heading, canopies[index], settings, terrain,
                                    object_number, canopy_rng, variety_rng)
             boxes.append((*footprint, Shape(name, "canopy")))
@@ -186,12 +195,15 @@ def add_posts(
     terrain: Terrain,
     rng: np.random.Generator,
 ) -> list[tuple[float, float, float, Shape]]:
-    """End posts just outside each row's first and last plant, plus optional line posts."""
+    """End posts just outside each row's first and last plant, plus optional line posts and
+    the trellis wires strung between the end posts."""
     height = max(settings.height, pergola.height if pergola.enabled else 0.0)
     circles: list[tuple[float, float, float, Shape]] = []
+    spans: dict[int, tuple[float, float]] = {}
     for row_index in sorted(rows):
         row = rows[row_index]
         row_length = row_length_on(row, centre, length)
+        spans[row_index] = (-settings.end_post_gap, row_length + settings.end_post_gap)
         positions: list[tuple[str, float]] = []
         if settings.end_posts:
             positions += [("start", -settings.end_post_gap),
@@ -215,6 +227,7 @@ def add_posts(
             colours = vary_colour(POST_COLOUR, len(triangles), 0.08, rng)
             builder.add(vertices, triangles, Material.POST, colours, object_number)
             circles.append((float(x), float(y), settings.radius, Shape(name, "post")))
+    add_wires(builder, object_names, rows, spans, settings, terrain, rng)
     return circles
 
 

@@ -25,6 +25,7 @@ import yaml
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.sim.variety import (
     TRELLIS_FORMS,
+    LeaflessSettings,
     VarietySettings,
 )
 
@@ -98,8 +99,8 @@ class RowSettings:
 class PlantSettings:
     """Vine layout and appearance; canopy heights are above the local ground.
 
-    trellis picks the canopy form (TRELLIS_FORMS) and variety the plant-to-plant variation;
-    their defaults are a uniform vertical-shoot-positioned row.
+    trellis picks the canopy form (TRELLIS_FORMS), variety the plant-to-plant variation and
+    leafless the winter look; their defaults are a uniform vertical-shoot-positioned row.
     """
 
     spacing: float = 1.1
@@ -114,6 +115,7 @@ class PlantSettings:
     missing: tuple[tuple[int, int], ...] = ()
     trellis: str = "vsp"
     variety: VarietySettings = field(default_factory=VarietySettings)
+    leafless: LeaflessSettings = field(default_factory=LeaflessSettings)
 
     def __post_init__(self) -> None:
         _require(self.trellis in TRELLIS_FORMS, f"plants.trellis must be one of {TRELLIS_FORMS}")
@@ -142,19 +144,25 @@ class PlantSettings:
 
 @dataclass(frozen=True)
 class PostSettings:
-    """Trellis posts: end posts bound each row, line posts stand between plants."""
+    """Trellis posts: end posts bound each row, line posts stand between plants; trellis wires
+    run from end post to end post at wire_heights above the ground (none by default)."""
 
     end_posts: bool = True
     line_post_every: int = 0
     height: float = 2.0
     radius: float = 0.05
     end_post_gap: float = 0.5
+    wire_heights: tuple[float, ...] = ()
+    wire_radius: float = 0.003
 
     def __post_init__(self) -> None:
         _require(self.line_post_every >= 0, "posts.line_post_every must be >= 0 (0 = none)")
         _require(0.3 <= self.height <= 4.0, "posts.height must be within [0.3, 4] m")
         _require(0.01 <= self.radius <= 0.3, "posts.radius must be within [0.01, 0.3] m")
         _require(0.0 <= self.end_post_gap <= 3.0, "posts.end_post_gap must be in [0, 3] m")
+        _require(all(0.1 <= h <= self.height for h in self.wire_heights),
+                 "posts.wire_heights must be within [0.1 m, posts.height]")
+        _require(0.001 <= self.wire_radius <= 0.02, "posts.wire_radius must be in [1, 20] mm")
 
 
 @dataclass(frozen=True)

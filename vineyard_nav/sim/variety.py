@@ -1,4 +1,4 @@
-"""Scenario settings for vegetation variety: uneven vines in several trellis forms.
+"""Scenario settings for vegetation variety: uneven vines, leafless winter vines.
 
 Every default reproduces the uniform summer vineyard the simulator started with, so a scenario
 file that does not mention these settings builds exactly the world it always built. They live
@@ -51,3 +51,27 @@ class VarietySettings:
         """True when every canopy is drawn from the plant settings alone."""
         return not (self.vigour_spread or self.weak_fraction or self.width_spread
                     or self.height_spread)
+
+
+@dataclass(frozen=True)
+class LeaflessSettings:
+    """Winter vines after leaf fall: no canopy, only wood on the trellis.
+
+    The trunk rises to a cordon, a thin woody arm trained along the row on its wire at
+    cordon_height above the ground; canes_per_plant thin canes rise from the cordon, each about
+    cane_length long. Trunks and cordons are solid; canes are whippy and are driven through.
+    """
+
+    enabled: bool = False
+    cordon_height: float = 0.95
+    cordon_radius: float = 0.03
+    canes_per_plant: int = 4
+    cane_length: float = 0.7
+    cane_radius: float = 0.008
+
+    def __post_init__(self) -> None:
+        _require(0.3 <= self.cordon_height <= 2.5, "plants.leafless.cordon_height in [0.3, 2.5]")
+        _require(0.005 <= self.cordon_radius <= 0.1, "plants.leafless.cordon_radius invalid")
+        _require(0 <= self.canes_per_plant <= 20, "plants.leafless.canes_per_plant in [0, 20]")
+        _require(0.05 <= self.cane_length <= 2.0, "plants.leafless.cane_length in [0.05, 2] m")
+        _require(0.002 <= self.cane_radius <= 0.03, "plants.leafless.cane_radius invalid")

@@ -1,5 +1,5 @@
 """Vegetation variety in the simulated world, checked with the real ray caster: uneven vines,
-leaning trunks, winter vines on their trellis and trellis forms."""
+leaning trunks, winter vines on their trellis, trellis forms, grass colours and a cover crop."""
 
 from __future__ import annotations
 
@@ -64,6 +64,7 @@ def test_spelling_out_every_new_default_builds_the_same_world():
                                                  "trunk_lean_deg": 0.0},
                    "leafless": {"enabled": False}},
         "posts": {"wire_heights": []},
+        "grass": {"colour": "green", "weed_colour": "green", "cover_crop": {"density": 0.0}},
     })
     assert spelled == Scenario()
     default, again = VineyardWorld.build(Scenario()), VineyardWorld.build(spelled)
@@ -81,6 +82,14 @@ def test_how_much_vines_vary_never_moves_one():
     varied = positions({"variety": VARIED})
     assert varied == positions({"variety": {**VARIED, "vigour_spread": 0.1}})
     assert varied == positions({"variety": VARIED, "trellis": "hedge"})
+
+
+def test_grass_and_cover_crop_never_collide():
+    bare = world_from({})
+    grassy = world_from({"grass": {"density": 40, "max_height": 0.35, "weeds": 50,
+                                   "cover_crop": {"density": 300, "height": 0.35}}})
+    assert len(grassy.collision) == len(bare.collision)
+    assert grassy.scene.triangle_count > bare.scene.triangle_count + 10_000
 
 
 # --- per-plant canopy variety --------------------------------------------------------------
@@ -183,3 +192,72 @@ def test_a_sprawl_is_wide_above_and_narrow_at_rover_height():
     assert reach_high > reach_low + 0.15
     boxes = np.array([s.kind == "canopy" for s in sprawl.collision.box_shapes])
     assert np.median(sprawl.collision.box_half_extents[boxes, 1]) < 0.3
+
+
+# --- grass, weeds and the cover crop -----------------------------------------------------------
+
+
+def lane_hits(world: VineyardWorld, lateral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Materials and heights above the ground that vertical rays meet over the lane."""
+    along = np.random.default_rng(0).uniform(1.0, 19.0, len(lateral))
+    material, depth = cast_materials(world, down_rays(np.c_[along, lateral]))
+    hit = material != Material.NONE
+    height = np.where(hit, 4.0 - depth, np.nan) - world.ground_height(along, lateral)
+    return material, height
+
+
+def seen_in_lane(world: VineyardWorld, count: int = 2000) -> np.ndarray:
+    """Materials met by rays from 0.45 m up, looking 12 degrees down along the lane, as a
+    level camera's rays meet the ground about 2 m ahead."""
+    rng = np.random.default_rng(5)
+    along, lateral = rng.uniform(1.0, 15.0, count), rng.uniform(-0.4, 0.4, count)
+    z = world.ground_height(along, lateral) + 0.45
+    pitch = math.radians(12.0)
+    rays = np.c_[along, lateral, z, np.full(count, math.cos(pitch)), np.zeros(count),
+                 np.full(count, -math.sin(pitch))]
+    return cast_materials(world, rays)[0]
+
+
+def test_grass_colourings_look_green_dry_or_flowering():
+    lateral = np.random.default_rng(1).uniform(-0.5, 0.5, 3000)
+    means, flowers = {}, {}
+    for colouring in ("green", "dry", "flowering"):
+        world = world_from({"grass": {"density": 60, "max_height": 0.3, "colour": colouring}})
+        hits = world.cast(down_rays(np.c_[np.random.default_rng(2).uniform(1, 19, 3000),
+                                          lateral]).astype(np.float32))
+        index = np.flatnonzero(hits.hit)
+        tags = world.tags(hits, index)
+        colours = tags.colour[tags.material == Material.GRASS].astype(float)
+        means[colouring] = colours.mean(axis=0)
+        white = colours.min(axis=1) > 190
+        purple = colours[:, 2] > colours[:, 1] + 40
+        yellow = (colours[:, 0] > 190) & (colours[:, 1] > 160) & (colours[:, 2] < 100)
+        flowers[colouring] = float(np.mean(white | purple | yellow))
+    assert means["green"][1] > means["green"][0] + 30
+    assert means["dry"][0] > means["dry"][1] > means["dry"][2] + 20
+    assert flowers["green"] == flowers["dry"] == 0.0 and 0.01 < flowers["flowering"] < 0.3
+
+
+def test_cover_crop_is_dense_tall_and_leaves_the_strip_under_the_vines_bare():
+    settings = {"density": 300, "height": 0.35, "band": 0.7}
+    world = world_from({"row": {"spacing": 2.0}, "grass": {"cover_crop": settings}})
+    material, height = lane_hits(world, np.random.default_rng(3).uniform(-0.6, 0.6, 3000))
+    grass = material == Material.GRASS
+    assert np.nanmax(height[grass]) < 0.36 and np.nanquantile(height[grass], 0.9) > 0.15
+    seen = np.mean(seen_in_lane(world) == Material.GRASS)
+    assert seen > 0.5
+    strip, _ = lane_hits(world, np.random.default_rng(4).uniform(0.75, 0.9, 1000))
+    assert np.mean(strip == Material.GRASS) < 0.02
+    sparse = world_from({"row": {"spacing": 2.0},
+                         "grass": {"cover_crop": {**settings, "density": 60}}})
+    assert np.mean(seen_in_lane(sparse) == Material.GRASS) < seen - 0.2
+
+
+def test_cover_crop_costs_a_bounded_number_of_triangles():
+    bare = world_from({"row": {"spacing": 1.8}})
+    dense = world_from({"row": {"spacing": 1.8},
+                        "grass": {"cover_crop": {"density": 300, "height": 0.35}}})
+    added = dense.scene.triangle_count - bare.scene.triangle_count
+    # 300 blades/m^2 over 28 m of driven lane and 40 % of that in each side lane.
+    expected = 300 * 28.0 * 1.8 * (1.0 + 2 * 0.4)
+    assert 0.9 * expected < added < 1.1 * expected

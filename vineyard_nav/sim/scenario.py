@@ -24,7 +24,9 @@ import yaml
 
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.sim.variety import (
+    GRASS_COLOURINGS,
     TRELLIS_FORMS,
+    CoverCropSettings,
     LeaflessSettings,
     VarietySettings,
 )
@@ -204,16 +206,28 @@ class TerrainSettings:
 
 @dataclass(frozen=True)
 class GrassSettings:
-    """Short grass tufts everywhere plus optional tall weeds that can look like a row."""
+    """Grass tufts everywhere, optional tall weeds that can look like a row, and an optional
+    dense cover crop in the lanes; colour and weed_colour are GRASS_COLOURINGS.
+
+    Grass up to 0.12 m stays below the perception pipeline's ground cut; taller grass (rough
+    ground, unmown lanes) deliberately rises above it.
+    """
 
     density: float = 0.0
     max_height: float = 0.12
     weeds: int = 0
     weed_height: float = 0.5
+    colour: str = "green"
+    weed_colour: str = "green"
+    cover_crop: CoverCropSettings = field(default_factory=CoverCropSettings)
 
     def __post_init__(self) -> None:
         _require(0.0 <= self.density <= 60.0, "grass.density must be in [0, 60] tufts per m^2")
-        _require(0.02 <= self.max_height <= 0.12, "grass.max_height must be in [0.02, 0.12] m")
+        _require(0.02 <= self.max_height <= 0.35, "grass.max_height must be in [0.02, 0.35] m")
+        _require(self.colour in GRASS_COLOURINGS,
+                 f"grass.colour must be one of {GRASS_COLOURINGS}")
+        _require(self.weed_colour in GRASS_COLOURINGS,
+                 f"grass.weed_colour must be one of {GRASS_COLOURINGS}")
         _require(0 <= self.weeds <= 500, "grass.weeds must be in [0, 500]")
         _require(0.15 <= self.weed_height <= 1.5, "grass.weed_height must be in [0.15, 1.5] m")
 

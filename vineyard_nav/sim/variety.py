@@ -1,4 +1,4 @@
-"""Scenario settings for vegetation variety: uneven vines, leafless winter vines.
+"""Scenario settings for vegetation variety: uneven vines, leafless winter vines, cover crops.
 
 Every default reproduces the uniform summer vineyard the simulator started with, so a scenario
 file that does not mention these settings builds exactly the world it always built. They live
@@ -13,6 +13,9 @@ from dataclasses import dataclass
 # wall filled across its width; sprawl: shoots left to hang from a high wire, so the canopy
 # widens upward and is narrow at rover height.
 TRELLIS_FORMS = ("vsp", "hedge", "sprawl")
+# green: fresh growth; dry: summer-dry, yellow-brown; flowering: green with white, yellow and
+# purple flower specks.
+GRASS_COLOURINGS = ("green", "dry", "flowering")
 
 
 def _require(condition: bool, message: str) -> None:
@@ -75,3 +78,29 @@ class LeaflessSettings:
         _require(0 <= self.canes_per_plant <= 20, "plants.leafless.canes_per_plant in [0, 20]")
         _require(0.05 <= self.cane_length <= 2.0, "plants.leafless.cane_length in [0.05, 2] m")
         _require(0.002 <= self.cane_radius <= 0.03, "plants.leafless.cane_radius invalid")
+
+
+@dataclass(frozen=True)
+class CoverCropSettings:
+    """A sown cover crop: dense blades (density per square metre) in the lanes between rows.
+
+    Blade heights spread uniformly over [(1 - height_spread) * height, height]; band is the
+    share of each lane's width that is sown (the rest, under the vines, is a bare strip);
+    side_lanes is how many lanes beside the driven one are sown on each side.
+    """
+
+    density: float = 0.0
+    height: float = 0.25
+    height_spread: float = 0.5
+    colour: str = "green"
+    band: float = 1.0
+    side_lanes: int = 1
+
+    def __post_init__(self) -> None:
+        _require(0.0 <= self.density <= 800.0, "grass.cover_crop.density in [0, 800] per m^2")
+        _require(0.03 <= self.height <= 0.6, "grass.cover_crop.height in [0.03, 0.6] m")
+        _require(0.0 <= self.height_spread <= 0.9, "grass.cover_crop.height_spread in [0, 0.9]")
+        _require(self.colour in GRASS_COLOURINGS,
+                 f"grass.cover_crop.colour must be one of {GRASS_COLOURINGS}")
+        _require(0.1 <= self.band <= 1.0, "grass.cover_crop.band must be in [0.1, 1]")
+        _require(0 <= self.side_lanes <= 4, "grass.cover_crop.side_lanes must be in [0, 4]")

@@ -345,10 +345,15 @@ class GoalSettings:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete synthetic vineyard run: world, sensor, rover and task."""
+    """A complete synthetic vineyard run: world, sensor, rover and task.
+
+    drawn lists (parameter, value) pairs of a world drawn from a family (sim.families), so a
+    run's report can say which world it drove; hand-written scenarios leave it empty.
+    """
 
     name: str = "straight_1p5"
     description: str = ""
+    drawn: tuple[tuple[str, str], ...] = ()
     seed: int = 0
     lane_mode: str = "centre"
     rover: str = "jackal"

@@ -165,3 +165,10 @@ def test_a_frame_shows_ground_and_vines_in_sensible_shares(family):
             assert shares.get("pergola", 0.0) > 0.02, shares
         if family == "cover_crop":
             assert shares.get("grass", 0.0) > 0.1, shares
+
+
+def test_the_preview_draws_plan_views_and_frames(tmp_path):
+    from vineyard_nav.sim.family_preview import preview_family
+
+    path = preview_family("winter", [0], tmp_path / "winter.png")
+    assert path.stat().st_size > 10_000

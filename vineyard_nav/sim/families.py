@@ -29,7 +29,7 @@ from vineyard_nav.sim.centerline import centre_line
 from vineyard_nav.sim.collision import Shape
 from vineyard_nav.sim.rover import rover_spec
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.sim.variety import VarietySettings
+from vineyard_nav.sim.variety import GRASS_COLOURINGS, VarietySettings
 from vineyard_nav.sim.world import VineyardWorld
 
 # Free width the rover keeps on each side between the widest canopies (or trunks) of its lane.
@@ -40,11 +40,17 @@ HUSKY_SPACING = 2.8
 EITHER_ROVER_SPACING = 2.2
 # A lane-keeping task off the centre needs a half lane this much wider than the rover.
 HALF_LANE_SLACK = 0.1
-GRASS_COLOURINGS = ("green", "dry", "flowering")
 GRASS_COLOUR_WEIGHTS = (0.5, 0.3, 0.2)
-# Where a `lidar` family (the lidar as main sensor) goes once the scenario has `sensor` and
-# `lidar` settings: draw sensor = "lidar" and lidar.mount.z over LIDAR_MOUNT_HEIGHTS (m) on
-# top of any family's world, and add it to FAMILY_DRAWS.
+# LIDAR FAMILY, to add once the scenario has the `sensor` and `lidar` settings: the lidar as
+# the main sensor over a world of any other family, mounted LIDAR_MOUNT_HEIGHTS (m) high.
+#     def _lidar(draws: Draws) -> None:
+#         world = FAMILIES[int(draws.rng.integers(len(FAMILIES)))]
+#         draws.note("lidar.world_family", world)
+#         FAMILY_DRAWS[world](draws)
+#         draws.set("sensor", "lidar")
+#         draws.uniform("lidar.mount.z", *LIDAR_MOUNT_HEIGHTS, digits=2)
+#         draws.uniform("lidar.range_noise", 0.005, 0.03, digits=3)
+#     FAMILY_DRAWS["lidar"] = _lidar  # after FAMILIES is taken, so it lists the others
 LIDAR_MOUNT_HEIGHTS = (0.5, 1.8)
 
 
@@ -272,6 +278,7 @@ def _common(draws: Draws, spacing: float, *, trellis: Sequence[float] = (0.6, 0.
 
 
 def _straight(draws: Draws) -> None:
+    """Straight rows 1.5-3 m apart, driven in the centre or (where wide enough) a half lane."""
     _common(draws, _row(draws, (1.5, 3.0)), half_lanes=True)
 
 
@@ -296,6 +303,8 @@ def _curved(draws: Draws) -> None:
 
 
 def _rough(draws: Draws) -> None:
+    """Rough ground: a 2-5 degree cross slope, bumps of 1-5 degrees RMS slope, grass up to
+    0.25 m and more weeds, on a finer ground mesh."""
     _common(draws, _row(draws, (1.5, 2.5)),
             grass={"density": (25.0, 55.0), "height": (0.12, 0.25), "weeds": (10, 60)},
             terrain={"slope": 5.0, "cross_slope": (2.0, 5.0), "bump_slope": (1.0, 5.0)})
@@ -303,6 +312,7 @@ def _rough(draws: Draws) -> None:
 
 
 def _cover_crop(draws: Draws) -> None:
+    """A sown cover crop of 150-400 blades per square metre up to 0.15-0.35 m in the lanes."""
     spacing = _row(draws, (1.6, 3.0))
     draws.uniform("grass.cover_crop.density", 150.0, 400.0, digits=0)
     draws.uniform("grass.cover_crop.height", 0.15, 0.35)

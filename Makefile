@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONUNBUFFERED := 1
 
-.PHONY: demo test test-fast lint bench eval clean-venv system-deps
+.PHONY: demo test test-fast lint bench eval results clean-venv system-deps
 
 system-deps:
 	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
@@ -38,6 +38,11 @@ demo: system-deps $(STAMP)
 
 bench: system-deps $(STAMP)
 	$(VENV)/bin/vineyard-nav bench all
+
+# Re-runs every benchmark and evaluation (about half an hour on 2 cores, alone on the
+# machine) and rewrites docs/results.md; `vineyard-nav report --only NAME` re-runs one.
+results: system-deps $(STAMP)
+	$(VENV)/bin/vineyard-nav report
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check vineyard_nav test launch setup.py

@@ -8,6 +8,8 @@
   vineyard-nav eval                 scenario suite over seeds, Table I style
   vineyard-nav eval faults          fault injection table (and --soak MINUTES)
   vineyard-nav replay BAG           replay a recorded bag, live or offline
+  vineyard-nav params               every node's parameters (--markdown for the tables)
+  vineyard-nav report               re-run the benchmarks and evaluations: docs/results.md
 """
 
 from __future__ import annotations
@@ -95,6 +97,18 @@ def _replay(arguments: argparse.Namespace) -> int:
     return main(arguments)
 
 
+def _params(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools.params import main
+
+    return main(arguments)
+
+
+def _report(arguments: argparse.Namespace) -> int:
+    from vineyard_nav.tools.report import main
+
+    return main(arguments)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vineyard-nav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -145,6 +159,29 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--wait", type=float, default=2.0,
                         help="wait up to this long [s] for a subscriber before playing")
     replay.set_defaults(handler=_replay)
+
+    params = commands.add_parser("params", help="every node's parameters, from the schema")
+    params.add_argument("--markdown", action="store_true",
+                        help="markdown tables, shared parameters once")
+    params.add_argument("--summary", action="store_true",
+                        help="one markdown table of the main parameters (the README's)")
+    params.add_argument("--node", action="append", default=None, metavar="NAME",
+                        help="only this node (repeatable)")
+    params.add_argument("--check", nargs="+", type=Path, default=None, metavar="FILE",
+                        help="exit 1 when a file's generated parameter sections are stale")
+    params.add_argument("--write", nargs="+", type=Path, default=None, metavar="FILE",
+                        help="rewrite a file's generated parameter sections")
+    params.set_defaults(handler=_params)
+
+    report = commands.add_parser("report", help="re-run the benchmarks and evaluations "
+                                                "and rewrite docs/results.md")
+    report.add_argument("--output", type=Path, default=Path("docs/results.md"))
+    report.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                        help="re-run these sections, keep the others from the file")
+    report.add_argument("--quick", action="store_true",
+                        help="each command's quick form (a smoke test, not figures)")
+    report.add_argument("--list", action="store_true", help="list the sections and exit")
+    report.set_defaults(handler=_report)
     return parser
 
 

@@ -11,7 +11,7 @@ REPOSITORY = Path(__file__).resolve().parents[2]
 
 
 def test_readme_and_parameter_reference_are_generated():
-    stale = check([REPOSITORY / "docs" / "parameters.md"])
+    stale = check([REPOSITORY / "README.md", REPOSITORY / "docs" / "parameters.md"])
     assert not stale, (f"stale parameter tables in {[str(p) for p in stale]}: run "
                        "`vineyard-nav params --write README.md docs/parameters.md`")
 

@@ -31,13 +31,11 @@ NODES = ("row_detector", "nmpc_controller", "fallback_controller", "target_detec
 # The README's table: what a user sets first on a new rover or row. The rest are in
 # docs/parameters.md (`vineyard-nav params --markdown`) and `ros2 param describe`.
 SUMMARY = (
-    "max_linear_speed", "min_linear_speed", "max_angular_speed", "safety_margin", "lane_mode",
-    "odom_topic", "camera_x", "camera_z", "camera_pitch", "camera_frame", "cloud_topic",
-    "input", "voxel_size", "z_min", "z_max", "min_point_fraction", "max_line_angle_deg",
-    "traversable_vegetation", "horizon", "time_step", "lane_weight", "alignment_weight",
+    "max_linear_speed", "max_angular_speed", "safety_margin", "lane_mode", "odom_topic",
+    "camera_x", "camera_z", "camera_frame", "cloud_topic", "input", "voxel_size", "z_min",
+    "z_max", "min_point_fraction", "max_line_angle_deg", "traversable_vegetation", "horizon",
     "travel_weight", "angular_change_weight", "solver", "max_wall_time", "footprint_circles",
-    "footprint_length", "mission", "autostart", "cmd_vel_topic", "cmd_vel_stamped",
-    "exit_distance", "stand_off", "dwell_time",
+    "mission", "autostart", "cmd_vel_topic", "exit_distance", "stand_off",
 )
 
 BEGIN = re.compile(r"<!-- begin generated: vineyard-nav params (?P<options>[^>]*?) -->\n")

@@ -50,6 +50,14 @@ def tables_from_stdout(stdout: str, output: Path) -> str:
     return "\n\n".join(tables)
 
 
+def preformatted(stdout: str, output: Path) -> str:
+    """A command that prints a plain-text table: its stdout as it is, in a code block
+    (without the bench's own '== bench NAME ==' heading)."""
+    lines = [line.rstrip() for line in stdout.splitlines() if not line.startswith("== ")]
+    text = "\n".join(lines).strip("\n")
+    return f"```\n{text}\n```" if text else ""
+
+
 def json_table(filename: str, formatter: str) -> Extractor:
     """The table `formatter` ('module:function') makes of the JSON file the command wrote
     in its output folder."""
@@ -76,13 +84,13 @@ SUITE_TABLE = json_table("suite.json", "vineyard_nav.tools.evaluation.table:form
 
 SECTIONS: tuple[Section, ...] = (
     Section("bench_perception", "Perception: row fitting against the paper's literal order",
-            ("vineyard-nav", "bench", "perception"),
+            ("vineyard-nav", "bench", "perception"), extract=preformatted,
             quick=("vineyard-nav", "bench", "perception", "--quick")),
     Section("bench_nmpc", "NMPC solve times against the naive set-up",
             ("vineyard-nav", "bench", "nmpc"),
             quick=("vineyard-nav", "bench", "nmpc", "--quick")),
     Section("bench_replay", "Offline bag replay", ("vineyard-nav", "bench", "replay"),
-            quick=("vineyard-nav", "bench", "replay", "--quick")),
+            extract=preformatted, quick=("vineyard-nav", "bench", "replay", "--quick")),
     Section("eval_lockstep", "Scenario suite, lock-step (the algorithms alone, no DDS)",
             ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--output", OUTPUT),
             extract=SUITE_TABLE,
@@ -93,6 +101,10 @@ SECTIONS: tuple[Section, ...] = (
             extract=SUITE_TABLE),
     Section("eval_faults", "Fault injection", ("vineyard-nav", "eval", "faults", "--output",
                                                OUTPUT)),
+    Section("demo", "Closed loop: the demo row over DDS",
+            ("vineyard-nav", "demo", "--output", OUTPUT)),
+    Section("eval_soak", "Soak: memory and command rate over ten minutes",
+            ("vineyard-nav", "eval", "faults", "--soak", "10", "--output", OUTPUT)),
     Section("eval_randomised", "Randomised worlds against the naive baseline",
             ("vineyard-nav", "eval", "--lockstep", "--randomised", "20", "--baseline", "naive",
              "--output", OUTPUT), planned=True),
@@ -179,8 +191,9 @@ def run_section(section: Section, quick: bool, output_root: Path,
 
 
 def block(section: Section, argv: Sequence[str], facts: Sequence[str], body: str) -> str:
+    body_lines = [body, ""] if body else []
     return "\n".join([f"<!-- section: {section.name} -->", f"## {section.title}", "",
-                      f"`{shown(argv)}`", "", *facts, "", body, "",
+                      f"`{shown(argv)}`", "", *facts, "", *body_lines,
                       f"<!-- end section: {section.name} -->", ""])
 
 

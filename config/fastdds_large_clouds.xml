@@ -3,9 +3,8 @@
   Fast DDS participant profile for camera clouds on one computer.
 
   Fast DDS's built-in shared-memory transport has 512 KB segments, so a 2 MB 424x240 cloud
-  falls back to UDP loopback: 25 ms median from publication to a subscriber with two
-  subscribers on the development machine. With 8 MB segments it goes through shared memory:
-  5 ms (see the README). UDP stays for other machines. vineyard-nav bringup, demo and eval
+  falls back to UDP loopback, about five times slower to reach two subscribers on 2 cores.
+  With 8 MB segments it goes through shared memory. UDP stays for other machines. vineyard-nav bringup, demo and eval
   point FASTRTPS_DEFAULT_PROFILES_FILE here unless it is already set; for the gain on a
   rover, start the camera driver with the same variable.
 -->

@@ -121,8 +121,8 @@ class NmpcConfig:
         1.0, "K_lane, weight of C_lane (centrality in the lane).", minimum=0.0, maximum=100.0)
     obstacle_lane_weight: float = setting(
         0.2, "K_lane while an obstacle point intrudes on the lane: lower lets the rover leave "
-        "the lane centre to pass a box (higher parks it in front); re-measure with "
-        "`python -m vineyard_nav.tools.lockstep --scenarios obstacle_in_row --seeds 1 --set "
+        "the lane centre to pass a box (higher parks it in front); re-measure with `python "
+        "-m vineyard_nav.tools.evaluation.lockstep --scenarios obstacle_in_row --set "
         "obstacle_lane_weight=W`.", minimum=0.0, maximum=100.0)
     alignment_weight: float = setting(
         1.0, "K_orient, weight of C_align (alignment with the row's middle line).",
@@ -130,7 +130,7 @@ class NmpcConfig:
     travel_weight: float = setting(
         10.0, "K_travel, weight of the Meyer travel term: too low parks the rover in front of "
         "a point on the centre line (about 5), too high cuts curves (about 20); re-measure "
-        "with `python -m vineyard_nav.tools.lockstep --seeds 1 --set travel_weight=W`.",
+        "with `python -m vineyard_nav.tools.evaluation.lockstep --set travel_weight=W`.",
         minimum=0.0, maximum=100.0)
     linear_change_weight: float = setting(
         1.0, "r-term weight on the change of v between stages (and from the applied command).",
@@ -138,7 +138,7 @@ class NmpcConfig:
     angular_change_weight: float = setting(
         80.0, "r-term weight on the change of omega: higher trades a smoother omega_std for "
         "slower corrections and a larger offset on curves; re-measure with `python -m "
-        "vineyard_nav.tools.lockstep --seeds 2 --set angular_change_weight=W`.",
+        "vineyard_nav.tools.evaluation.lockstep --seeds 2 --set angular_change_weight=W`.",
         minimum=0.0, maximum=1000.0)
     keep_in_row_penalty: float = setting(
         200.0, "Exact (L1) penalty on the keep-in slack: larger than any multiplier, so the "

@@ -6,8 +6,9 @@ and the tests run the same code. Order of the fast path, and why it differs from
 1. ground levelling (optional): a ground plane from a stride sample of the low points is
    folded into the camera transform, so a rolled or pitched rover still crops grass away;
 2. transform and crop: the region of interest and height band are applied first, because
-   voxelising and filtering the whole frame (Open3D: 60-300 ms on this machine) costs far
-   more than cropping it first (1-2 ms), and what the crop removes never reaches a border;
+   voxelising and filtering the whole frame (Open3D: 60-300 ms) costs far more than
+   cropping it first (1-2 ms; `vineyard-nav bench perception` measures both), and what
+   the crop removes never reaches a border;
 3. voxels at r_v on a dense lattice, then the paper's statistical k-NN test on the lattice's
    neighbour counts (only the few thousand voxels that survive the crop);
 4. empty-view test (f_points), projection to a 2D grid, inner borders per x slice, robust

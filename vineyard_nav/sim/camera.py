@@ -92,7 +92,7 @@ class CameraFrame:
 class NoiseTable:
     """Precomputed standard normal samples; a frame takes a random contiguous slice.
 
-    Drawing a million fresh Gaussians costs ~20 ms at 848x480 on the 2-core CI machine, more
+    Drawing a million fresh Gaussians costs ~20 ms at 848x480 on 2 cores, more
     than the rest of the post-processing; a random slice of a table 8 frames long is
     statistically the same per frame and costs nothing.
     """

@@ -21,6 +21,7 @@ import importlib
 import re
 import shlex
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from vineyard_nav.parameters import ParameterSpec
@@ -94,6 +95,12 @@ def _grouped(nodes: Sequence[str]) -> tuple[list[tuple[ParameterSpec, list[str]]
     return shared, own
 
 
+def _first_sentence(spec: ParameterSpec) -> ParameterSpec:
+    """The spec with only the first sentence of its description (the summary table's)."""
+    sentence = re.split(r"(?<=\.)\s", spec.description, maxsplit=1)[0]
+    return replace(spec, description=sentence)
+
+
 def _table(rows: Iterable[tuple[ParameterSpec, list[str] | None]], with_nodes: bool) -> str:
     header = "| parameter | default | range | " + ("nodes | " if with_nodes else "") + \
         "description |"
@@ -121,7 +128,8 @@ def markdown(nodes: Sequence[str] = NODES, summary: bool = False) -> str:
                     rows[spec.name][1].append(node)
                 else:
                     rows[spec.name] = (spec, [node])
-        chosen = [rows[name] for name in SUMMARY if name in rows]
+        chosen = [(_first_sentence(spec), sorted(names, key=NODES.index))
+                  for spec, names in (rows[name] for name in SUMMARY if name in rows)]
         return _table(chosen, with_nodes=True) + "\n"
     parts = []
     if shared:

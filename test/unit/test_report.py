@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import sys
 
-from vineyard_nav.tools.report import SECTIONS, Section, existing_blocks, write_report
+from vineyard_nav.tools.report import (
+    OUTPUT,
+    SECTIONS,
+    Section,
+    existing_blocks,
+    json_table,
+    write_report,
+)
 
 
 def _stand_ins(first: str, second: str) -> tuple[Section, ...]:
@@ -58,3 +65,26 @@ def test_every_section_has_a_unique_name_and_a_vineyard_nav_command():
     names = [section.name for section in SECTIONS]
     assert len(names) == len(set(names))
     assert all(section.argv[0] == "vineyard-nav" for section in SECTIONS)
+
+
+def test_a_table_from_the_json_file_the_command_writes(tmp_path):
+    path = tmp_path / "results.md"
+    write = "import json, sys; open(sys.argv[1] + '/rows.json', 'w').write(json.dumps([1, 2]))"
+    sections = (Section("from_json", "From JSON", (sys.executable, "-c", write, OUTPUT),
+                        extract=json_table("rows.json", "json:dumps")),)
+    write_report(path, sections, output_root=tmp_path / "out", echo=False)
+    block = existing_blocks(path)["from_json"]
+    assert "\n[1, 2]\n" in block
+
+
+def test_quick_runs_only_sections_with_a_quick_form(tmp_path):
+    path = tmp_path / "results.md"
+    sections = (
+        Section("slow", "Slow", (sys.executable, "-c", "print('| slow |')")),
+        Section("fast", "Fast", (sys.executable, "-c", "print('| full |')"),
+                quick=(sys.executable, "-c", "print('| quick |')")),
+    )
+    assert write_report(path, sections, quick=True, output_root=tmp_path / "out",
+                        echo=False) == ["fast"]
+    blocks = existing_blocks(path)
+    assert "| quick |" in blocks["fast"] and "not run yet" in blocks["slow"]

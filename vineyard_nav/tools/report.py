@@ -23,6 +23,7 @@ import json
 import os
 import platform
 import re
+import shlex
 import subprocess
 import sys
 import time
@@ -129,7 +130,11 @@ BLOCK = re.compile(r"<!-- section: (?P<name>[\w-]+) -->\n.*?<!-- end section: (?
 
 
 def shown(argv: Sequence[str]) -> str:
-    return " ".join(argv).replace(f" --output {OUTPUT}", "")
+    """The command as a user types it (the report's own --output folder left out)."""
+    parts = list(argv)
+    if OUTPUT in parts and parts[parts.index(OUTPUT) - 1] == "--output":
+        del parts[parts.index(OUTPUT) - 1:parts.index(OUTPUT) + 1]
+    return shlex.join(parts)
 
 
 def machine() -> str:

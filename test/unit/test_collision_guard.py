@@ -265,3 +265,29 @@ def test_the_forwarder_clamps_guards_counts_and_reports_blocked():
     guard.view = dataclasses.replace(_view(np.zeros((0, 2))), stamp=1.5)
     sent = forwarder.forward(0.4, 0.0, now=1.5)
     assert sent.linear == 0.4 and not sent.blocked
+
+
+def test_the_row_detectors_memory_forgets_an_obstacle_the_rays_now_see_past():
+    """A crate seen, then lost inside the minimum range (remembered: the NMPC keeps R from
+    it), then gone: the frame's rays reach the ground beyond where it was, so the memory
+    lets it go and the lane is driven on again."""
+    from vineyard_nav.core.obstacle_memory import ObstacleMemory
+    from vineyard_nav.core.row_fitting import RowFitter, RowFitterConfig
+
+    sim = simulation(box_along=6.0)
+    fitter = RowFitter(RowFitterConfig())
+    memory = ObstacleMemory(sim.camera.camera_to_base)
+
+    def step(world: Simulation, along: float, motion):
+        points, colours, matrix = frame_at(world, along)
+        result = fitter.fit_camera(points, matrix, colours)
+        return memory.remembered(result, motion, points)
+
+    step(sim, 5.0, (0.0, 0.0, 0.0))
+    near = step(sim, 5.5, (0.5, 0.0, 0.0))
+    ahead = near.obstacle_points
+    in_path = ahead[(ahead[:, 0] < 0.8) & (np.abs(ahead[:, 1]) < 0.3)]
+    assert len(in_path) > 0  # the crate, remembered
+    cleared = step(simulation(), 5.5, (0.0, 0.0, 0.0))
+    ahead = cleared.obstacle_points
+    assert not np.any((ahead[:, 0] < 0.8) & (np.abs(ahead[:, 1]) < 0.3))

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vineyard_nav.core.free_space import objects_seen_through, seen_through
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.row_fitting import RowFitResult
 from vineyard_nav.parameters import check_settings, setting
@@ -74,6 +75,8 @@ class ObstacleMemory:
 
     MAX_POINTS = 4000
     DEDUPLICATION_CELL = 0.01
+    # The frame is thinned to this many points for the rays through remembered points.
+    CARVING_POINTS = 40_000
 
     def __init__(self, camera_to_base_optical: np.ndarray,
                  config: ObstacleMemoryConfig | None = None) -> None:
@@ -101,12 +104,15 @@ class ObstacleMemory:
         return (depth >= self.config.min_range + 0.05) & inside
 
     def update(self, observed: np.ndarray, motion: tuple[float, float, float] | None,
-               remember: bool = True) -> np.ndarray:
+               remember: bool = True, frame_optical: np.ndarray | None = None) -> np.ndarray:
         """The frame's obstacle points plus the remembered ones it cannot see.
 
         motion: the rover's pose now in its frame at the previous update (x, y, yaw), or
         None when unknown (the memory is cleared). remember=False moves the memory without
         adding this frame's points (a frame without a row, whose voxels are not obstacles).
+        frame_optical: the frame's valid points in the camera's optical frame; a remembered
+        object the rays now see past (a worker who stepped out of the lane) is dropped, so
+        a cleared lane is driven on again.
         """
         observed = np.asarray(observed, float).reshape(-1, 3)
         if not self.config.enabled or motion is None:
@@ -118,6 +124,8 @@ class ObstacleMemory:
         keep = ((moved[:, 0] >= -config.forget_behind)
                 & (np.abs(moved[:, 1]) <= config.lateral_reach)
                 & (travel <= config.max_travel) & ~self.visible(moved))
+        if frame_optical is not None and len(frame_optical) and np.any(keep):
+            keep &= ~self._seen_past(moved, frame_optical)
         kept, travel = moved[keep], travel[keep]
         fresh = observed[observed[:, 0] <= config.remember_within] if remember else observed[:0]
         points = np.concatenate([fresh, kept])
@@ -135,16 +143,33 @@ class ObstacleMemory:
         self.points, self._travel = points, travels
         return np.concatenate([observed, kept])
 
-    def remembered(self, result: RowFitResult,
-                   motion: tuple[float, float, float] | None) -> RowFitResult:
+    def _seen_past(self, points: np.ndarray, frame_optical: np.ndarray) -> np.ndarray:
+        """Which remembered points belong to an object the frame's rays see past."""
+        frame = np.asarray(frame_optical, dtype=np.float32).reshape(-1, 3)
+        frame = frame[:: max(1, len(frame) // self.CARVING_POINTS)]
+        frame = frame[np.isfinite(frame).all(axis=1) & (frame[:, 2] > 0.0)]
+        # Optical (z forward, x right, y down) to the camera's body axes (x forward, z up).
+        frame_body = np.column_stack([frame[:, 2], -frame[:, 0], -frame[:, 1]])
+        optical = points @ self._base_to_optical[:3, :3].T + self._base_to_optical[:3, 3]
+        remembered_body = np.column_stack([optical[:, 2], -optical[:, 0], -optical[:, 1]])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            testable = ((optical[:, 2] > 0.0)
+                        & (np.abs(optical[:, 0]) <= self._tan_h * optical[:, 2])
+                        & (np.abs(optical[:, 1]) <= self._tan_v * optical[:, 2]))
+        through = seen_through(remembered_body, frame_body)
+        return objects_seen_through(points, through, testable)
+
+    def remembered(self, result: RowFitResult, motion: tuple[float, float, float] | None,
+                   frame_optical: np.ndarray | None = None) -> RowFitResult:
         """A frame's result with the remembered points it cannot see added to its obstacles.
 
         A frame without a lane only moves the memory (its voxels are not obstacles) and is
-        returned as it was.
+        returned as it was. frame_optical: see update().
         """
         has_lane = result.status.has_lane
         obstacles = self.update(
-            result.obstacle_points if has_lane else np.zeros((0, 3)), motion, has_lane)
+            result.obstacle_points if has_lane else np.zeros((0, 3)), motion, has_lane,
+            frame_optical)
         if not has_lane:
             return result
         counts = {**result.stage_counts,

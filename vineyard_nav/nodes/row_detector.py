@@ -229,7 +229,8 @@ class RowDetector(GraphNode):
                                     "frame dropped", throttle_duration_sec=2.0)
             self._reject(header, "row fit failed")
             return
-        result = self._remembered(result, stamp_seconds(header.stamp))
+        optical = points if is_optical_frame(header.frame_id) else None
+        result = self._remembered(result, stamp_seconds(header.stamp), optical)
         self.total_times.add((time.perf_counter() - start) * 1e3)
         self.frames += 1
         self.last_result = result
@@ -245,7 +246,8 @@ class RowDetector(GraphNode):
         # A body-frame sensor (a lidar sees behind and below itself): transform first.
         return self.fitter.fit(transform_points(points, self.transforms[False]), colours, pixels)
 
-    def _remembered(self, result: RowFitResult, stamp: float) -> RowFitResult:
+    def _remembered(self, result: RowFitResult, stamp: float,
+                    frame_optical: np.ndarray | None = None) -> RowFitResult:
         """The frame's obstacle points plus those the camera lost sight of up close."""
         timeout = self.memory.config.command_timeout
         motion = None
@@ -254,7 +256,7 @@ class RowDetector(GraphNode):
         if self.memory_stamp is not None and known:
             motion = self.odometer.motion(self.memory_stamp, stamp)
         self.memory_stamp = stamp
-        return self.memory.remembered(result, motion)
+        return self.memory.remembered(result, motion, frame_optical)
 
     def _publish(self, result: RowFitResult | None, source_header, status: RowStatus) -> None:
         header = make_header(self.parameters.values["base_frame"], source_header.stamp)

@@ -118,7 +118,7 @@ class _Stack:
         motion = (self.motion.motion(self.memory_stamp, stamp)
                   if self.memory_stamp is not None else None)
         self.memory_stamp = stamp
-        return self.memory.remembered(result, motion)
+        return self.memory.remembered(result, motion, points)
 
     def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
         """What the row detector, NMPC and fallback nodes do with one fitted frame."""

@@ -8,6 +8,7 @@
     max_angular_speed: 0.5
     safety_margin: 0.3
     lane_mode: centre
+    odom_topic: platform/odom/filtered   # the simulator's wheel odometry (drift and slip)
     camera_x: 0.20
     camera_y: 0.0
     camera_z: 0.45

@@ -100,6 +100,34 @@ def scenario_parameters(scenario: Scenario, camera_mount) -> dict[str, dict[str,
         parameters["/**/supervisor"] = {"guard_rover_length": 0.99, "guard_rover_width": 0.67}
     if scenario.targets:
         parameters.setdefault("/**/supervisor", {})["mission"] = "traverse_and_approach"
+    if getattr(scenario, "sensor", "camera") == "lidar":
+        parameters = _lidar_parameters(scenario, parameters)
+    return parameters
+
+
+def _lidar_parameters(scenario: Scenario, parameters: dict[str, dict[str, Any]]
+                      ) -> dict[str, dict[str, Any]]:
+    """A rover that navigates on its lidar: every node that reads the raw sensor takes the
+    simulator's VLP-16 cloud, its body-frame mount and its 360-degree geometry."""
+    from vineyard_nav.sim.lidar import lidar_mount
+
+    lidar = scenario.lidar
+    mount = lidar_mount(lidar.mount)
+    shared = parameters["/**"]
+    shared.update({
+        "camera_x": float(mount.x), "camera_y": float(mount.y), "camera_z": float(mount.z),
+        "camera_roll": float(mount.roll), "camera_pitch": float(mount.pitch),
+        "camera_yaw": float(mount.yaw), "camera_frame": "velodyne",
+        "cloud_topic": "/velodyne_points", "input": "cloud",
+        "sensor_horizontal_fov_deg": 360.0,
+        "sensor_vertical_fov_deg": float(lidar.max_elevation_deg - lidar.min_elevation_deg),
+        "sensor_min_range": float(lidar.min_range),
+        "sensor_max_range": float(min(lidar.max_range, 200.0)),
+    })
+    # The camera frustum of the blind-zone memory does not describe a spinning lidar.
+    parameters.setdefault("/**/row_detector", {})["obstacle_memory_enabled"] = False
+    # A lidar's rings are sparse: two returns make a cell an obstacle.
+    parameters.setdefault("/**/supervisor", {})["guard_min_voxel_points"] = 2
     return parameters
 
 
@@ -360,7 +388,11 @@ def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
         "transport_p95_ms": _number(diagnostics, "row_detector", "transport_p95_ms"),
         "fit_p95_ms": _number(diagnostics, "row_detector", "fit_p95_ms"),
         "nmpc_p95_ms": _number(diagnostics, "nmpc_controller", "solve_p95_ms"),
+        "nmpc_fallbacks": _number(diagnostics, "nmpc_controller", "fallbacks"),
         "duration": duration,
+        # Ground truth: the nearest the rover came to each person (0 is contact).
+        "min_person_clearance": min(simulator.simulation.person_clearances().values(),
+                                    default=math.nan),
     }
 
 

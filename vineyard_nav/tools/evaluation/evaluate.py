@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,28 @@ from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_clo
 from vineyard_nav.tools.evaluation.table import format_table
 
 SUITE = ("straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_right_lane",
-         "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start")
+         "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start",
+         "person_steps_out", "sensor_blackout", "crate_in_headland", "lidar_off_heading")
+# Scenarios whose world is ordinary but whose sensor fails for a while: (seconds after the
+# rover first moves, how long, the simulator's fault). Every depth pixel invalid for 3 s
+# mid-row: the rover may drive at most 0.5 m blind, stop, resume and complete the row.
+SCENARIO_FAULTS = {"sensor_blackout": (8.0, 3.0, "invalid_depth")}
+
+
+def closed_loop_faults(name: str) -> list:
+    """The fault schedule of a scenario for the live loop (simulator parameters)."""
+    if name not in SCENARIO_FAULTS:
+        return []
+    start, duration, fault = SCENARIO_FAULTS[name]
+    return [(start, {f"fault_{fault}": True}), (start + duration, {f"fault_{fault}": False})]
+
+
+def lockstep_faults(name: str) -> list:
+    """The same schedule for the simulated-time loop (SensorFaults windows)."""
+    if name not in SCENARIO_FAULTS:
+        return []
+    start, duration, fault = SCENARIO_FAULTS[name]
+    return [(start, start + duration, {fault: True})]
 
 
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
@@ -28,10 +50,12 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
             if lockstep:
                 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
 
-                result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
+                result = run_lockstep(LockstepOptions(scenario=name, seed=seed,
+                                                      faults=lockstep_faults(name)))
             else:
                 result = run_closed_loop(ClosedLoopOptions(
-                    scenario=name, seed=seed, output=output / f"{name}_{seed}"))
+                    scenario=name, seed=seed, output=output / f"{name}_{seed}",
+                    faults=closed_loop_faults(name)))
             rows.setdefault(name, []).append(result.metrics)
             tqdm.write(f"{name} seed {seed}: {result.outcome}, MAE "
                        f"{result.metrics['mae']:.3f} m, v_avg {result.metrics['v_avg']:.3f}")
@@ -50,7 +74,7 @@ def run_faults(output: Path, scenario: str = "straight_1p5") -> list[dict[str, A
                 faults=list(case.schedule), node_parameters=case.node_parameters,
                 timeout=case.timeout))
             rows.append(judge(case, result.samples, result.commands, result.events,
-                              result.outcome))
+                              result.outcome, result.metrics.get("min_clearance", math.nan)))
     return rows
 
 

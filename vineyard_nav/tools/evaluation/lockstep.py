@@ -29,6 +29,8 @@ from vineyard_nav.core.row_fitting import (
 )
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
+from vineyard_nav.core.transforms import transform_points
+from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
@@ -51,6 +53,10 @@ class LockstepOptions:
     settle_after_goal: float = 6.0
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+    # Sensor faults as (start, end, SensorFaults fields), in seconds after the rover first
+    # moves: e.g. (6.0, 9.0, {"invalid_depth": True}) blanks every depth pixel for 3 s.
+    faults: list[tuple[float, float, dict[str, Any]]] = field(default_factory=list)
+    odometry: bool = True  # feed the simulator's wheel odometry, as sim.yaml's odom_topic
 
 
 @dataclass
@@ -74,13 +80,25 @@ class _Stack:
                       "obstacle_clearance": 0.28})
         lane_mode = LaneMode(str(scenario.lane_mode))
         limits = VelocityLimits(0.0, 0.4, 0.5)
-        self.camera_to_base = simulation.camera.mount.matrix(optical=True)
-        sensor = SensorModel(SensorModelConfig(), simulation.camera.mount.matrix(optical=False))
+        self.lidar = scenario.sensor == "lidar"
+        if self.lidar:  # a body-frame sensor seeing all around, as the closed loop sets it
+            lidar = scenario.lidar
+            self.camera_to_base = simulation.lidar.lidar_to_base
+            sensor = SensorModel(SensorModelConfig(
+                horizontal_fov_deg=360.0,
+                vertical_fov_deg=lidar.max_elevation_deg - lidar.min_elevation_deg,
+                min_range=lidar.min_range, max_range=min(lidar.max_range, 200.0)),
+                self.camera_to_base)
+        else:
+            self.camera_to_base = simulation.camera.mount.matrix(optical=True)
+            sensor = SensorModel(SensorModelConfig(),
+                                 simulation.camera.mount.matrix(optical=False))
         self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode,
                                                 traversable_vegetation=True),  # as sim.yaml
                                 sensor)
         # The row detector's memory of obstacles the camera lost sight of up close.
-        self.memory = ObstacleMemory(self.camera_to_base, ObstacleMemoryConfig())
+        self.memory = ObstacleMemory(self.camera_to_base,
+                                     ObstacleMemoryConfig(enabled=not self.lidar))
         self.motion = MotionHistory()
         self.memory_stamp: float | None = None
         # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
@@ -99,7 +117,8 @@ class _Stack:
         self.guard = CollisionGuard(
             CollisionGuardConfig(rover_length=0.99 if husky else 0.508,
                                  rover_width=0.67 if husky else 0.43,
-                                 traversable_vegetation=True),  # as config/sim.yaml
+                                 traversable_vegetation=True,  # as config/sim.yaml
+                                 min_voxel_points=2 if self.lidar else 3),
             sensor)
         self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
         self.guard_stamp: float | None = None
@@ -110,15 +129,26 @@ class _Stack:
         motion = (self.forwarder.odometer.motion(self.guard_stamp, stamp)
                   if self.guard_stamp is not None else None)
         self.guard_stamp = stamp
-        self.guard.observe(points, self.camera_to_base, stamp, pack_rgb(rgb), motion=motion)
+        colours = pack_rgb(rgb) if rgb is not None else None
+        self.guard.observe(points, self.camera_to_base, stamp, colours, motion=motion)
+
+    def note_odometry(self, now: float, sample) -> None:
+        """The base's wheel odometry, to every odometer as the nodes take odom_topic."""
+        if sample is None:
+            return
+        self.forwarder.odometer.add_odometry(now, sample.linear, sample.angular)
+        self.follower.note_odometry(now, sample.linear, sample.angular)
 
     def fit(self, points, rgb, stamp: float) -> RowFitResult:
         """What the row detector node does with one frame: fit, then add remembered points."""
-        result = self.fitter.fit_camera(points, self.camera_to_base, pack_rgb(rgb))
+        if self.lidar:
+            result = self.fitter.fit(transform_points(points, self.camera_to_base))
+        else:
+            result = self.fitter.fit_camera(points, self.camera_to_base, pack_rgb(rgb))
         motion = (self.motion.motion(self.memory_stamp, stamp)
                   if self.memory_stamp is not None else None)
         self.memory_stamp = stamp
-        return self.memory.remembered(result, motion, points)
+        return self.memory.remembered(result, motion, None if self.lidar else points)
 
     def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
         """What the row detector, NMPC and fallback nodes do with one fitted frame."""
@@ -185,13 +215,21 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     next_frame = next_publish = 0.0
     command = (0.0, 0.0)
     outcome, goal_time, finished_at = "running", None, None
+    moving_since: float | None = None
+    if stack.lidar:
+        frame_period = 1.0 / scenario.lidar.rate
     now = 0.0
     while now < options.time_limit:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
-            frame = simulation.capture()
-            stack.observe(frame.points, frame.rgb, now)
-            pending.append((now + options.latency, now, stack.fit(frame.points, frame.rgb, now)))
+            faults = _faults_at(options.faults, now, moving_since)
+            if stack.lidar:
+                points, rgb = simulation.scan(faults).valid_points(), None
+            else:
+                frame = simulation.capture(faults=faults)
+                points, rgb = frame.points, frame.rgb
+            stack.observe(points, rgb, now)
+            pending.append((now + options.latency, now, stack.fit(points, rgb, now)))
         fresh = False
         while pending and pending[0][0] <= now + 1e-9:
             _, stamp, result = pending.popleft()
@@ -204,6 +242,10 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
             stack.motion.add(now, *command)
         state = simulation.step(command[0], command[1], dt, now)
         stack.drive(*command, dt)
+        if options.odometry:
+            stack.note_odometry(now, simulation.odometry_sample())
+        if moving_since is None and abs(state.v) > 0.02:
+            moving_since = now
         now += dt
         if state.collision:
             outcome = "collision"
@@ -216,7 +258,20 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
+    metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
+                                          default=float("nan"))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def _faults_at(faults, now: float, moving_since: float | None) -> SensorFaults:
+    """The sensor faults active at `now` (their times count from the first motion)."""
+    if moving_since is None:
+        return NO_FAULTS
+    active: dict[str, Any] = {}
+    for start, end, values in faults:
+        if start <= now - moving_since < end:
+            active.update(values)
+    return SensorFaults(**active) if active else NO_FAULTS
 
 
 def describe(result: LockstepResult) -> str:

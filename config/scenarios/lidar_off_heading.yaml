@@ -22,3 +22,7 @@ start:
   along: 0.5
   offset: 0.0
   heading_deg: 12.0
+# The lidar's lowest beam meets the ground 5.6 m ahead, and every frame must show ground
+# there: the open ground past the row end reaches beyond it.
+headland:
+  depth: 8.0

@@ -123,6 +123,7 @@ class _Stack:
         self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
+        self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
 
     def observe(self, points, rgb, stamp: float) -> None:
         """The guard's view of one frame, moved by the motion since the last one."""
@@ -153,6 +154,7 @@ class _Stack:
     def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
         """What the row detector, NMPC and fallback nodes do with one fitted frame."""
         status = result.status
+        self.statuses.append((now, status.value))
         self.context.note_row_status(status, now)
         borders = (Lane(result.left_border, result.right_border)
                    if result.left_border and result.right_border else None)
@@ -258,6 +260,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
+    metrics["row_statuses"] = stack.statuses
     metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
                                           default=float("nan"))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)

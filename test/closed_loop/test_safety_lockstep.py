@@ -1,0 +1,53 @@
+"""Never drive blind, in simulated time through the whole core (row fitter, NMPC, supervisor
+tree, collision guard, odometry): a person stepping into the lane, a blanked sensor, an
+object in the headland and a lidar rover started off the row's heading."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vineyard_nav.tools.evaluation.evaluate import lockstep_faults
+from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
+
+
+def run(name: str, **options):
+    return run_lockstep(LockstepOptions(scenario=name, faults=lockstep_faults(name),
+                                        **options))
+
+
+def test_a_person_stepping_into_the_lane_is_never_touched_and_the_row_is_completed():
+    result = run("person_steps_out")
+    assert result.outcome == "goal_reached", describe(result)
+    assert result.metrics["min_person_clearance"] > 0.05, describe(result)
+    assert not result.metrics["collided"]
+
+
+def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
+    result = run("sensor_blackout")
+    assert result.outcome == "goal_reached", describe(result)
+    assert result.metrics["guard_states"].get("blind", 0) > 0
+    log = result.log
+    moving = np.flatnonzero(np.abs(log.linear) > 0.02)
+    start = log.time[moving[0]] + lockstep_faults("sensor_blackout")[0][0]
+    after = log.time >= start
+    still = np.flatnonzero(after & (np.abs(log.linear) < 0.02))
+    assert len(still), "the rover never stopped while blind"
+    blind = (log.time >= start) & (log.time <= log.time[still[0]])
+    driven = float(np.sum(np.hypot(np.diff(log.x[blind]), np.diff(log.y[blind]))))
+    assert driven <= 0.5, f"drove {driven:.2f} m blind"
+
+
+def test_an_object_past_the_row_end_stops_the_exit_coast_before_it():
+    result = run("crate_in_headland")
+    assert not result.metrics["collided"], describe(result)
+    assert result.metrics["min_clearance"] > 0.0, describe(result)
+
+
+def test_a_lidar_rover_started_off_the_rows_heading_completes_the_row():
+    """A 360-degree lidar puts most of its points outside the crop: measured over the
+    crop's footprint, a frame that shows both rows is never an empty view."""
+    result = run("lidar_off_heading")
+    assert result.outcome == "goal_reached", describe(result)
+    assert not result.metrics["collided"]
+    in_row = [status for time, status in result.metrics["row_statuses"] if time < 30.0]
+    assert in_row and "empty_view" not in in_row and "blind" not in in_row

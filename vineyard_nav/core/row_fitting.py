@@ -89,8 +89,12 @@ class RowFitterConfig:
         "overhead canopy of pergola vineyards, which would otherwise close the row.",
         minimum=0.1, maximum=5.0)
     min_point_fraction: float = setting(
-        0.2, "f_points (paper 0.2): when fewer of the valid points than this survive the crop, "
-        "the view is empty (end of row, open field): EMPTY_VIEW.", minimum=0.0, maximum=1.0)
+        0.2, "f_points (paper 0.2): when less than this share of the points seen over the "
+        "crop's footprint (ahead, within the lateral range, below z_max) stands in the height "
+        "band, the view is empty (end of row, open field): EMPTY_VIEW. Over the footprint "
+        "rather than the whole frame, so a 360-degree lidar's points behind the rover do not "
+        "empty a view of both rows; a frame that cannot see at all is BLIND instead.",
+        minimum=0.0, maximum=1.0)
     safety_margin: float = setting(
         0.3, "R [m], margin moved inward from each lane line for the rover's body and errors "
         "(paper 0.3 Jackal, 0.4 Husky).", minimum=0.0, maximum=2.0)

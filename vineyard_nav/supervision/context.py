@@ -67,7 +67,8 @@ class SupervisorConfig:
         0.3, "Speed of the blind coast out of the row [m/s], clamped to the robot's limits "
         "like every command.", minimum=0.0, maximum=2.0)
     exit_distance: float = setting(
-        1.5, "Distance coasted blind [m] before the end of the row is confirmed.",
+        1.5, "Distance coasted out of the row [m] (through the collision guard, which stops "
+        "for anything in the way) before the end of the row is confirmed.",
         minimum=0.1, maximum=20.0)
     exit_beyond_width: float = setting(
         1.5, "A wide row's last plants leave the view about half its width before the row "

@@ -3,6 +3,7 @@ raw cloud, stop/start (silent when no mission runs), emergency stops."""
 
 import time
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from rclpy.parameter import Parameter
@@ -166,3 +167,25 @@ def test_invalid_parameter_is_rejected_with_reason(executor, ros_context):
         [Parameter("mission", value="traverse_and_approach")])
     assert results[0].successful
     assert rig.supervisor.state.mission.value == "traverse_and_approach"
+
+
+def test_a_wall_in_the_raw_cloud_stops_the_rover_whatever_the_nmpc_says(executor,
+                                                                        ros_context):
+    """The guard reads the camera itself: a wall 2 cm ahead of the bumper stops the rover
+    though the row detector and the NMPC (published here as they would) say drive on."""
+    rig = Rig(executor, ros_context, autostart=True)
+    assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
+    rig.drive(0.5)
+    assert rig.commands[-1].linear.x > 0
+    y, z = np.meshgrid(np.linspace(-0.6, 0.6, 120), np.linspace(0.0, 0.8, 80))
+    wall_base = np.column_stack([np.full(y.size, 0.27), y.ravel(), z.ravel()])
+    # The same wall in the camera's optical frame (camera at 0.25, 0, 0.45, level).
+    camera = np.array([0.25, 0.0, 0.45])
+    relative = wall_base - camera
+    rig.points = np.column_stack([-relative[:, 1], -relative[:, 2], relative[:, 0]]).astype(
+        np.float32)
+    rig.rgb = np.full((len(rig.points), 3), 128, np.uint8)
+    rig.commands.clear()
+    rig.drive(0.6)
+    assert rig.commands[-1].linear.x == 0.0
+    assert rig.supervisor.forwarder.last_decision.state.value == "stopped"

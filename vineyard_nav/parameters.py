@@ -150,6 +150,10 @@ CAMERA = (
     ParameterSpec("camera_frame", "",
                   "Frame the cloud must carry; empty accepts any. Frames ending in "
                   "'optical_frame' get the optical rotation (z forward, x right, y down)."),
+    ParameterSpec("use_tf", True,
+                  "Take the cloud frame's pose in base_frame from /tf and /tf_static (URDF "
+                  "and camera driver) when tf2_ros is installed; a frame tf2 cannot place is "
+                  "refused. False, or without tf2_ros, uses the camera_* parameters."),
 )
 
 

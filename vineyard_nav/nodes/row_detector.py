@@ -38,6 +38,7 @@ from vineyard_nav.core.row_fitting import (
 )
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.transforms import (
+    OPTICAL_TO_BODY,
     is_optical_frame,
     transform_points,
 )
@@ -53,6 +54,7 @@ from vineyard_nav.parameters import (
     odometer,
 )
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
+from vineyard_nav.ros.extrinsics import SensorExtrinsics, body_matrix
 from vineyard_nav.ros.markers import row_markers
 from vineyard_nav.ros.messages import lane_to_polygon, make_header, points_to_cloud
 from vineyard_nav.ros.node_tools import (
@@ -101,10 +103,12 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
 
-def row_fitter(values: dict[str, Any]) -> RowFitter:
-    """The fitter with the sensor's geometry, so a blind view is told from an empty one."""
-    sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX),
-                         camera_mount(values).matrix(optical=False))
+def row_fitter(values: dict[str, Any], body: np.ndarray | None = None) -> RowFitter:
+    """The fitter with the sensor's geometry, so a blind view is told from an empty one;
+    body is the sensor's body-frame pose (from tf2), else the camera_* mount's."""
+    if body is None:
+        body = camera_mount(values).matrix(optical=False)
+    sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX), body)
     return RowFitter(fitter_config(values), sensor,
                      build_config(VisibilityConfig, values, prefix=VIEW_PREFIX))
 
@@ -140,6 +144,7 @@ class RowDetector(GraphNode):
         subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.last_command_time = float("-inf")
         self.memory_stamp: float | None = None
+        self.extrinsics = SensorExtrinsics(self, values)
         self._configure(values)
         self.sensor = SensorInput(self, values, self._on_frame, self._reject,
                                   colour=values["traversable_vegetation"])
@@ -151,12 +156,29 @@ class RowDetector(GraphNode):
             f"margin {values['safety_margin']} m")
 
     def _configure(self, values: dict[str, Any]) -> None:
-        self.fitter = row_fitter(values)
-        mount = camera_mount(values)
-        self.transforms: dict[bool, np.ndarray] = {
-            optical: mount.matrix(optical=optical) for optical in (True, False)}
-        self.memory = ObstacleMemory(self.transforms[True], memory_config(values))
+        self.extrinsics.configure(values)
+        self._build(values, camera_mount(values).matrix(optical=False))
+
+    def _build(self, values: dict[str, Any], body: np.ndarray) -> None:
+        """The fitter and the obstacle memory for a sensor whose body sits at `body`."""
+        self.body = body
+        self.fitter = row_fitter(values, body)
+        optical = body.copy()
+        optical[:3, :3] = body[:3, :3] @ OPTICAL_TO_BODY
+        self.memory = ObstacleMemory(optical, memory_config(values))
         self.memory_stamp = None
+
+    def _sensor_to_base(self, frame_id: str) -> np.ndarray | None:
+        """The frame's transform into base_frame (None: refused); the fitter's and the
+        memory's sensor geometry follow it when it differs from theirs (the first frame with
+        tf2's pose, or a moved mount)."""
+        matrix = self.extrinsics.sensor_to_base(frame_id)
+        if matrix is None or frame_id == self.parameters.values["base_frame"]:
+            return matrix
+        body = body_matrix(matrix, frame_id)
+        if not np.allclose(body, self.body, atol=1e-3):
+            self._build(self.parameters.values, body)
+        return matrix
 
     def _on_applied(self, message: TwistStamped) -> None:
         applied = applied_command(self, message)
@@ -168,12 +190,17 @@ class RowDetector(GraphNode):
     def _on_frame(self, frame: SensorFrame) -> None:
         if not self._accept(frame.header):
             return
+        sensor_to_base = self._sensor_to_base(frame.header.frame_id)
+        if sensor_to_base is None:
+            self._reject(frame.header, f"no pose for frame '{frame.header.frame_id}' in "
+                                       f"'{self.parameters.values['base_frame']}'")
+            return
         self._note_arrival(frame.header, frame.info)
         if self.fitter.config.traversable_vegetation and frame.colours is None:
             self.get_logger().warning(
                 "traversable_vegetation needs a coloured cloud (rgb field); this input has "
                 "none, so every obstacle point is kept", throttle_duration_sec=10.0)
-        self._process(frame.points, frame.header, frame.colours, frame.pixels)
+        self._process(frame.points, frame.header, sensor_to_base, frame.colours, frame.pixels)
 
     def _accept(self, header) -> bool:
         expected = self.parameters.values["camera_frame"]
@@ -219,11 +246,11 @@ class RowDetector(GraphNode):
         self._publish(None, header, RowStatus.INVALID_INPUT)
 
     # Core ---------------------------------------------------------------------------------
-    def _process(self, points: np.ndarray, header, colours: np.ndarray | None = None,
-                 pixels: int | None = None) -> None:
+    def _process(self, points: np.ndarray, header, sensor_to_base: np.ndarray,
+                 colours: np.ndarray | None = None, pixels: int | None = None) -> None:
         start = time.perf_counter()
         try:
-            result = self._fit(points, header, colours, pixels)
+            result = self._fit(points, header, sensor_to_base, colours, pixels)
         except Exception as error:  # a bug must cost one frame, not the node and its memory
             self.get_logger().error(f"row fit failed ({type(error).__name__}: {error}); "
                                     "frame dropped", throttle_duration_sec=2.0)
@@ -236,15 +263,15 @@ class RowDetector(GraphNode):
         self.last_result = result
         self._publish(result, header, result.status)
 
-    def _fit(self, points: np.ndarray, header, colours: np.ndarray | None,
-             pixels: int | None = None) -> RowFitResult:
+    def _fit(self, points: np.ndarray, header, sensor_to_base: np.ndarray,
+             colours: np.ndarray | None, pixels: int | None = None) -> RowFitResult:
         if header.frame_id == self.parameters.values["base_frame"]:
             return self.fitter.fit(points, colours, pixels)
         if is_optical_frame(header.frame_id):
             # The fast path crops on the optical depth axis before transforming.
-            return self.fitter.fit_camera(points, self.transforms[True], colours, pixels)
+            return self.fitter.fit_camera(points, sensor_to_base, colours, pixels)
         # A body-frame sensor (a lidar sees behind and below itself): transform first.
-        return self.fitter.fit(transform_points(points, self.transforms[False]), colours, pixels)
+        return self.fitter.fit(transform_points(points, sensor_to_base), colours, pixels)
 
     def _remembered(self, result: RowFitResult, stamp: float,
                     frame_optical: np.ndarray | None = None) -> RowFitResult:

@@ -34,7 +34,6 @@ from std_srvs.srv import Trigger
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
-from vineyard_nav.core.transforms import is_optical_frame
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
     CAMERA,
@@ -47,6 +46,7 @@ from vineyard_nav.parameters import (
     odometer,
 )
 from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
+from vineyard_nav.ros.extrinsics import SensorExtrinsics
 from vineyard_nav.ros.messages import (
     make_header,
     make_twist,
@@ -120,11 +120,10 @@ def command_limits(values: dict[str, Any]) -> CommandLimits:
                          float(values["max_angular_speed"]))
 
 
-def sensor_to_base(values: dict[str, Any], frame_id: str) -> np.ndarray:
-    """The sensor frame's 4x4 transform into base_link from the camera_* mount."""
-    if frame_id == values["base_frame"]:
-        return np.eye(4)
-    return camera_mount(values).matrix(optical=is_optical_frame(frame_id))
+def sensor_to_base(extrinsics: SensorExtrinsics, frame_id: str) -> np.ndarray | None:
+    """The sensor frame's 4x4 transform into base_link: tf2's on a rover that has it, else
+    the camera_* mount's; None when tf2 cannot place the frame (it is refused)."""
+    return extrinsics.sensor_to_base(frame_id)
 
 
 def collision_guard(values: dict[str, Any]) -> CollisionGuard:
@@ -146,6 +145,7 @@ class SupervisorNode(GraphNode):
         self.supervisor = Supervisor(self.state)
         self.odometer = odometer(values)
         self.guard = collision_guard(values)
+        self.extrinsics = SensorExtrinsics(self, values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
                                           blocked_after=values["blocked_after"])
         self.last_guard_state: str | None = None
@@ -281,13 +281,17 @@ class SupervisorNode(GraphNode):
             self._on_sensor_reject(frame.header, f"frame '{frame_id}' is not camera_frame "
                                                  f"'{expected}'")
             return
+        matrix = sensor_to_base(self.extrinsics, frame_id)
+        if matrix is None:
+            self._on_sensor_reject(frame.header, f"no pose for frame '{frame_id}'")
+            return
         stamp = stamp_seconds(frame.header.stamp)
         motion = None
         if self.last_view_stamp is not None and 0.0 <= stamp - self.last_view_stamp < 1.0:
             motion = self.odometer.motion(self.last_view_stamp, stamp)
         self.last_view_stamp = stamp
         try:
-            self.guard.observe(frame.points, sensor_to_base(values, frame_id), stamp,
+            self.guard.observe(frame.points, matrix, stamp,
                                frame.colours, frame.pixels, motion)
         except Exception as error:  # a bug costs one frame: the view goes stale, we stop
             self.get_logger().error(f"collision guard failed on a frame "
@@ -328,6 +332,7 @@ class SupervisorNode(GraphNode):
     def _on_parameters(self, values: dict[str, Any]) -> None:
         lane_changed = values["lane_mode"] != self.lane_mode
         self.lane_mode = values["lane_mode"]
+        self.extrinsics.configure(values)
         self.state.config = supervisor_config(values)
         self.state.mission = Mission(values["mission"])
         self.mission_publisher.publish(String(data=self.state.mission.value))

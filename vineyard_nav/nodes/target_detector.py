@@ -17,15 +17,14 @@ from std_msgs.msg import String
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.targets import TargetDetection, TargetDetector, TargetDetectorConfig
-from vineyard_nav.core.transforms import is_optical_frame
 from vineyard_nav.parameters import (
     CAMERA,
     ROBOT,
     ParameterSpec,
     build_config,
-    camera_mount,
     dataclass_specs,
 )
+from vineyard_nav.ros.extrinsics import SensorExtrinsics
 from vineyard_nav.ros.messages import columns_to_cloud, make_header
 from vineyard_nav.ros.node_tools import (
     QOS,
@@ -49,8 +48,12 @@ NODE = (
 SPECS = (*ROBOT, *CAMERA, *QOS, *dataclass_specs(TargetDetectorConfig), *NODE)
 
 
-def detector_config(values: dict[str, Any]) -> TargetDetectorConfig:
-    viewpoint = (float(values["camera_x"]), float(values["camera_y"]))
+def detector_config(values: dict[str, Any],
+                    viewpoint: tuple[float, float] | None = None) -> TargetDetectorConfig:
+    """The detector's config; viewpoint is the sensor's (x, y) in base_link (from tf2),
+    else the camera_* mount's."""
+    if viewpoint is None:
+        viewpoint = (float(values["camera_x"]), float(values["camera_y"]))
     return build_config(TargetDetectorConfig, values, overrides={"viewpoint": viewpoint})
 
 
@@ -77,6 +80,7 @@ class TargetDetectorNode(GraphNode):
         # Subscribed only while detecting: a paused detector that still took every cloud
         # would deserialise megabytes per frame for nothing, on the CPU the row fitter needs.
         self.cloud_subscription = None
+        self.extrinsics = SensorExtrinsics(self, values)
         self._configure(values)
         self.create_subscription(String, "supervisor/mission", self._on_mission, latched_qos())
         self._update_subscription()
@@ -94,9 +98,19 @@ class TargetDetectorNode(GraphNode):
             self.cloud_subscription = None
 
     def _configure(self, values: dict[str, Any]) -> None:
+        self.extrinsics.configure(values)
         self.detector = TargetDetector(detector_config(values))
-        mount = camera_mount(values)
-        self.transforms = {optical: mount.matrix(optical=optical) for optical in (True, False)}
+
+    def _sensor_to_base(self, frame_id: str) -> np.ndarray | None:
+        """The frame's transform into base_frame (None: refused); the detector's viewpoint
+        follows the sensor's position when tf2 places it elsewhere than the parameters."""
+        matrix = self.extrinsics.sensor_to_base(frame_id)
+        if matrix is None or frame_id == self.parameters.values["base_frame"]:
+            return matrix
+        viewpoint = (float(matrix[0, 3]), float(matrix[1, 3]))
+        if not np.allclose(viewpoint, self.detector.config.viewpoint, atol=1e-3):
+            self.detector = TargetDetector(detector_config(self.parameters.values, viewpoint))
+        return matrix
 
     def _on_mission(self, message: String) -> None:
         if message.data != self.mission:
@@ -124,8 +138,11 @@ class TargetDetectorNode(GraphNode):
                                       throttle_duration_sec=10.0)
             return
         base_frame = self.parameters.values["base_frame"]
-        sensor_to_base = None if message.header.frame_id == base_frame else (
-            self.transforms[is_optical_frame(message.header.frame_id)])
+        sensor_to_base = self._sensor_to_base(message.header.frame_id)
+        if sensor_to_base is None:
+            return  # refused: the extrinsics logged why
+        if message.header.frame_id == base_frame:
+            sensor_to_base = None
         try:
             detections = self.detector.detect_in_cloud(cloud.xyz, cloud.rgb, sensor_to_base)
         except ValueError as error:

@@ -68,7 +68,7 @@ def body_matrix(sensor_to_base: np.ndarray, frame_id: str) -> np.ndarray:
 
 def describe(matrix: np.ndarray) -> str:
     """x y z [m] and roll pitch yaw [deg] of a 4x4 transform, for the log."""
-    roll, pitch, yaw = (math.degrees(angle) for angle in rpy_from_rotation(matrix[:3, :3]))
+    roll, pitch, yaw = (math.degrees(angle) + 0.0 for angle in rpy_from_rotation(matrix[:3, :3]))
     x, y, z = (float(value) for value in matrix[:3, 3])
     return (f"x {x:.3f} y {y:.3f} z {z:.3f} m, roll {roll:.1f} pitch {pitch:.1f} "
             f"yaw {yaw:.1f} deg")
@@ -88,6 +88,7 @@ class SensorExtrinsics:
         self.listener = None
         self.static: dict[str, np.ndarray] = {}  # frame id -> transform from /tf_static
         self.logged: set[tuple[str, str]] = set()  # (source, frame id) already logged
+        self.missing_reported = False  # "use_tf without tf2_ros" is said once
         self.configure(values)
 
     @property
@@ -105,7 +106,8 @@ class SensorExtrinsics:
         self.use_tf = wanted and self.buffer is not None
         self.static.clear()
         self.logged = {entry for entry in self.logged if entry[0] == SOURCE_TF2}
-        if wanted and not self.use_tf:
+        if wanted and not self.use_tf and not self.missing_reported:
+            self.missing_reported = True
             self.node.get_logger().warning(
                 "use_tf is true but tf2_ros cannot be imported here: the sensor pose comes "
                 "from the camera_* parameters")

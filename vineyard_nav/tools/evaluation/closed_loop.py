@@ -61,6 +61,11 @@ class ClosedLoopOptions:
     # physics and DDS threads stay at simulator_niceness: they move the rover and carry its
     # commands, and must keep time.
     render_at_idle_priority: bool = True
+    # The robot namespace the node graph runs in (Clearpath: j100_0000); the monitor joins
+    # it, so the diagnostics and the mission are read where the nodes publish them.
+    namespace: str = ""
+    # Simulator parameters over config/sim.yaml's: its topics and frames on a robot layout.
+    simulator_parameters: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -148,18 +153,20 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         simulator = SimulatorNode(
             scenario=scenario, context=context, start=False,
             cli_args=["--ros-args", "--params-file", str(sim_yaml)],
-            parameter_overrides=[Parameter("camera_rate", value=float(options.camera_rate))])
+            parameter_overrides=[Parameter(name, value=value) for name, value in {
+                "camera_rate": float(options.camera_rate),
+                **options.simulator_parameters}.items()])
         parameters = scenario_parameters(scenario, simulator.simulation.camera.mount)
         for node, values in options.node_parameters.items():
             parameters.setdefault(node, {}).update(values)
         overrides = write_parameters(output / "parameters.yaml", parameters)
         # Respawn on: the fault table kills nodes and measures the resume after respawn.
         graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
-                          respawn=True, log_directory=output / "logs",
-                          environment=environment)
+                          namespace=options.namespace, respawn=True,
+                          log_directory=output / "logs", environment=environment)
         graph.start()
         simulator.start()
-        monitor = GraphMonitor(context=context)
+        monitor = GraphMonitor(context=context, namespace="/" + options.namespace.strip("/"))
         executor.add_node(simulator)
         executor.add_node(monitor)
         events = _spin(executor, simulator, monitor, graph, options)

@@ -69,6 +69,7 @@ class Operator:
     bare_commands: int = 0  # Twist messages on the un-namespaced /cmd_vel
     root_publishers: set[str] = field(default_factory=set)
     cmd_vel_types: set[str] = field(default_factory=set)
+    readers: dict[str, set[str]] = field(default_factory=dict)  # topic -> subscribing nodes
     ready: bool = False
 
     def _setup(self, monitor) -> None:
@@ -106,6 +107,10 @@ class Operator:
             self.root_publishers.add(info.node_name)
         self.cmd_vel_types.update(info.topic_type
                                   for info in monitor.get_publishers_info_by_topic(CMD_VEL))
+        for topic in (CLOUD, ODOMETRY, EMERGENCY_STOP):
+            self.readers.setdefault(topic, set()).update(
+                f"{info.node_namespace}/{info.node_name}"
+                for info in monitor.get_subscriptions_info_by_topic(topic))
         if self.moving_since is None:
             if abs(simulator.simulation.rover.state.v) > 0.05:
                 self.moving_since = elapsed
@@ -183,3 +188,16 @@ def test_the_platform_emergency_stop_stops_the_rover_and_a_start_resumes_it(name
                      if t >= operator.estop_time and v == 0.0 and w == 0.0]
     assert zero_commands and zero_commands[0] - operator.estop_time < 0.5
     assert not math.isnan(result.metrics["v_avg"])
+
+
+def test_the_nodes_read_the_robot_topics_and_the_camera_pose_comes_from_the_parameters(
+        namespaced_run):
+    result, operator = namespaced_run
+    robot = f"/{NAMESPACE}"
+    assert {f"{robot}/row_detector", f"{robot}/supervisor"} <= operator.readers[CLOUD]
+    assert {f"{robot}/row_detector", f"{robot}/nmpc_controller",
+            f"{robot}/supervisor"} <= operator.readers[ODOMETRY]
+    assert f"{robot}/supervisor" in operator.readers[EMERGENCY_STOP]
+    # No tf2_ros in the wheels: the camera_* parameters place the Clearpath camera frame.
+    log = (result.plot.parent / "logs" / "row_detector.log").read_text()
+    assert f"sensor pose of '{CAMERA_FRAME}' in 'base_link' from camera_* parameters" in log

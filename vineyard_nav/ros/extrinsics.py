@@ -89,6 +89,7 @@ class SensorExtrinsics:
         self.static: dict[str, np.ndarray] = {}  # frame id -> transform from /tf_static
         self.logged: set[tuple[str, str]] = set()  # (source, frame id) already logged
         self.missing_reported = False  # "use_tf without tf2_ros" is said once
+        self.mount, self.base_frame = None, ""
         self.configure(values)
 
     @property
@@ -97,15 +98,17 @@ class SensorExtrinsics:
 
     def configure(self, values: Mapping[str, Any]) -> None:
         """Take new parameter values (the mount, base_frame, use_tf)."""
-        self.base_frame = str(values["base_frame"])
-        self.mount = camera_mount(values)
+        mount, base_frame = camera_mount(values), str(values["base_frame"])
+        if (mount, base_frame) != (self.mount, self.base_frame):
+            # A new pose from the parameters is logged again; another parameter is no news.
+            self.logged = {entry for entry in self.logged if entry[0] == SOURCE_TF2}
+        self.mount, self.base_frame = mount, base_frame
         wanted = bool(values["use_tf"])
         if wanted and self.buffer is None and TF2_AVAILABLE:
             self.buffer = tf2_ros.Buffer(node=self.node)
             self.listener = tf2_ros.TransformListener(self.buffer, self.node)
         self.use_tf = wanted and self.buffer is not None
         self.static.clear()
-        self.logged = {entry for entry in self.logged if entry[0] == SOURCE_TF2}
         if wanted and not self.use_tf and not self.missing_reported:
             self.missing_reported = True
             self.node.get_logger().warning(

@@ -205,6 +205,11 @@ def test_the_row_detector_fits_with_tf2_pose_over_wrong_parameters(executor, ros
     assert lane is not None and truth is not None
     assert abs(lane.middle.angle - truth.middle.angle) < 0.01
     assert abs(lane.middle.y_at(1.0) - truth.middle.y_at(1.0)) < 0.02
+    # A parameter change (the supervisor's lane change) keeps tf2's pose.
+    (result,) = detector.set_parameters([Parameter("lane_mode", value="left")])
+    assert result.successful
+    np.testing.assert_allclose(detector.body, camera_to_base_matrix(*MOUNT, optical=False),
+                               atol=1e-9)
 
 
 def test_the_target_detector_and_the_guard_take_tf2_pose(ros_context):

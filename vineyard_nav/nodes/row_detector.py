@@ -157,7 +157,11 @@ class RowDetector(GraphNode):
 
     def _configure(self, values: dict[str, Any]) -> None:
         self.extrinsics.configure(values)
-        self._build(values, camera_mount(values).matrix(optical=False))
+        # tf2's pose outlives a parameter change (a lane change, say); the mount's does not.
+        body = getattr(self, "body", None)
+        if body is None or not self.extrinsics.use_tf:
+            body = camera_mount(values).matrix(optical=False)
+        self._build(values, body)
 
     def _build(self, values: dict[str, Any], body: np.ndarray) -> None:
         """The fitter and the obstacle memory for a sensor whose body sits at `body`."""

@@ -153,6 +153,10 @@ class NodeLaunch:
             arguments += ["--log-level", self.log_level]
         if with_namespace and self.namespace:
             arguments += ["-r", f"__ns:=/{self.namespace}"]
+        if self.namespace:
+            # Clearpath publishes tf inside the robot's namespace; tf2's listener subscribes
+            # to the absolute /tf and /tf_static unless remapped (as Clearpath's launch does).
+            arguments += ["-r", "/tf:=tf", "-r", "/tf_static:=tf_static"]
         return [*arguments, *self.extra_arguments]
 
 

@@ -60,9 +60,12 @@ def test_namespace_comes_from_the_clearpath_robot_yaml(tmp_path):
     bringup = plan(BringupArguments(robot="jackal"), share=REPOSITORY, environment={},
                    robot_yaml=robot_yaml)
     assert bringup.namespace == "j100_0000"
-    assert all(node.ros_arguments()[-2:] == ["-r", "__ns:=/j100_0000"]
+    tf_remaps = ["-r", "/tf:=tf", "-r", "/tf_static:=tf_static"]
+    assert all(node.ros_arguments()[-6:] == ["-r", "__ns:=/j100_0000", *tf_remaps]
                for node in bringup.nodes)
-    assert all("-r" not in node.ros_arguments(with_namespace=False) for node in bringup.nodes)
+    # launch_ros sets the namespace itself; tf is still remapped into it.
+    assert all(node.ros_arguments(with_namespace=False)[-4:] == tf_remaps
+               for node in bringup.nodes)
 
 
 def test_an_explicit_namespace_wins_and_slash_means_none(tmp_path):

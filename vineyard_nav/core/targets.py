@@ -21,17 +21,22 @@ import cv2
 import numpy as np
 
 from vineyard_nav.core.depth import Intrinsics
+from vineyard_nav.core.target_clusters import (
+    ClusterShape,
+    Group,
+    by_confidence,
+    clusters,
+    indices_within,
+    measure,
+    near_layer_median,
+    points_near,
+    size_ratio,
+)
 from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.parameters import check_settings, setting
 
-# Offsets of half of the 26-neighbourhood: each voxel pair is then linked exactly once.
-_HALF_NEIGHBOURHOOD = np.array(
-    [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
-     if (dx, dy, dz) > (0, 0, 0)], dtype=np.int64)
 # Ground points under a box edge must not count as "non-box" colour inside its bounding box.
 _PURITY_GROUND_CLEARANCE = 0.05
-# Robust extents (over voxel centroids) ignore the odd flying pixel at depth discontinuities.
-_EXTENT_PERCENTILES = (0.5, 99.5)
 # Fragments smaller than this are noise, not pieces of a crate's top or side.
 _FRAGMENT_POINTS = 3
 # Fragments merge while their union is at most this multiple of the expected footprint.
@@ -237,7 +242,7 @@ class TargetDetector:
             return []
         if sensor_to_base is not None:
             xyz = transform_points(xyz, sensor_to_base)
-        nearby = _points_near(xyz, shapes)
+        nearby = points_near(xyz, shapes)
         nearby_points, nearby_colours = xyz[nearby], colour_bytes[nearby]
         viewpoint = np.asarray(self.config.viewpoint, dtype=np.float64)
         detections = []
@@ -246,10 +251,10 @@ class TargetDetector:
             detection = self._detection(shape, purity, viewpoint)
             if detection is not None:
                 detections.append(detection)
-        return _by_confidence(detections)
+        return by_confidence(detections)
 
     def _cloud_purity(self, xyz: np.ndarray, colour_bytes: np.ndarray,
-                      shape: _ClusterShape) -> float:
+                      shape: ClusterShape) -> float:
         """Share of all cloud points inside the object's box that have the target colour.
 
         A crate seen from outside is a solid colour; a red-ish patch mixed with leaves (autumn
@@ -257,7 +262,7 @@ class TargetDetector:
         """
         low, high = shape.low.copy(), shape.high
         low[2] = max(low[2], self.config.ground_height + _PURITY_GROUND_CLEARANCE)
-        inside = _indices_within(xyz, low, high)
+        inside = indices_within(xyz, low, high)
         if len(inside) == 0:
             return 1.0
         return float(np.count_nonzero(colour_bytes[inside])) / len(inside)
@@ -294,7 +299,7 @@ class TargetDetector:
             detection = self._blob_detection(contour, raw, depth, intrinsics, matrix)
             if detection is not None:
                 detections.append(detection)
-        return _by_confidence(detections)
+        return by_confidence(detections)
 
     @staticmethod
     def _as_rgb(colour: np.ndarray, encoding: str) -> np.ndarray:
@@ -351,7 +356,7 @@ class TargetDetector:
         return self._detection(shape, purity, camera_to_base[:2, 3])
 
     # ------------------------------------------------------------- clustering
-    def _objects(self, points: np.ndarray) -> list[_ClusterShape]:
+    def _objects(self, points: np.ndarray) -> list[ClusterShape]:
         """Clusters of target-coloured points, with the fragments of one object merged.
 
         From a few metres, a camera 0.45 m up sees a crate's top at a grazing angle: its pixel
@@ -360,10 +365,10 @@ class TargetDetector:
         two crates side by side do not.
         """
         config = self.config
-        groups: list[_Group] = []
-        fragments = _clusters(points, config.voxel_size, _FRAGMENT_POINTS)
+        groups: list[Group] = []
+        fragments = clusters(points, config.voxel_size, _FRAGMENT_POINTS)
         for fragment in sorted(fragments, key=len, reverse=True):
-            shape = _measure(fragment, config.voxel_size)
+            shape = measure(fragment, config.voxel_size)
             for group in groups:
                 low, high = np.minimum(group.low, shape.low), np.maximum(group.high, shape.high)
                 if self._fits_one_object(high - low):
@@ -371,7 +376,7 @@ class TargetDetector:
                     group.parts.append(fragment)
                     break
             else:
-                groups.append(_Group(shape.low, shape.high, [fragment], shape))
+                groups.append(Group(shape.low, shape.high, [fragment], shape))
         objects = []
         for group in groups:
             count = sum(len(part) for part in group.parts)
@@ -380,7 +385,7 @@ class TargetDetector:
             if len(group.parts) == 1:
                 objects.append(group.first)
             else:
-                objects.append(_measure(np.concatenate(group.parts), config.voxel_size))
+                objects.append(measure(np.concatenate(group.parts), config.voxel_size))
         return objects
 
     def _fits_one_object(self, extent: np.ndarray) -> bool:
@@ -401,7 +406,7 @@ class TargetDetector:
         in_band = (height >= -_HEIGHT_SLACK) & (height <= ceiling)
         return finite & (horizontal <= config.maximum_range) & in_band
 
-    def _passes_gates(self, shape: _ClusterShape) -> bool:
+    def _passes_gates(self, shape: ClusterShape) -> bool:
         """Size and shape gates: rejects posts, trunks, walls and things hanging on wires."""
         config = self.config
         bottom = shape.low[2] - config.ground_height
@@ -413,7 +418,7 @@ class TargetDetector:
             and config.minimum_top_height <= top <= config.maximum_top_height
         )
 
-    def _detection(self, shape: _ClusterShape, purity: float,
+    def _detection(self, shape: ClusterShape, purity: float,
                    viewpoint: np.ndarray) -> TargetDetection | None:
         """Confidence is the geometric mean of count, purity and size scores: any one at zero
         means "not a target", and no single strong cue can hide a missing one. The size score
@@ -421,9 +426,9 @@ class TargetDetector:
         config = self.config
         count_score = min(1.0, shape.point_count / config.full_confidence_points)
         expected_long, expected_short = sorted(config.expected_size[:2], reverse=True)
-        size_score = (_ratio(shape.long_side, expected_long)
-                      * _ratio(shape.short_side, expected_short)
-                      * _ratio(shape.height, config.expected_size[2])) ** (1.0 / 3.0)
+        size_score = (size_ratio(shape.long_side, expected_long)
+                      * size_ratio(shape.short_side, expected_short)
+                      * size_ratio(shape.height, config.expected_size[2])) ** (1.0 / 3.0)
         confidence = (count_score * min(max(purity, 0.0), 1.0) * size_score) ** (1.0 / 3.0)
         if not math.isfinite(confidence) or confidence < config.minimum_confidence:
             return None
@@ -437,7 +442,7 @@ class TargetDetector:
         )
 
 
-    def _completed(self, shape: _ClusterShape, viewpoint: np.ndarray
+    def _completed(self, shape: ClusterShape, viewpoint: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
         """Bounds grown to the expected size on the sides hidden from the camera.
 
@@ -455,187 +460,13 @@ class TargetDetector:
                 continue
             coordinates = shape.points[:, axis]
             if 0.5 * (low[axis] + high[axis]) >= viewpoint[axis]:
-                near = _near_layer_median(coordinates, low[axis], config.voxel_size)
+                near = near_layer_median(coordinates, low[axis], config.voxel_size)
                 low[axis], high[axis] = near, near + expected
             else:
-                near = -_near_layer_median(-coordinates, -high[axis], config.voxel_size)
+                near = -near_layer_median(-coordinates, -high[axis], config.voxel_size)
                 low[axis], high[axis] = near - expected, near
         floor = max(config.ground_height, high[2] - config.expected_size[2])
         low[2] = min(low[2], floor)
         return low, high
 
 
-@dataclass(slots=True)
-class _Group:
-    """Fragments merged into one object so far, with their joint bounds."""
-
-    low: np.ndarray
-    high: np.ndarray
-    parts: list[np.ndarray]
-    first: _ClusterShape
-
-
-@dataclass(frozen=True, slots=True)
-class _ClusterShape:
-    """What the gates and scores need from one cluster, measured once."""
-
-    low: np.ndarray
-    high: np.ndarray
-    long_side: float
-    short_side: float
-    point_count: int
-    points: np.ndarray
-
-    @property
-    def height(self) -> float:
-        return float(self.high[2] - self.low[2])
-
-
-def _measure(cluster: np.ndarray, voxel_size: float) -> _ClusterShape:
-    """Robust bounds and footprint of a cluster, from its voxel centroids.
-
-    An edge voxel is on average half occupied, so its centroid sits about a quarter voxel
-    inside the surface: that quarter voxel is given back on each side.
-    """
-    centroids = _voxel_centroids(cluster, voxel_size)
-    low, high = np.percentile(centroids, _EXTENT_PERCENTILES, axis=0)
-    margin = 0.25 * voxel_size
-    long_side, short_side = _footprint_extents(centroids)
-    return _ClusterShape(low - margin, high + margin, long_side + 2.0 * margin,
-                         short_side + 2.0 * margin, len(cluster), cluster)
-
-
-def _indices_within(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Indices of the points inside an axis-aligned box.
-
-    Column by column, each test only on the survivors of the previous one: the first
-    (x) band already leaves a tenth of the cloud, so this is several times faster than a
-    broadcast comparison of the whole (N, 3) array.
-    """
-    low, high = low.astype(points.dtype), high.astype(points.dtype)
-    column = points[:, 0]
-    indices = np.flatnonzero((column >= low[0]) & (column <= high[0]))
-    for axis in range(1, points.shape[1]):
-        column = points[indices, axis]
-        indices = indices[(column >= low[axis]) & (column <= high[axis])]
-    return indices
-
-
-def _points_near(xyz: np.ndarray, shapes: list[_ClusterShape]) -> np.ndarray:
-    """Indices of cloud points in the horizontal box around all shapes: one pass over the
-    whole cloud, whatever the number of candidate objects."""
-    low = np.min([shape.low[:2] for shape in shapes], axis=0)
-    high = np.max([shape.high[:2] for shape in shapes], axis=0)
-    return _indices_within(xyz[:, :2], low, high)
-
-
-def _near_layer_median(coordinates: np.ndarray, near_bound: float, voxel_size: float) -> float:
-    """Where the surface nearest the camera is along one axis: the median of the points in
-    the layer beyond the robust near bound (which noise pushes toward the camera)."""
-    layer = coordinates[coordinates <= near_bound + 2.0 * voxel_size]
-    return float(np.median(layer)) if len(layer) else near_bound
-
-
-def _ratio(measured: float, expected: float) -> float:
-    """Symmetric size match in [0, 1]: 1 when equal, 0.5 at half or double."""
-    if measured <= 0.0 or expected <= 0.0:
-        return 0.0
-    return min(measured, expected) / max(measured, expected)
-
-
-def _voxel_centroids(points: np.ndarray, voxel_size: float) -> np.ndarray:
-    """One mean point per occupied voxel.
-
-    A camera puts many more points on a crate's near face than on its top, which it sees at a
-    grazing angle from afar; equalising the density keeps the sparse far edge in the extents,
-    and averaging inside a voxel shrinks the depth noise that inflates the near edge.
-    """
-    keys, _ = _voxel_keys(points, voxel_size)
-    _, voxel_of_point = np.unique(keys, return_inverse=True)
-    voxel_of_point = voxel_of_point.reshape(-1)
-    counts = np.bincount(voxel_of_point)
-    sums = np.zeros((len(counts), 3))
-    for axis in range(3):
-        sums[:, axis] = np.bincount(voxel_of_point, weights=points[:, axis])
-    return sums / counts[:, None]
-
-
-def _footprint_extents(points: np.ndarray) -> tuple[float, float]:
-    """Long and short horizontal extents along the footprint's principal axes.
-
-    Principal axes keep a crate's size when the row (and so the crate) is at an angle to the
-    rover, where axis-aligned extents would grow by up to 40 %.
-    """
-    planar = points[:, :2] - points[:, :2].mean(axis=0)
-    covariance = planar.T @ planar / max(len(planar), 1)
-    _, vectors = np.linalg.eigh(covariance)
-    projected = planar @ vectors
-    low, high = np.percentile(projected, _EXTENT_PERCENTILES, axis=0)
-    extents = np.sort(high - low)[::-1]
-    return float(extents[0]), float(extents[1])
-
-
-def _by_confidence(detections: list[TargetDetection]) -> list[TargetDetection]:
-    return sorted(detections, key=lambda detection: -detection.confidence)
-
-
-def _clusters(points: np.ndarray, voxel_size: float, minimum_points: int) -> list[np.ndarray]:
-    """Points grouped by 26-connected occupied voxels, clusters smaller than minimum dropped."""
-    if len(points) < minimum_points:
-        return []
-    voxel_of_point, voxel_count = _voxel_components(points, voxel_size)
-    counts = np.bincount(voxel_of_point, minlength=voxel_count)
-    order = np.argsort(voxel_of_point, kind="stable")
-    boundaries = np.concatenate(([0], np.cumsum(counts)))
-    return [points[order[boundaries[label]:boundaries[label + 1]]]
-            for label in np.flatnonzero(counts >= minimum_points)]
-
-
-def _voxel_components(points: np.ndarray, voxel_size: float) -> tuple[np.ndarray, int]:
-    """Component label of each point (labels are 0..count-1) over the occupied voxel grid."""
-    keys, strides = _voxel_keys(points, voxel_size)
-    voxels, voxel_of_point = np.unique(keys, return_inverse=True)
-    sources, targets = [], []
-    for offset in _HALF_NEIGHBOURHOOD @ strides:
-        neighbour = voxels + offset
-        position = np.minimum(np.searchsorted(voxels, neighbour), len(voxels) - 1)
-        linked = voxels[position] == neighbour
-        sources.append(np.flatnonzero(linked))
-        targets.append(position[linked])
-    roots = _connected_roots(len(voxels), np.concatenate(sources), np.concatenate(targets))
-    _, labels = np.unique(roots, return_inverse=True)
-    return labels[voxel_of_point.reshape(-1)], int(labels.max()) + 1
-
-
-def _voxel_keys(points: np.ndarray, voxel_size: float) -> tuple[np.ndarray, np.ndarray]:
-    """One int64 key per point's voxel, and the key strides of the x, y, z cell indices.
-
-    One empty layer of cells on each side means a neighbour offset never wraps to another row.
-    """
-    cells = np.floor(points / voxel_size).astype(np.int64)
-    cells -= cells.min(axis=0) - 1
-    dimensions = cells.max(axis=0) + 2
-    strides = np.array([dimensions[1] * dimensions[2], dimensions[2], 1], dtype=np.int64)
-    return cells @ strides, strides
-
-
-def _connected_roots(count: int, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Vectorised union-find: hook larger roots onto smaller ones, then jump pointers.
-
-    Every parent index is smaller than its child's, so the forest never forms a cycle; the
-    number of rounds grows with the logarithm of a component's diameter, a handful here.
-    """
-    parent = np.arange(count)
-    while True:
-        source_roots, target_roots = parent[sources], parent[targets]
-        crossing = source_roots != target_roots
-        if not np.any(crossing):
-            return parent
-        low = np.minimum(source_roots[crossing], target_roots[crossing])
-        high = np.maximum(source_roots[crossing], target_roots[crossing])
-        np.minimum.at(parent, high, low)
-        while True:
-            jumped = parent[parent]
-            if np.array_equal(jumped, parent):
-                break
-            parent = jumped

@@ -15,9 +15,8 @@ from vineyard_nav.core.collision_guard import (
     CollisionGuard,
     CollisionGuardConfig,
     GuardState,
-    arc_poses,
-    first_contact,
 )
+from vineyard_nav.core.footprint_sweep import arc_poses, first_contact
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.transforms import OPTICAL_TO_BODY
 from vineyard_nav.sim.scenario import ObstacleSettings, Scenario

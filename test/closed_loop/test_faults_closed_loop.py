@@ -20,3 +20,22 @@ def test_camera_blackout_stops_the_rover_within_half_a_second_and_it_resumes(tmp
     assert verdict["stop_command_s"] <= 0.5, verdict
     assert not verdict["collision"] and verdict["resumed"], verdict
     assert result.outcome == "goal_reached", result.events
+
+
+INVALID_DEPTH = FaultCase("all-invalid cloud", "blind: stop within 0.5 s and 0.5 m, resume",
+                          [(3.0, {"fault_invalid_depth": True}),
+                           (5.0, {"fault_invalid_depth": False})], expects_stop=True)
+
+
+def test_a_cloud_with_no_valid_point_is_blindness_the_rover_stops_and_resumes(tmp_path):
+    """Frames keep coming, every pixel invalid: the guard and the row detector both call it
+    blind (not an empty view), the rover stops within half a metre, then drives on."""
+    result = run_closed_loop(ClosedLoopOptions(
+        scenario=Scenario.from_dict(SHORT_ROW), seed=4, timeout=120.0, output=tmp_path,
+        faults=list(INVALID_DEPTH.schedule), domain_id=next_domain_id()))
+    verdict = judge(INVALID_DEPTH, result.samples, result.commands, result.events,
+                    result.outcome)
+    assert verdict["stop_command_s"] <= 0.5, verdict
+    assert verdict["blind_distance_m"] <= 0.5, verdict
+    assert not verdict["collision"] and verdict["resumed"], verdict
+    assert result.outcome == "goal_reached", result.events

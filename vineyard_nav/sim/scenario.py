@@ -23,6 +23,13 @@ from typing import Any
 import yaml
 
 from vineyard_nav.core.geometry import LaneMode
+from vineyard_nav.sim.variety import (
+    GRASS_COLOURINGS,
+    TRELLIS_FORMS,
+    CoverCropSettings,
+    LeaflessSettings,
+    VarietySettings,
+)
 
 ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
@@ -92,7 +99,11 @@ class RowSettings:
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """Vine layout and appearance; canopy heights are above the local ground."""
+    """Vine layout and appearance; canopy heights are above the local ground.
+
+    trellis picks the canopy form (TRELLIS_FORMS), variety the plant-to-plant variation and
+    leafless the winter look; their defaults are a uniform vertical-shoot-positioned row.
+    """
 
     spacing: float = 1.1
     jitter: float = 0.08
@@ -104,8 +115,12 @@ class PlantSettings:
     canopy_density: float = 0.8
     missing_fraction: float = 0.0
     missing: tuple[tuple[int, int], ...] = ()
+    trellis: str = "vsp"
+    variety: VarietySettings = field(default_factory=VarietySettings)
+    leafless: LeaflessSettings = field(default_factory=LeaflessSettings)
 
     def __post_init__(self) -> None:
+        _require(self.trellis in TRELLIS_FORMS, f"plants.trellis must be one of {TRELLIS_FORMS}")
         _require(0.3 <= self.spacing <= 5.0, "plants.spacing must be within [0.3, 5] m")
         _require(
             0.0 <= self.jitter <= 0.4 * self.spacing,
@@ -131,19 +146,25 @@ class PlantSettings:
 
 @dataclass(frozen=True)
 class PostSettings:
-    """Trellis posts: end posts bound each row, line posts stand between plants."""
+    """Trellis posts: end posts bound each row, line posts stand between plants; trellis wires
+    run from end post to end post at wire_heights above the ground (none by default)."""
 
     end_posts: bool = True
     line_post_every: int = 0
     height: float = 2.0
     radius: float = 0.05
     end_post_gap: float = 0.5
+    wire_heights: tuple[float, ...] = ()
+    wire_radius: float = 0.003
 
     def __post_init__(self) -> None:
         _require(self.line_post_every >= 0, "posts.line_post_every must be >= 0 (0 = none)")
         _require(0.3 <= self.height <= 4.0, "posts.height must be within [0.3, 4] m")
         _require(0.01 <= self.radius <= 0.3, "posts.radius must be within [0.01, 0.3] m")
         _require(0.0 <= self.end_post_gap <= 3.0, "posts.end_post_gap must be in [0, 3] m")
+        _require(all(0.1 <= h <= self.height for h in self.wire_heights),
+                 "posts.wire_heights must be within [0.1 m, posts.height]")
+        _require(0.001 <= self.wire_radius <= 0.02, "posts.wire_radius must be in [1, 20] mm")
 
 
 @dataclass(frozen=True)
@@ -185,16 +206,28 @@ class TerrainSettings:
 
 @dataclass(frozen=True)
 class GrassSettings:
-    """Short grass tufts everywhere plus optional tall weeds that can look like a row."""
+    """Grass tufts everywhere, optional tall weeds that can look like a row, and an optional
+    dense cover crop in the lanes; colour and weed_colour are GRASS_COLOURINGS.
+
+    Grass up to 0.12 m stays below the perception pipeline's ground cut; taller grass (rough
+    ground, unmown lanes) deliberately rises above it.
+    """
 
     density: float = 0.0
     max_height: float = 0.12
     weeds: int = 0
     weed_height: float = 0.5
+    colour: str = "green"
+    weed_colour: str = "green"
+    cover_crop: CoverCropSettings = field(default_factory=CoverCropSettings)
 
     def __post_init__(self) -> None:
         _require(0.0 <= self.density <= 60.0, "grass.density must be in [0, 60] tufts per m^2")
-        _require(0.02 <= self.max_height <= 0.12, "grass.max_height must be in [0.02, 0.12] m")
+        _require(0.02 <= self.max_height <= 0.35, "grass.max_height must be in [0.02, 0.35] m")
+        _require(self.colour in GRASS_COLOURINGS,
+                 f"grass.colour must be one of {GRASS_COLOURINGS}")
+        _require(self.weed_colour in GRASS_COLOURINGS,
+                 f"grass.weed_colour must be one of {GRASS_COLOURINGS}")
         _require(0 <= self.weeds <= 500, "grass.weeds must be in [0, 500]")
         _require(0.15 <= self.weed_height <= 1.5, "grass.weed_height must be in [0.15, 1.5] m")
 
@@ -312,10 +345,15 @@ class GoalSettings:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete synthetic vineyard run: world, sensor, rover and task."""
+    """A complete synthetic vineyard run: world, sensor, rover and task.
+
+    drawn lists (parameter, value) pairs of a world drawn from a family (sim.families), so a
+    run's report can say which world it drove; hand-written scenarios leave it empty.
+    """
 
     name: str = "straight_1p5"
     description: str = ""
+    drawn: tuple[tuple[str, str], ...] = ()
     seed: int = 0
     lane_mode: str = "centre"
     rover: str = "jackal"

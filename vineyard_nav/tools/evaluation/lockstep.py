@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from vineyard_nav.core.baseline import BaselineCommand, BaselineConfig, BaselineController
 from vineyard_nav.core.cloud_codec import pack_rgb
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
@@ -52,6 +53,9 @@ class LockstepOptions:
     settle_after_goal: float = 6.0
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+    baseline: dict[str, Any] = field(default_factory=dict)  # BaselineConfig overrides
+    # A baseline that stands still this long [s] has given up: the run ends there.
+    stopped_limit: float = 5.0
 
 
 @dataclass
@@ -218,6 +222,45 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:
+    """The naive baseline on the same world, seed, camera rate and latency as run_lockstep:
+    each frame's command reaches the rover `latency` seconds after its capture and holds
+    until the next one."""
+    scenario = resolve_scenario(options.scenario, options.seed)
+    simulation = Simulation.from_scenario(scenario)
+    world = simulation.world
+    controller = BaselineController(BaselineConfig(**options.baseline))
+    camera_to_base = simulation.camera.camera_to_base
+    goal_progress = float(world.progress(*world.goal(world.lane_mode)))
+    dt, frame_period = 1.0 / options.physics_rate, 1.0 / options.camera_rate
+    pending: deque[tuple[float, BaselineCommand]] = deque()
+    next_frame, command, stopped_since = 0.0, (0.0, 0.0), 0.0
+    outcome, goal_time, now = "running", None, 0.0
+    while now < options.time_limit:
+        if now >= next_frame - 1e-9:
+            next_frame += frame_period
+            frame = simulation.capture()
+            pending.append((now + options.latency,
+                            controller.step(frame.points, camera_to_base, now)))
+        while pending and pending[0][0] <= now + 1e-9:
+            command = pending.popleft()[1].command
+        state = simulation.step(command[0], command[1], dt, now)
+        now += dt
+        if state.collision:
+            outcome = "collision"
+            break
+        if world.progress(state.x, state.y) >= goal_progress:
+            outcome, goal_time = "goal_reached", state.time
+            break
+        if command != (0.0, 0.0) or abs(state.v) > 0.02:
+            stopped_since = now
+        elif now - stopped_since > options.stopped_limit:
+            outcome = "stopped"
+            break
+    log = ground_truth_log(world, simulation.rover, outcome, goal_time)
+    return LockstepResult(scenario, outcome, run_metrics(log), 0, log, world)
 
 
 def describe(result: LockstepResult) -> str:

@@ -13,6 +13,7 @@ NODES = {
     "target_detector": "vineyard_nav.nodes.target_detector:main",
     "target_approach": "vineyard_nav.nodes.target_approach:main",
     "supervisor": "vineyard_nav.nodes.supervisor:main",
+    "baseline_controller": "vineyard_nav.nodes.baseline_controller:main",
     "simulator": "vineyard_nav.sim.node:main",
 }
 

@@ -91,6 +91,15 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--lockstep", action="store_true",
                           help="run the suite in simulated time through the same core, "
                                "without DDS (deterministic; what the algorithms alone do)")
+    evaluate.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
+                          help="also run the naive baseline on every world and seed, and "
+                               "compare (default on)")
+    evaluate.add_argument("--randomised", type=int, default=0, metavar="N",
+                          help="N drawn worlds per family (seeds 0..N-1), both controllers")
+    evaluate.add_argument("--families", nargs="*", default=None,
+                          help="families for --randomised (default: all)")
+    evaluate.add_argument("--max-row-length", type=float, default=None, metavar="M",
+                          help="cut drawn rows to this length [m] (quick runs)")
     evaluate.set_defaults(handler=_eval)
 
     replay = commands.add_parser("replay", help="replay a recorded bag")

@@ -30,6 +30,7 @@ MODULES = {
     "target_detector": "vineyard_nav.nodes.target_detector",
     "target_approach": "vineyard_nav.nodes.target_approach",
     "supervisor": "vineyard_nav.nodes.supervisor",
+    "baseline_controller": "vineyard_nav.nodes.baseline_controller",
     "simulator": "vineyard_nav.sim.node",
 }
 # Nodes outside the loop that steers: the detector decodes every 2 MB cloud too, and yields

@@ -32,6 +32,10 @@ from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
 from vineyard_nav.tools.evaluation.ground_truth import ClearanceField
 
+# What drives the rover: the NMPC stack (options.nodes), or the naive baseline node alone.
+CONTROLLERS = ("nmpc", "baseline")
+BASELINE_NODES = ("baseline_controller",)
+
 # A fault schedule entry: at this many seconds after the rover first moves, set these
 # simulator parameters (e.g. {"fault_blackout": True}).
 FaultStep = tuple[float, dict[str, Any]]
@@ -45,6 +49,10 @@ class ClosedLoopOptions:
     output: Path | None = None
     camera_rate: float = 15.0
     nodes: tuple[str, ...] = NAVIGATION_NODES
+    controller: str = "nmpc"  # "baseline": BASELINE_NODES instead of nodes
+    # After the rover first moved, standing still this long [s] ends the run (0: never):
+    # the baseline has no supervisor to finish a mission, it just stops.
+    still_limit: float = 0.0
     node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     faults: list[FaultStep] = field(default_factory=list)
     settle_after_goal: float = 6.0  # seconds to let the supervisor finish the row
@@ -153,7 +161,8 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         for node, values in options.node_parameters.items():
             parameters.setdefault(node, {}).update(values)
         overrides = write_parameters(output / "parameters.yaml", parameters)
-        graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=options.nodes,
+        nodes = BASELINE_NODES if options.controller == "baseline" else options.nodes
+        graph = NodeGraph(params_files=[sim_yaml, overrides], nodes=nodes,
                           log_directory=output / "logs", environment=environment)
         graph.start()
         simulator.start()
@@ -223,6 +232,7 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
     finished_at: float | None = None
     length = max(simulator.goal_progress, 1e-6)
     last_report = last_watch = 0.0
+    still_since = time.monotonic()
     while time.monotonic() < deadline:
         # Callbacks return at once; the timeout only sets how often an idle loop looks round.
         executor.spin_once(timeout_sec=0.02)
@@ -230,6 +240,11 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
             last_watch = time.monotonic()
             graph.watch()
         state = simulator.simulation.rover.state
+        if abs(state.v) > 0.02 or abs(state.omega) > 0.02 or moving_since is None:
+            still_since = time.monotonic()
+        elif options.still_limit > 0 and time.monotonic() - still_since > options.still_limit:
+            events.append((simulator.elapsed(), "stopped"))
+            break
         if moving_since is None and abs(state.v) > 0.02:
             moving_since = simulator.elapsed()
             events.append((moving_since, "rover moving"))
@@ -357,7 +372,11 @@ def _extras(simulator, diagnostics, log: RunLog) -> dict[str, float]:
         "transport_median_ms": _number(diagnostics, "row_detector", "transport_median_ms"),
         "transport_p95_ms": _number(diagnostics, "row_detector", "transport_p95_ms"),
         "fit_p95_ms": _number(diagnostics, "row_detector", "fit_p95_ms"),
+        "nmpc_median_ms": _number(diagnostics, "nmpc_controller", "solve_median_ms"),
         "nmpc_p95_ms": _number(diagnostics, "nmpc_controller", "solve_p95_ms"),
+        # The NMPC's answers replaced by the fallback command: solver failures and hits of
+        # its wall-time cap (max_wall_time).
+        "nmpc_fallbacks": _number(diagnostics, "nmpc_controller", "fallbacks"),
         "duration": duration,
     }
 

@@ -5,37 +5,68 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from vineyard_nav.tools.evaluation.comparison import compare_all, summary
 from vineyard_nav.tools.evaluation.table import format_table
 
 SUITE = ("straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_right_lane",
          "missing_30", "slope_grass", "obstacle_in_row", "target_box", "misaligned_start")
 
 
-def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
-              ) -> dict[str, list[dict[str, Any]]]:
-    """Each scenario over seeds through the live node graph, or in simulated lock-step."""
-    rows: dict[str, list[dict[str, Any]]] = {}
-    runs = [(name, seed) for name in scenarios for seed in range(seeds)]
-    with tqdm(runs, desc="eval", unit="run") as bar:
-        for name, seed in bar:
-            bar.set_postfix_str(f"{name} seed {seed}")
-            if lockstep:
-                from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
+def run_controller(scenario: str | Scenario, seed: int, controller: str, output: Path,
+                   lockstep: bool = False) -> tuple[str, dict[str, Any]]:
+    """One run of one controller ("nmpc" or "baseline"): (outcome, metrics)."""
+    name = scenario if isinstance(scenario, str) else scenario.name
+    if lockstep:
+        from vineyard_nav.tools.evaluation.lockstep import (
+            LockstepOptions,
+            run_baseline_lockstep,
+            run_lockstep,
+        )
 
-                result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
-            else:
-                result = run_closed_loop(ClosedLoopOptions(
-                    scenario=name, seed=seed, output=output / f"{name}_{seed}"))
-            rows.setdefault(name, []).append(result.metrics)
-            tqdm.write(f"{name} seed {seed}: {result.outcome}, MAE "
-                       f"{result.metrics['mae']:.3f} m, v_avg {result.metrics['v_avg']:.3f}")
-    return rows
+        run = run_baseline_lockstep if controller == "baseline" else run_lockstep
+        result = run(LockstepOptions(scenario=scenario, seed=seed))
+    else:
+        suffix = "_baseline" if controller == "baseline" else ""
+        result = run_closed_loop(ClosedLoopOptions(
+            scenario=scenario, seed=seed, output=output / f"{name}_{seed}{suffix}",
+            controller=controller, still_limit=5.0 if controller == "baseline" else 0.0))
+    return result.outcome, result.metrics
+
+
+@dataclass
+class SuiteRuns:
+    """Each scenario's runs over seeds, ours and the baseline's, the i-th of each on the
+    same world and seed."""
+
+    ours: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    baseline: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+
+
+def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
+              baseline: bool = True) -> SuiteRuns:
+    """Each scenario over seeds through the live node graph, or in simulated lock-step; with
+    baseline, the naive baseline right after ours on the same world and seed."""
+    suite = SuiteRuns()
+    controllers = ("nmpc", "baseline") if baseline else ("nmpc",)
+    runs = [(name, seed, controller) for name in scenarios for seed in range(seeds)
+            for controller in controllers]
+    with tqdm(runs, desc="eval", unit="run") as bar:
+        for name, seed, controller in bar:
+            bar.set_postfix_str(f"{name} seed {seed} {controller}")
+            outcome, metrics = run_controller(name, seed, controller, output, lockstep)
+            rows = suite.baseline if controller == "baseline" else suite.ours
+            rows.setdefault(name, []).append(metrics)
+            tqdm.write(f"{name} seed {seed} {controller}: {outcome}, MAE "
+                       f"{metrics['mae']:.3f} m, v_avg {metrics['v_avg']:.3f}")
+    return suite
 
 
 def run_faults(output: Path, scenario: str = "straight_1p5") -> list[dict[str, Any]]:
@@ -73,15 +104,50 @@ def main(arguments: argparse.Namespace) -> int:
         (output / "faults.json").write_text(json.dumps(rows, indent=2, default=float))
         print(f"wrote {output / 'faults.json'} in {time.monotonic() - started:.0f} s")
         return 0 if all(row["pass"] for row in rows) else 1
-    scenarios = arguments.scenarios or SUITE
     lockstep = getattr(arguments, "lockstep", False)
-    rows = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep)
     if lockstep:
         print("lock-step in simulated time: no DDS, no wall clock, "
               "capture-to-command latency 0.05 s")
-    print(format_table(rows))
-    (output / "suite.json").write_text(json.dumps(rows, indent=2, default=float))
-    print(f"wrote {output / 'suite.json'} and a plot per run in {output} "
-          f"({time.monotonic() - started:.0f} s)")
-    ok = all(run["success"] for runs in rows.values() for run in runs)
+    if getattr(arguments, "randomised", 0) > 0:
+        return _randomised(arguments, output, lockstep, started)
+    scenarios = arguments.scenarios or SUITE
+    baseline = getattr(arguments, "baseline", True)
+    suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline)
+    comparisons = compare_all(suite.ours, suite.baseline) if baseline else None
+    print(format_table(suite.ours, baseline=suite.baseline if baseline else None,
+                       comparisons=comparisons))
+    if comparisons is not None:
+        print(summary(comparisons))
+    (output / "suite.json").write_text(json.dumps(
+        {"nmpc": suite.ours, "baseline": suite.baseline}, indent=2, default=float))
+    print(f"wrote {output / 'suite.json'} in {output} ({time.monotonic() - started:.0f} s)")
+    ok = all(run["success"] for runs in suite.ours.values() for run in runs)
+    return 0 if ok else 1
+
+
+def _randomised(arguments: argparse.Namespace, output: Path, lockstep: bool,
+                started: float) -> int:
+    from vineyard_nav.sim.families import FAMILIES
+    from vineyard_nav.tools.evaluation.randomised import (
+        format_randomised,
+        run_randomised,
+        summary_document,
+    )
+
+    families = arguments.families or list(FAMILIES)
+    unknown = sorted(set(families) - set(FAMILIES))
+    if unknown:
+        print(f"vineyard-nav eval: unknown families {unknown}; known: {list(FAMILIES)}")
+        return 2
+
+    def runner(scenario: Scenario, controller: str) -> tuple[str, dict[str, Any]]:
+        return run_controller(scenario, scenario.seed, controller, output, lockstep)
+
+    results = run_randomised(families, arguments.randomised, runner,
+                             getattr(arguments, "max_row_length", None))
+    print(format_randomised(results))
+    (output / "randomised.json").write_text(json.dumps(summary_document(results), indent=2,
+                                                       default=float))
+    print(f"wrote {output / 'randomised.json'} ({time.monotonic() - started:.0f} s)")
+    ok = all(run.metrics["nmpc"].get("success") for runs in results.values() for run in runs)
     return 0 if ok else 1

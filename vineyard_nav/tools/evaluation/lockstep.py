@@ -10,9 +10,12 @@ against run, and the live loop's extra error is what the machine adds.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+import numpy as np
 
 from vineyard_nav.core.baseline import BaselineCommand, BaselineConfig, BaselineController
 from vineyard_nav.core.cloud_codec import pack_rgb
@@ -97,6 +100,7 @@ class _Stack:
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
+        self.solve_times: list[float] = []  # [s], every NMPC step's
         # The supervisor's collision guard on its own view of the camera, as the node runs it.
         husky = scenario.rover == "husky"
         body = self.camera_to_base.copy()
@@ -154,6 +158,7 @@ class _Stack:
         answer = self.follower.step(
             RowFrameInput(result.lane, borders, result.obstacle_points, stamp, seen), now)
         self.fallbacks += int(answer.used_fallback)
+        self.solve_times.append(answer.solve_time)
         self.context.note_command(Source.NMPC, *answer.command, now)
 
     def command(self, now: float) -> tuple[float, float]:
@@ -221,7 +226,18 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
+    metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def solver_metrics(solve_times: list[float], fallbacks: int) -> dict[str, float]:
+    """The NMPC's solve times on this machine [ms] and how often its answer was replaced
+    (solver failure or wall-time cap: the fallback command), as the node's diagnostics
+    report them."""
+    times = np.asarray(solve_times, dtype=float) * 1e3
+    return {"nmpc_median_ms": float(np.median(times)) if len(times) else math.nan,
+            "nmpc_p95_ms": float(np.percentile(times, 95)) if len(times) else math.nan,
+            "nmpc_fallbacks": float(fallbacks)}
 
 
 def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:

@@ -57,8 +57,9 @@ class LockstepOptions:
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
     baseline: dict[str, Any] = field(default_factory=dict)  # BaselineConfig overrides
-    # A baseline that stands still this long [s] has given up: the run ends there.
-    stopped_limit: float = 5.0
+    # A rover standing still this long [s] (no speed, no turn, none commanded) has given up
+    # or is held for good (a guard blocking on weeds): the run ends there, "stopped".
+    stopped_limit: float = 10.0
 
 
 @dataclass
@@ -195,7 +196,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     next_frame = next_publish = 0.0
     command = (0.0, 0.0)
     outcome, goal_time, finished_at = "running", None, None
-    now = 0.0
+    now = stopped_since = 0.0
     while now < options.time_limit:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
@@ -218,6 +219,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
         if state.collision:
             outcome = "collision"
             break
+        if _moving(command, state):
+            stopped_since = now
+        elif outcome == "running" and now - stopped_since > options.stopped_limit:
+            outcome = "stopped"
+            break
         if outcome == "running" and world.progress(state.x, state.y) >= goal_progress:
             outcome, goal_time, finished_at = "goal_reached", state.time, now
         if finished_at is not None and (stack.context.mission_complete or
@@ -228,6 +234,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     metrics["guard_states"] = dict(stack.guard_states)
     metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def _moving(command: tuple[float, float], state) -> bool:
+    return (abs(command[0]) > 0.02 or abs(command[1]) > 0.02 or abs(state.v) > 0.02
+            or abs(state.omega) > 0.02)
 
 
 def solver_metrics(solve_times: list[float], fallbacks: int) -> dict[str, float]:
@@ -270,7 +281,7 @@ def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:
         if world.progress(state.x, state.y) >= goal_progress:
             outcome, goal_time = "goal_reached", state.time
             break
-        if command != (0.0, 0.0) or abs(state.v) > 0.02:
+        if _moving(command, state):
             stopped_since = now
         elif now - stopped_since > options.stopped_limit:
             outcome = "stopped"

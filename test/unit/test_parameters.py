@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import pytest
 
 from vineyard_nav.core.approach_config import TargetApproachConfig
+from vineyard_nav.core.baseline import BaselineConfig
 from vineyard_nav.core.collision_guard import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
@@ -28,7 +29,8 @@ from vineyard_nav.supervision.context import SupervisorConfig
 
 CONFIGS = (RowFitterConfig, ObstacleMemoryConfig, NmpcConfig, LaneTrackerConfig,
            FallbackConfig, TargetApproachConfig, TargetDetectorConfig, SupervisorConfig,
-           CollisionGuardConfig, SensorModelConfig, VisibilityConfig, OdometryConfig)
+           CollisionGuardConfig, SensorModelConfig, VisibilityConfig, OdometryConfig,
+           BaselineConfig)
 
 
 @pytest.mark.parametrize("config_type", CONFIGS, ids=lambda config: config.__name__)

@@ -67,7 +67,9 @@ def test_randomised_families_report_rates_means_and_the_failed_worlds_drawn_valu
 
     def runner(scenario, controller):
         success, mae = outcomes[(controller, scenario.seed)]
-        return ("goal_reached" if success else "stopped"), run(mae, success)
+        blocked = 0.0 if success else 0.8
+        return ("goal_reached" if success else "stopped"), run(
+            mae, success, guard_blocked_fraction=blocked)
 
     results = run_randomised(["straight"], 2, runner, max_length=6.0)
     assert all(world.scenario.row.length == 6.0 for world in results["straight"])
@@ -78,7 +80,8 @@ def test_randomised_families_report_rates_means_and_the_failed_worlds_drawn_valu
     assert "| straight | baseline | 2 | 100% | 0 | 0.035 |" in text
     assert "FAILS 1" in text
     failed = [line for line in text.splitlines() if line.startswith("- straight_0001")]
-    assert failed and "nmpc stopped" in failed[0] and "row.spacing=" in failed[0]
+    assert failed and "nmpc stopped, guard blocked 80% of ticks" in failed[0]
+    assert "row.spacing=" in failed[0] and "baseline" not in failed[0]
 
 
 def test_a_cut_row_keeps_an_s_curves_curvature_and_leaves_short_rows_alone():

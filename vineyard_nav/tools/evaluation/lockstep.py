@@ -232,6 +232,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
+    ticks = sum(stack.guard_states.values())
+    # The share of the supervisor's ticks the collision guard blocked: a rover that stops
+    # in an open lane is usually held by the guard, not by the NMPC.
+    metrics["guard_blocked_fraction"] = (stack.guard_states.get("blocked", 0) / ticks
+                                         if ticks else 0.0)
     metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
 

@@ -104,7 +104,7 @@ def format_randomised(results: dict[str, list[WorldRun]]) -> str:
                 f"{_number(row['mae'], 3)} | {_number(row['omega_std'], 3)} | "
                 f"{verdict if controller == 'nmpc' else ''} |")
         for run in runs:
-            failed = [f"{name} {run.outcomes[name]}" for name in CONTROLLER_NAMES
+            failed = [_failure(run, name) for name in CONTROLLER_NAMES
                       if not run.metrics[name].get("success")]
             if failed:
                 failures.append(f"- {run.scenario.name} ({', '.join(failed)}): "
@@ -113,6 +113,15 @@ def format_randomised(results: dict[str, list[WorldRun]]) -> str:
     if failures:
         lines += ["", "Failed worlds (drawn parameters):", *failures]
     return "\n".join(lines)
+
+
+def _failure(run: WorldRun, controller: str) -> str:
+    """How a controller failed a world, with the guard's share of it when known."""
+    text = f"{controller} {run.outcomes[controller]}"
+    blocked = run.metrics[controller].get("guard_blocked_fraction")
+    if isinstance(blocked, float) and blocked > 0.0:
+        text += f", guard blocked {100 * blocked:.0f}% of ticks"
+    return text
 
 
 def describe_drawn(scenario: Scenario) -> str:

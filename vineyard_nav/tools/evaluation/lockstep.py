@@ -10,10 +10,14 @@ against run, and the live loop's extra error is what the machine adds.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numpy as np
+
+from vineyard_nav.core.baseline import BaselineCommand, BaselineConfig, BaselineController
 from vineyard_nav.core.cloud_codec import pack_rgb
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
@@ -57,6 +61,10 @@ class LockstepOptions:
     # moves: e.g. (6.0, 9.0, {"invalid_depth": True}) blanks every depth pixel for 3 s.
     faults: list[tuple[float, float, dict[str, Any]]] = field(default_factory=list)
     odometry: bool = True  # feed the simulator's wheel odometry, as sim.yaml's odom_topic
+    baseline: dict[str, Any] = field(default_factory=dict)  # BaselineConfig overrides
+    # A rover standing still this long [s] (no speed, no turn, none commanded) has given up
+    # or is held for good (a guard blocking on weeds): the run ends there, "stopped".
+    stopped_limit: float = 10.0
 
 
 @dataclass
@@ -112,6 +120,7 @@ class _Stack:
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
+        self.solve_times: list[float] = []  # [s], every NMPC step's
         # The supervisor's collision guard on its own view of the camera, as the node runs it.
         husky = scenario.rover == "husky"
         self.guard = CollisionGuard(
@@ -181,6 +190,7 @@ class _Stack:
         answer = self.follower.step(
             RowFrameInput(result.lane, borders, result.obstacle_points, stamp, seen), now)
         self.fallbacks += int(answer.used_fallback)
+        self.solve_times.append(answer.solve_time)
         self.context.note_command(Source.NMPC, *answer.command, now)
 
     def command(self, now: float) -> tuple[float, float]:
@@ -220,7 +230,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     moving_since: float | None = None
     if stack.lidar:
         frame_period = 1.0 / scenario.lidar.rate
-    now = 0.0
+    now = stopped_since = 0.0
     while now < options.time_limit:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
@@ -252,6 +262,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
         if state.collision:
             outcome = "collision"
             break
+        if _moving(command, state):
+            stopped_since = now
+        elif outcome == "running" and now - stopped_since > options.stopped_limit:
+            outcome = "stopped"
+            break
         if outcome == "running" and world.progress(state.x, state.y) >= goal_progress:
             outcome, goal_time, finished_at = "goal_reached", state.time, now
         if finished_at is not None and (stack.context.mission_complete or
@@ -263,6 +278,12 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     metrics["row_statuses"] = stack.statuses
     metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
                                           default=float("nan"))
+    ticks = sum(stack.guard_states.values())
+    # The share of the supervisor's ticks the collision guard blocked: a rover that stops
+    # in an open lane is usually held by the guard, not by the NMPC.
+    metrics["guard_blocked_fraction"] = (stack.guard_states.get("blocked", 0) / ticks
+                                         if ticks else 0.0)
+    metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
 
 
@@ -275,6 +296,63 @@ def _faults_at(faults, now: float, moving_since: float | None) -> SensorFaults:
         if start <= now - moving_since < end:
             active.update(values)
     return SensorFaults(**active) if active else NO_FAULTS
+
+
+def _moving(command: tuple[float, float], state) -> bool:
+    return (abs(command[0]) > 0.02 or abs(command[1]) > 0.02 or abs(state.v) > 0.02
+            or abs(state.omega) > 0.02)
+
+
+def solver_metrics(solve_times: list[float], fallbacks: int) -> dict[str, float]:
+    """The NMPC's solve times on this machine [ms] and how often its answer was replaced
+    (solver failure or wall-time cap: the fallback command), as the node's diagnostics
+    report them."""
+    times = np.asarray(solve_times, dtype=float) * 1e3
+    return {"nmpc_median_ms": float(np.median(times)) if len(times) else math.nan,
+            "nmpc_p95_ms": float(np.percentile(times, 95)) if len(times) else math.nan,
+            "nmpc_fallbacks": float(fallbacks)}
+
+
+def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:
+    """The naive baseline on the same world, seed, camera rate and latency as run_lockstep:
+    each frame's command reaches the rover `latency` seconds after its capture and holds
+    until the next one."""
+    scenario = resolve_scenario(options.scenario, options.seed)
+    simulation = Simulation.from_scenario(scenario)
+    world = simulation.world
+    controller = BaselineController(BaselineConfig(**options.baseline))
+    camera_to_base = simulation.camera.camera_to_base
+    goal_progress = float(world.progress(*world.goal(world.lane_mode)))
+    dt, frame_period = 1.0 / options.physics_rate, 1.0 / options.camera_rate
+    pending: deque[tuple[float, BaselineCommand]] = deque()
+    next_frame, command, stopped_since = 0.0, (0.0, 0.0), 0.0
+    outcome, goal_time, now = "running", None, 0.0
+    moving_since: float | None = None
+    while now < options.time_limit:
+        if now >= next_frame - 1e-9:
+            next_frame += frame_period
+            frame = simulation.capture(faults=_faults_at(options.faults, now, moving_since))
+            pending.append((now + options.latency,
+                            controller.step(frame.points, camera_to_base, now)))
+        while pending and pending[0][0] <= now + 1e-9:
+            command = pending.popleft()[1].command
+        state = simulation.step(command[0], command[1], dt, now)
+        if moving_since is None and abs(state.v) > 0.02:
+            moving_since = now
+        now += dt
+        if state.collision:
+            outcome = "collision"
+            break
+        if world.progress(state.x, state.y) >= goal_progress:
+            outcome, goal_time = "goal_reached", state.time
+            break
+        if _moving(command, state):
+            stopped_since = now
+        elif now - stopped_since > options.stopped_limit:
+            outcome = "stopped"
+            break
+    log = ground_truth_log(world, simulation.rover, outcome, goal_time)
+    return LockstepResult(scenario, outcome, run_metrics(log), 0, log, world)
 
 
 def describe(result: LockstepResult) -> str:

@@ -19,7 +19,6 @@ whole cloud, then crop) and shares steps 4 onward; the bench compares the two.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from dataclasses import dataclass, field, replace
 
@@ -27,7 +26,6 @@ import numpy as np
 
 from vineyard_nav.core.geometry import (
     Lane,
-    LaneMode,
     Line,
     RowStatus,
     apply_safety_margin,
@@ -44,16 +42,22 @@ from vineyard_nav.core.occupancy import (
     row_direction,
 )
 from vineyard_nav.core.occupancy import fit_border as _fit_border
+from vineyard_nav.core.row_curvature import (
+    Parabola,
+    ParallelBorders,
+    corridor_depth,
+    fit_parallel_borders,
+    sagitta,
+)
+from vineyard_nav.core.row_fitter_config import RowFitterConfig
 from vineyard_nav.core.sensor_model import SensorModel
 from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.core.vegetation import traversable, vegetation_voxels
 from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (
     MAX_DENSE_VOXELS,
-    CropBox,
     CroppedKeys,
     GroundPlane,
-    GroundSearch,
     StageTimer,
     VoxelLattice,
     crop_to_voxel_keys,
@@ -64,184 +68,6 @@ from vineyard_nav.core.voxel_filter import (
     statistical_keep,
     voxelise,
 )
-from vineyard_nav.parameters import check_settings, setting
-
-# The grid and lattice are allocated per frame; beyond this many 2D cells the region of
-# interest or resolution is a configuration mistake rather than a vineyard.
-MAX_GRID_CELLS = 4_000_000
-
-
-@dataclass(frozen=True, slots=True)
-class RowFitterConfig:
-    """Parameters of the row fitter; defaults are the paper's values where it gives them."""
-
-    voxel_size: float = setting(
-        0.05, "r_v [m], voxel resolution of the down-sampling (paper 0.05): evens out the "
-        "density between near and far points and bounds the work of every later stage.",
-        minimum=0.01, maximum=0.5)
-    z_min: float = setting(
-        0.15, "z_th,min [m], lower height threshold (paper 0.15): removes ground and short "
-        "grass. Measured from the fitted ground when ground_levelling is on, else base_link.",
-        minimum=-1.0, maximum=3.0)
-    z_max: float = setting(
-        2.0, "z_th,max [m], upper height threshold (paper 2.0): removes sky noise and the "
-        "overhead canopy of pergola vineyards, which would otherwise close the row.",
-        minimum=0.1, maximum=5.0)
-    min_point_fraction: float = setting(
-        0.2, "f_points (paper 0.2): when fewer of the valid points than this survive the crop, "
-        "the view is empty (end of row, open field): EMPTY_VIEW.", minimum=0.0, maximum=1.0)
-    safety_margin: float = setting(
-        0.3, "R [m], margin moved inward from each lane line for the rover's body and errors "
-        "(paper 0.3 Jackal, 0.4 Husky).", minimum=0.0, maximum=2.0)
-    lane_mode: LaneMode = setting(
-        LaneMode.CENTRE, "Drive in the whole row (centre) or in its left or right half, for "
-        "robots meeting in opposite directions (the paper's optional half-row lane).")
-    max_line_angle_deg: float = setting(
-        60.0, "A border steeper than this to the rover's x axis [deg] means the rover faces "
-        "across the row: NEAR_PERPENDICULAR, the paper's trigger for the fallback recovery. "
-        "60 keeps the headings the NMPC realigns by itself (10-30 degrees) and flags a row "
-        "seen at 90 degrees with a wide margin.", minimum=1.0, maximum=89.0)
-    x_min: float = setting(
-        0.0, "Near end of the region of interest ahead of base_link [m].",
-        minimum=-1.0, maximum=10.0)
-    x_max: float = setting(
-        6.0, "Far end of the region of interest [m]: the D455's useful range; farther depth "
-        "noise (0.002 z^2) exceeds the border tolerance.", minimum=0.5, maximum=20.0)
-    lateral_half_range: float = setting(
-        3.5, "|y| limit of the region of interest [m]: holds both borders of a 4 m pergola row "
-        "with the rover 1.5 m off its centre.", minimum=0.5, maximum=10.0)
-    grid_resolution: float = setting(
-        0.05, "Cell size of the 2D occupancy grid [m]. Equal to voxel_size, voxels project "
-        "exactly onto cells; coarser merges sparse canopy, finer only adds cells.",
-        minimum=0.01, maximum=0.5)
-    noise_neighbours: int = setting(
-        20, "k of the k-NN noise filter. The fast path counts lattice neighbours in the "
-        "smallest box whose in-plane ring holds k voxels (k=20: 5x5x5; at most 48, a 7x7 "
-        "in-plane neighbourhood); the baseline runs Open3D's statistical filter with this k.",
-        minimum=1, maximum=48)
-    noise_std_ratio: float = setting(
-        2.0, "Statistical k-NN test: voxels beyond mean + ratio * std of the neighbour "
-        "statistic are noise (flying pixels at depth edges, dust, rain); a huge ratio keeps "
-        "every voxel.", minimum=0.1, maximum=1.0e6)
-    min_border_cells: int = setting(
-        6, "Fewest x slices (cells) a border line must rest on; sparse posts every ~1 m over "
-        "6 m still give 6-12.", minimum=2, maximum=100)
-    min_border_extent: float = setting(
-        0.5, "Shortest x extent [m] of a border's cells: shorter runs give no usable slope.",
-        minimum=0.05, maximum=10.0)
-    border_tolerance: float = setting(
-        0.1, "Half-width [m] of the band of cells accepted on a border line: wider than the "
-        "cell quantisation and foliage roughness, narrower than an obstacle or a gap's view "
-        "of the next row, which are then rejected as outliers.", minimum=0.01, maximum=1.0)
-    obstacle_clearance: float = setting(
-        0.1, "Voxels more than this [m] inside both borders are obstacle points; closer ones "
-        "are leaves of the border itself, already constrained by the lane.",
-        minimum=0.0, maximum=1.0)
-    foliage_band: float = setting(
-        0.25, "Shoots hang into the row from the canopy (up to about 0.25 m): voxels less "
-        "than this [m] inside a border and higher than foliage_height are taken for them, not "
-        "for obstacle points, which would otherwise line both borders. 0 (or anything <= "
-        "obstacle_clearance) turns the test off.", minimum=0.0, maximum=1.0)
-    foliage_height: float = setting(
-        0.5, "Height above ground [m] under which nothing in the foliage band is taken for "
-        "shoots (the bottom of the canopy): what stands on the ground beside a border (a box, "
-        "a post, legs) reaches below it and stays an obstacle.", minimum=0.0, maximum=3.0)
-    traversable_vegetation: bool = setting(
-        False, "Drop obstacle points that are low, green vegetation (weeds, tall grass) the "
-        "rover drives through: every obstacle voxel of their grid column must have a mean "
-        "excess-green index of at least vegetation_excess_green and lie below "
-        "vegetation_max_height. Needs a coloured cloud; a green object lower than that "
-        "height is driven into, so leave it off where such objects stand in the lane.")
-    vegetation_excess_green: float = setting(
-        0.15, "ExG = 2g - r - b (chromatic coordinates) from which a voxel is vegetation: "
-        "leaves and weeds 0.3-0.6, soil, grey, brown, orange and red objects below 0.1.",
-        minimum=0.01, maximum=2.0)
-    vegetation_max_height: float = setting(
-        0.5, "Vegetation reaching this height above the ground [m] is an obstacle even when "
-        "green: only what the rover's body pushes through is dropped.",
-        minimum=0.0, maximum=2.0)
-    nominal_row_width: float = setting(
-        1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
-        "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).",
-        minimum=0.5, maximum=10.0)
-    remember_row_width: bool = setting(
-        True, "Synthesise a missing side from the width of the last two-sided fit (state "
-        "kept by RowFitter, cleared by reset()) instead of the nominal width.")
-    min_lane_width: float = setting(
-        0.1, "Narrowest lane [m] the safety margin may leave; narrower rows collapse onto "
-        "their middle line instead of inverting the lane.", minimum=0.01, maximum=2.0)
-    direction_step_deg: float = setting(
-        5.0, "Step [deg] of the row-direction search that seeds the border gathering; it is "
-        "refined to a quarter step, and the final slope comes from least squares.",
-        minimum=0.5, maximum=10.0)
-    ground_levelling: bool = setting(
-        True, "Fit the ground plane and measure heights from it: a rover rolled or pitched "
-        "a few degrees otherwise lifts flat ground above z_min at the sides and far ahead.")
-    ground_search_band: float = setting(
-        0.6, "Points with |z| below this [m] may be ground: a 5 degree pitch raises flat "
-        "ground to 0.52 m at 6 m.", minimum=0.05, maximum=2.0)
-    ground_tolerance: float = setting(
-        0.05, "Inlier distance [m] of the ground plane fit (ground roughness, depth noise).",
-        minimum=0.005, maximum=0.5)
-    ground_max_tilt_deg: float = setting(
-        10.0, "A ground plane tilted more than this [deg] is refused (no levelling): a rover "
-        "cannot drive so tilted, so it is a slope of plants or canopy, not the ground.",
-        minimum=0.0, maximum=30.0)
-    ground_max_offset: float = setting(
-        0.3, "A ground plane further than this [m] from base_link's height is refused: it is "
-        "grass tops, a canopy underside or a bank, not the ground under the wheels.",
-        minimum=0.0, maximum=2.0)
-    ground_min_inliers: int = setting(
-        100, "Fewest sampled low points on the ground plane for it to be trusted.",
-        minimum=3, maximum=100_000)
-    ground_sample_size: int = setting(
-        1000, "Low points sampled for the ground fit: plenty for 3 parameters, and cheap.",
-        minimum=10, maximum=100_000)
-    ground_hypotheses: int = setting(
-        48, "RANSAC hypotheses of the ground fit (fixed seed: the fit is repeatable); with "
-        "half the low points on the ground, 48 miss it with probability 0.2 %.",
-        minimum=1, maximum=1000)
-
-    def __post_init__(self) -> None:
-        """Accept the mode's string (a ROS parameter); validate() names a bad one."""
-        if isinstance(self.lane_mode, str) and not isinstance(self.lane_mode, LaneMode):
-            with contextlib.suppress(ValueError):
-                object.__setattr__(self, "lane_mode", LaneMode(self.lane_mode))
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first unacceptable field and why."""
-        check_settings(self)
-        _require("z_max", self.z_max > self.z_min, f"must be > z_min ({self.z_min})")
-        _require("x_max", self.x_max > self.x_min, f"must be > x_min ({self.x_min})")
-        _require("grid_resolution", self.grid_resolution >= self.voxel_size - 1e-12,
-                 f"must be >= voxel_size ({self.voxel_size}), or voxels leave holes")
-        cells = ((self.x_max - self.x_min) / self.grid_resolution
-                 * 2.0 * self.lateral_half_range / self.grid_resolution)
-        _require("grid_resolution", cells <= MAX_GRID_CELLS,
-                 f"gives {cells:.0f} cells over the region of interest (limit {MAX_GRID_CELLS})")
-
-    @property
-    def crop_box(self) -> CropBox:
-        return CropBox(self.x_min, self.x_max, -self.lateral_half_range,
-                       self.lateral_half_range, self.z_min, self.z_max)
-
-    @property
-    def ground_search(self) -> GroundSearch:
-        return GroundSearch(
-            band=self.ground_search_band, inlier_tolerance=self.ground_tolerance,
-            max_tilt=math.radians(self.ground_max_tilt_deg), max_offset=self.ground_max_offset,
-            min_inliers=self.ground_min_inliers, sample_size=self.ground_sample_size,
-            hypotheses=self.ground_hypotheses)
-
-    @property
-    def grid_shape(self) -> tuple[int, int]:
-        return (math.ceil((self.x_max - self.x_min) / self.grid_resolution - 1e-9),
-                math.ceil(2.0 * self.lateral_half_range / self.grid_resolution - 1e-9))
-
-
-def _require(name: str, condition: bool, reason: str) -> None:
-    if not condition:
-        raise ValueError(f"{name} {reason}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -512,6 +338,7 @@ class _Sides:
     right: BorderFit | None
     gathered: BorderCandidates
     candidates: tuple[int, int]
+    curves: ParallelBorders | None = None
 
     @property
     def fitted(self) -> int:
@@ -559,14 +386,74 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
 def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
                     config: RowFitterConfig, direction: float, width: float) -> _Sides:
     """Two passes: from a centre line through the rover along the row direction, then from
-    the middle of what the first pass fitted (skipped when it would find the same cells)."""
+    the middle of what the first pass fitted (skipped when it would find the same cells);
+    with curved borders, a third from the middle of the curves the straight fits seed."""
     sides = _fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0))
     centre = _centre_from(sides, width)
     if centre is not None and not sides.gathered.same_for(centre):
         second = _fit_sides(occupied, origin, config, centre)
         if second.fitted >= sides.fitted:
             sides = second
-    return _consistent(sides, config)
+    sides = _consistent(sides, config)
+    if config.curved_borders and sides.fitted:
+        return _curved(occupied, origin, config, sides, width)
+    return sides
+
+
+def _curved(occupied: np.ndarray, origin: tuple[float, float], config: RowFitterConfig,
+            sides: _Sides, width: float) -> _Sides:
+    """The straight fits bent: a shared parabola fit on their candidates, then once more on
+    the candidates gathered along the curved middle (a straight centre line leaves a tight
+    bend's lane a few metres ahead and walks into the plants)."""
+    settings = config.curve_settings
+    seeds = _seeds(sides.left.line if sides.left else None,
+                   sides.right.line if sides.right else None, width)
+    curves = fit_parallel_borders(sides.gathered.left, sides.gathered.right, seeds, settings)
+    if curves is None:
+        return sides
+    centre = _curve_centre(curves, width)
+    gathered = sides.gathered
+    if not gathered.same_for(centre):
+        gathered = gather_inner_borders(occupied, origin, config.grid_resolution, centre)
+        again = fit_parallel_borders(gathered.left, gathered.right,
+                                     _seeds(curves.left, curves.right, width), settings)
+        if again is None or again.fitted < curves.fitted:
+            gathered = sides.gathered
+        else:
+            curves = again
+    if curves.left is not None and curves.right is not None and (
+            curves.left.offset - curves.right.offset < config.min_lane_width):
+        return sides  # crossed curves: keep the straight verdict
+    if sagitta(curves) < config.min_row_sagitta:
+        return sides  # no measurable bend: the straight fits, unbiased by a shared shape
+    return _Sides(_tangent_fit(curves.left, curves.left_cells, config),
+                  _tangent_fit(curves.right, curves.right_cells, config),
+                  gathered, sides.candidates, curves)
+
+
+def _seeds(left, right, width: float) -> tuple[Parabola | None, Parabola | None]:
+    """Parabolas to start each side's band from; a missing side from the other one."""
+    left = Parabola.of_line(left) if isinstance(left, Line) else left
+    right = Parabola.of_line(right) if isinstance(right, Line) else right
+    if left is None and right is not None:
+        left = right.shifted(width)
+    elif right is None and left is not None:
+        right = left.shifted(-width)
+    return left, right
+
+
+def _curve_centre(curves: ParallelBorders, width: float) -> Parabola:
+    if curves.left is not None and curves.right is not None:
+        return Parabola(0.5 * (curves.left.offset + curves.right.offset), curves.left.slope,
+                        curves.left.bend)
+    if curves.left is not None:
+        return curves.left.shifted(-0.5 * width)
+    return curves.right.shifted(0.5 * width)
+
+
+def _tangent_fit(curve: Parabola | None, cells: np.ndarray,
+                 config: RowFitterConfig) -> BorderFit | None:
+    return None if curve is None else BorderFit(curve.tangent(config.tangent_distance), cells)
 
 
 def _fit_sides(occupied: np.ndarray, origin: tuple[float, float], config: RowFitterConfig,
@@ -633,7 +520,8 @@ def _classify(frame: _Survivors, sides: _Sides, direction: float, width: float,
         right, synthesised = left.shifted(-width), "right"
     lane = apply_safety_margin(lane_for_mode(left, right, config.lane_mode),
                                config.safety_margin, config.min_lane_width)
-    obstacles = _inside_corridor(frame.centres, left, right, config)
+    borders = _corridor_borders(sides.curves, width) or (left, right)
+    obstacles = _inside_corridor(frame.centres, *borders, config)
     frame.counts["obstacle_points"] = len(obstacles)
     x_middle = 0.5 * (config.x_min + config.x_max)
     return frame.result(
@@ -647,16 +535,26 @@ def _perpendicular_width(left: Line, right: Line, x: float) -> float:
     return float((left.y_at(x) - right.y_at(x)) * math.cos(middle_line(left, right).angle))
 
 
-def _inside_corridor(centres: np.ndarray, left: Line, right: Line,
+def _corridor_borders(curves: ParallelBorders | None, width: float
+                      ) -> tuple[Parabola, Parabola] | None:
+    """The curved borders for the obstacle test, a missing one synthesised like its line."""
+    if curves is None:
+        return None
+    left, right = _seeds(curves.left, curves.right, width)
+    return None if left is None or right is None else (left, right)
+
+
+def _inside_corridor(centres: np.ndarray, left: Line | Parabola, right: Line | Parabola,
                      config: RowFitterConfig) -> np.ndarray:
     """Voxels strictly between the borders by more than the clearance: boxes, posts, people.
 
     Within the foliage band of a border only what reaches below foliage_height counts: a
     shoot hangs from the canopy with the ground visible under it, while anything standing
-    beside the border has voxels down near z_min.
+    beside the border has voxels down near z_min. On a bend the test follows the curved
+    borders: their tangents cut through the inner row ahead and would report its leaves.
     """
     x, y, z = centres[0], centres[1], centres[2]
-    depth = np.minimum(-left.signed_distance(x, y), right.signed_distance(x, y))
+    depth = corridor_depth(left, right, x, y)
     inside = (depth > config.obstacle_clearance) & (
         (depth > config.foliage_band) | (z < config.foliage_height))
     return centres[:, inside].T.copy()

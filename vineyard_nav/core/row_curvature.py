@@ -63,7 +63,7 @@ class CurveFitSettings:
     min_extent: float
     bend_penalty: float  # ridge weight on the bend, in squared metres of residual per unit
     max_bend: float
-    iterations: int = 4
+    iterations: int = 8  # the band grows along a bend by a stretch per iteration
 
 
 @dataclass(frozen=True, slots=True)

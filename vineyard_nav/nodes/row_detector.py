@@ -30,6 +30,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.obstacle_evidence import ObstacleEvidence, ObstacleEvidenceConfig
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
     RowFitResult,
@@ -71,6 +72,8 @@ SHARED = {"safety_margin", "lane_mode"}
 FITTER = dataclass_specs(RowFitterConfig, skip=SHARED)
 MEMORY_PREFIX = "obstacle_memory_"
 MEMORY = dataclass_specs(ObstacleMemoryConfig, prefix=MEMORY_PREFIX)
+EVIDENCE_PREFIX = "obstacle_evidence_"
+EVIDENCE = dataclass_specs(ObstacleEvidenceConfig, prefix=EVIDENCE_PREFIX)
 NODE = (
     ParameterSpec("max_frame_age", 1.0,
                   "Frames stamped further than this from now [s] are refused; 0 disables "
@@ -79,7 +82,8 @@ NODE = (
 SENSOR_PREFIX, VIEW_PREFIX = "sensor_", "view_"  # shared with the supervisor's guard
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
-SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *SENSOR, *VIEW,
+SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *EVIDENCE, *SENSOR,
+         *VIEW,
          *NODE)
 
 
@@ -94,9 +98,14 @@ def memory_config(values: dict[str, Any]) -> ObstacleMemoryConfig:
     return build_config(ObstacleMemoryConfig, values, prefix=MEMORY_PREFIX)
 
 
+def evidence_config(values: dict[str, Any]) -> ObstacleEvidenceConfig:
+    return build_config(ObstacleEvidenceConfig, values, prefix=EVIDENCE_PREFIX)
+
+
 def _validate(values: dict[str, Any]) -> None:
     fitter_config(values)
     memory_config(values)
+    evidence_config(values)
     build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
@@ -156,6 +165,7 @@ class RowDetector(GraphNode):
         self.transforms: dict[bool, np.ndarray] = {
             optical: mount.matrix(optical=optical) for optical in (True, False)}
         self.memory = ObstacleMemory(self.transforms[True], memory_config(values))
+        self.evidence = ObstacleEvidence(evidence_config(values))
         self.memory_stamp = None
 
     def _on_applied(self, message: TwistStamped) -> None:
@@ -246,7 +256,8 @@ class RowDetector(GraphNode):
         return self.fitter.fit(transform_points(points, self.transforms[False]), colours, pixels)
 
     def _remembered(self, result: RowFitResult, stamp: float) -> RowFitResult:
-        """The frame's obstacle points plus those the camera lost sight of up close."""
+        """The frame's obstacle points with evidence (only those are remembered), plus those
+        the camera lost sight of up close."""
         timeout = self.memory.config.command_timeout
         motion = None
         known = (stamp - self.last_command_time <= timeout
@@ -254,7 +265,7 @@ class RowDetector(GraphNode):
         if self.memory_stamp is not None and known:
             motion = self.odometer.motion(self.memory_stamp, stamp)
         self.memory_stamp = stamp
-        return self.memory.remembered(result, motion)
+        return self.memory.remembered(self.evidence.confirmed(result, motion), motion)
 
     def _publish(self, result: RowFitResult | None, source_header, status: RowStatus) -> None:
         header = make_header(self.parameters.values["base_frame"], source_header.stamp)

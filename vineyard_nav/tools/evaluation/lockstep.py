@@ -21,6 +21,7 @@ from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
     RowFitResult,
@@ -81,6 +82,7 @@ class _Stack:
                                 sensor)
         # The row detector's memory of obstacles the camera lost sight of up close.
         self.memory = ObstacleMemory(self.camera_to_base, ObstacleMemoryConfig())
+        self.evidence = ObstacleEvidence()
         self.motion = MotionHistory()
         self.memory_stamp: float | None = None
         # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
@@ -113,12 +115,13 @@ class _Stack:
         self.guard.observe(points, self.camera_to_base, stamp, pack_rgb(rgb), motion=motion)
 
     def fit(self, points, rgb, stamp: float) -> RowFitResult:
-        """What the row detector node does with one frame: fit, then add remembered points."""
+        """What the row detector node does with one frame: fit, keep the obstacle points
+        with evidence, then add remembered points."""
         result = self.fitter.fit_camera(points, self.camera_to_base, pack_rgb(rgb))
         motion = (self.motion.motion(self.memory_stamp, stamp)
                   if self.memory_stamp is not None else None)
         self.memory_stamp = stamp
-        return self.memory.remembered(result, motion)
+        return self.memory.remembered(self.evidence.confirmed(result, motion), motion)
 
     def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
         """What the row detector, NMPC and fallback nodes do with one fitted frame."""

@@ -21,8 +21,8 @@ from corridor_loop import (
 from vineyard_nav.core import nmpc_config
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin
 from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, VelocityLimits, naive_config
-from vineyard_nav.core.nmpc_controller import NmpcController
-from vineyard_nav.core.nmpc_problem import alignment_cost, lane_cost
+from vineyard_nav.core.nmpc_controller import NmpcController, fewer_obstacles
+from vineyard_nav.core.nmpc_problem import PARKED_OBSTACLE, alignment_cost, lane_cost
 
 # A generous wall-time cap: on two shared cores a busy moment must not turn an optimum into
 # the shifted plan and make a closed-loop assertion flaky. The cap itself is tested below.
@@ -473,3 +473,65 @@ def test_a_rover_at_rest_solves_cold_with_the_longer_standstill_cap(monkeypatch)
     controller.step(lane, borders, np.zeros((0, 2)))  # at rest, no plan: standstill solve
     controller.step(lane, borders, np.zeros((0, 2)))  # moving, warm from the shifted plan
     assert used[0] == "_standstill_solver" and used[-1] == "_warm_solver", used
+
+
+class CappedWithEverySlot:
+    """Stands in for IPOPT in dense clutter: a solve with every obstacle slot of a stage in
+    use runs into the wall-time cap with an iterate that cannot be used; a reduced one
+    converges."""
+
+    def __init__(self, solver, config: NmpcConfig, layout):
+        self.solver, self.config, self.layout, self.capped = solver, config, layout, False
+
+    def __call__(self, **arguments):
+        output = self.solver(**arguments)
+        size = self.config.horizon * self.config.obstacles_per_stage * 3
+        slots = np.asarray(arguments["p"]).ravel()[-size:].reshape(
+            self.config.horizon, self.config.obstacles_per_stage, 3)
+        self.capped = bool(np.any(slots[:, -1, 0] > -49.0))
+        if self.capped:  # an iterate turning hard into the left border: its rollout is refused
+            x = np.array(output["x"]).reshape(-1)
+            x[self.layout.control_index[:, 0]] = LIMITS.linear_max
+            x[self.layout.control_index[:, 1]] = LIMITS.angular_max
+            output["x"] = ca.DM(x)
+        return output
+
+    def stats(self):
+        if self.capped:
+            return {"return_status": "Maximum_WallTime_Exceeded", "success": False,
+                    "iter_count": 7}
+        return self.solver.stats()
+
+
+def test_a_capped_solve_retries_with_fewer_points_instead_of_stopping(controller, monkeypatch):
+    """Dense cover crop: solves cut by the cap are answered by the reduced retry, step after
+    step, instead of the shifted plan running out into a stop."""
+    lane, borders = straight_lane()
+    clutter = np.array([[x, y] for x in (0.6, 0.8, 1.0, 1.2) for y in (-0.7, -0.62, 0.62, 0.7)])
+    for _ in range(5):
+        controller.step(lane, borders, clutter, elapsed=0.1)
+    hits, degraded = controller.cap_hits, controller.degraded_solves
+    for name in ("_warm_solver", "_cold_solver", "_standstill_solver"):
+        monkeypatch.setattr(controller, name,
+                            CappedWithEverySlot(getattr(controller, name), CONFIG,
+                                                controller._layout))
+    steps = CONFIG.fallback_plan_steps + 3
+    for _ in range(steps):
+        result = controller.step(lane, borders, clutter, elapsed=0.1)
+        assert result.fallback in (FallbackKind.NONE, FallbackKind.CAPPED_ITERATE)
+        assert result.status.startswith("degraded:")
+        assert result.command[0] > 0.1
+        distances = np.hypot(*(result.trajectory[1:, None, :2] - clutter[None]).transpose(2, 0, 1))
+        assert distances.min() >= CONFIG.obstacle_radius - TOLERANCE
+    assert controller.cap_hits - hits == steps
+    assert controller.degraded_solves - degraded == steps
+
+
+def test_fewer_obstacles_parks_the_farthest_slots():
+    horizon, slots = CONFIG.horizon, CONFIG.obstacles_per_stage
+    selection = np.tile(np.arange(slots, dtype=float)[None, :, None], (horizon, 1, 3))
+    reduced = fewer_obstacles(CONFIG, selection.ravel(), 0.5).reshape(horizon, slots, 3)
+    keep = slots // 2
+    assert np.array_equal(reduced[:, :keep], selection[:, :keep])
+    assert np.all(reduced[:, keep:, 0] == PARKED_OBSTACLE[0])
+    assert np.all(reduced[:, keep:, 2] == pytest.approx(CONFIG.obstacle_radius**2))

@@ -34,6 +34,7 @@ from vineyard_nav.core.nmpc_config import (
     VelocityLimits,
 )
 from vineyard_nav.core.nmpc_problem import (
+    PARKED_OBSTACLE,
     build_problem,
     circle_centres,
     fixed_parameters,
@@ -58,6 +59,11 @@ from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE
 OBSTACLE_TOLERANCE = 1e-3
 # Rounding allowed on a plan's accumulated age before it counts as too old [s].
 AGE_TOLERANCE = 1e-9
+# Share of the obstacle slots per stage a solve cut by its cap retries with: the nearest
+# points stay, and the answer is still checked against every point.
+DEGRADED_SLOT_SHARE = 0.5
+# Prefix of the status of an answer from the reduced retry.
+DEGRADED = "degraded"
 
 
 @dataclass(slots=True)
@@ -91,9 +97,12 @@ class NmpcController:
         self._cold_solver = problem.cold_solver
         self._warm_solver = problem.warm_solver
         self._standstill_solver = problem.standstill_solver
+        self.cap_hits = 0  # solves cut by the wall-time or iteration cap
+        self.degraded_solves = 0  # of those, answered by the retry with fewer points
         self.reset()
         if self.config.warm_up:
             self._warm_up()
+            self.cap_hits = self.degraded_solves = 0
 
     def _warm_up(self) -> None:
         """Solve once on a typical row so that the first real step is not the slow one."""
@@ -218,9 +227,39 @@ class NmpcController:
             if capped is not None:
                 self._plan = capped
                 return self._answer(capped, status, iterations, FallbackKind.CAPPED_ITERATE)
+            if status in CAPPED_STATUSES:
+                return self._degraded(solution, status, iterations, fixed, selection, points,
+                                      radii, row_borders, limits)
             return self._fall_back(status, iterations, points, radii)
         self._plan = self._previous_solution = solution
         return self._answer(solution, status, iterations)
+
+    def _degraded(self, iterate: _Plan, status: str, iterations: int, fixed, selection,
+                  points, radii, row_borders: Lane | None, limits) -> NmpcResult:
+        """A solve cut by its cap retried, warm from where it stopped, with the nearest share
+        of the obstacle slots only, before the shifted plan or a stop.
+
+        Dense clutter (cover crop) is what makes solves run into the cap; alternating stops
+        and replayed plans then made the angular command chatter. The retry's answer counts
+        only if it keeps R from every point, selected or not, and stays inside the row.
+        """
+        self.cap_hits += 1
+        reduced = fewer_obstacles(self.config, selection, DEGRADED_SLOT_SHARE)
+        solution, retry_status, success, more = self._call_solver(
+            iterate if np.all(np.isfinite(iterate.controls)) else self._plan or iterate,
+            fixed, reduced, limits, True)
+        iterations += more
+        if success and not self._violates(solution, points, radii):
+            self.degraded_solves += 1
+            self._plan = self._previous_solution = solution
+            return self._answer(solution, f"{DEGRADED}:{status}", iterations)
+        capped = self._capped_iterate(solution, retry_status, points, radii, row_borders)
+        if capped is not None:
+            self.degraded_solves += 1
+            self._plan = capped
+            return self._answer(capped, f"{DEGRADED}:{retry_status}", iterations,
+                                FallbackKind.CAPPED_ITERATE)
+        return self._fall_back(status, iterations, points, radii)
 
     def _capped_iterate(self, plan: _Plan, status: str, points, radii,
                         row_borders: Lane | None) -> _Plan | None:
@@ -468,4 +507,17 @@ class NmpcController:
         command = limits.clip(linear, angular)
         self._last_command = command
         return replace(result, command=command, solve_time=time.perf_counter() - started)
+
+
+def fewer_obstacles(config: NmpcConfig, selection: np.ndarray, share: float) -> np.ndarray:
+    """The obstacle parameters with only the nearest `share` of each stage's slots kept
+    (slots are ordered nearest first); the others are parked far behind the rover."""
+    slots = config.obstacles_per_stage
+    if slots == 0:
+        return selection
+    keep = max(1, int(slots * share))
+    parameters = np.array(selection, dtype=float).reshape(config.horizon, slots, 3)
+    parameters[:, keep:, 0:2] = PARKED_OBSTACLE
+    parameters[:, keep:, 2] = config.obstacle_radius**2
+    return parameters.ravel()
 

@@ -83,8 +83,7 @@ SENSOR_PREFIX, VIEW_PREFIX = "sensor_", "view_"  # shared with the supervisor's 
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *FITTER, *MEMORY, *EVIDENCE, *SENSOR,
-         *VIEW,
-         *NODE)
+         *VIEW, *NODE)
 
 
 def fitter_config(values: dict[str, Any]) -> RowFitterConfig:

@@ -92,9 +92,11 @@ class RowFitterConfig:
         "a ridge): a fit on many cells along 6 m follows any real bend, while one on few cells "
         "or a short stretch of row stays nearly straight.", minimum=1.0e-4, maximum=1.0)
     min_row_sagitta: float = setting(
-        0.05, "Least sagitta [m] (the bend's offset from its chord over the stretch of row "
-        "seen) for the curved fit to replace the straight lines: smaller bends are within "
-        "the foliage roughness, and the independent straight fits are then kept as they are.",
+        0.15, "Least sagitta [m] (the bend's offset from its chord over the stretch of row "
+        "seen) for the curved fit to replace the straight lines; below it the independent "
+        "straight fits are kept as they are. A 12 m radius seen over 5 m has 0.26; on "
+        "straight rows in closed loop some frames fit bends up to about 0.1 m, and taking "
+        "them made straight_1p5 worse (MAE 0.014 -> 0.018 m at 0.1, 0.021 m at 0.05).",
         minimum=0.0, maximum=1.0)
     max_curvature: float = setting(
         0.125, "Largest row curvature 1/R [1/m] a fit may report (8 m radius): tighter bends "

@@ -126,6 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--lockstep", action="store_true",
                           help="run the suite in simulated time through the same core, "
                                "without DDS (deterministic; what the algorithms alone do)")
+    evaluate.add_argument("--speed", type=float, default=None, metavar="V_MAX",
+                          help="v_max [m/s] with the horizon, guard range and row-end coast "
+                               "it implies (config/jackal_fast.yaml at 1.0); default: the "
+                               "config's 0.4")
     evaluate.set_defaults(handler=_eval)
 
     replay = commands.add_parser("replay", help="replay a recorded bag")

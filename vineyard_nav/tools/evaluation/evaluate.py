@@ -18,8 +18,17 @@ SUITE = ("straight_1p5", "curved_1p5", "straight_2p5", "pergola_4", "narrow_righ
 
 
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
-              ) -> dict[str, list[dict[str, Any]]]:
-    """Each scenario over seeds through the live node graph, or in simulated lock-step."""
+              speed: float | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Each scenario over seeds through the live node graph, or in simulated lock-step;
+    speed: a v_max [m/s] with the settings it implies (core.speed_settings), else the
+    config's 0.4."""
+    from vineyard_nav.core.speed_settings import (
+        lockstep_overrides,
+        node_parameters,
+        speed_settings,
+    )
+
+    settings = speed_settings(speed) if speed is not None else None
     rows: dict[str, list[dict[str, Any]]] = {}
     runs = [(name, seed) for name in scenarios for seed in range(seeds)]
     with tqdm(runs, desc="eval", unit="run") as bar:
@@ -28,10 +37,13 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
             if lockstep:
                 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
 
-                result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
+                result = run_lockstep(LockstepOptions(
+                    scenario=name, seed=seed,
+                    **(lockstep_overrides(settings) if settings else {})))
             else:
                 result = run_closed_loop(ClosedLoopOptions(
-                    scenario=name, seed=seed, output=output / f"{name}_{seed}"))
+                    scenario=name, seed=seed, output=output / f"{name}_{seed}",
+                    node_parameters=node_parameters(settings) if settings else {}))
             rows.setdefault(name, []).append(result.metrics)
             tqdm.write(f"{name} seed {seed}: {result.outcome}, MAE "
                        f"{result.metrics['mae']:.3f} m, v_avg {result.metrics['v_avg']:.3f}")
@@ -75,7 +87,10 @@ def main(arguments: argparse.Namespace) -> int:
         return 0 if all(row["pass"] for row in rows) else 1
     scenarios = arguments.scenarios or SUITE
     lockstep = getattr(arguments, "lockstep", False)
-    rows = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep)
+    speed = getattr(arguments, "speed", None)
+    rows = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, speed=speed)
+    if speed is not None:
+        print(f"v_max {speed} m/s with the settings it implies (core.speed_settings)")
     if lockstep:
         print("lock-step in simulated time: no DDS, no wall clock, "
               "capture-to-command latency 0.05 s")

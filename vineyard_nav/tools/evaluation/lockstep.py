@@ -51,6 +51,8 @@ class LockstepOptions:
     settle_after_goal: float = 6.0
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+    max_linear_speed: float = 0.4  # v_max of the NMPC and the supervisor's clamp [m/s]
+    supervisor: dict[str, Any] = field(default_factory=dict)  # SupervisorConfig overrides
 
 
 @dataclass
@@ -73,7 +75,7 @@ class _Stack:
                      {"footprint_circles": 2, "footprint_length": 0.508,
                       "obstacle_clearance": 0.28})
         lane_mode = LaneMode(str(scenario.lane_mode))
-        limits = VelocityLimits(0.0, 0.4, 0.5)
+        limits = VelocityLimits(0.0, options.max_linear_speed, 0.5)
         self.camera_to_base = simulation.camera.mount.matrix(optical=True)
         sensor = SensorModel(SensorModelConfig(), simulation.camera.mount.matrix(optical=False))
         self.fitter = RowFitter(RowFitterConfig(safety_margin=margin, lane_mode=lane_mode,
@@ -90,7 +92,7 @@ class _Stack:
                           **options.nmpc}),
             LaneTrackerConfig(**options.tracker))
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
-        self.context = SupervisorContext(config=SupervisorConfig())
+        self.context = SupervisorContext(config=SupervisorConfig(**options.supervisor))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
@@ -101,7 +103,8 @@ class _Stack:
                                  rover_width=0.67 if husky else 0.43,
                                  traversable_vegetation=True),  # as config/sim.yaml
             sensor)
-        self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
+        self.forwarder = CommandForwarder(CommandLimits(0.0, options.max_linear_speed, 0.5),
+                                          self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
 

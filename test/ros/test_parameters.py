@@ -60,6 +60,21 @@ def test_every_node_starts_with_every_shipped_config(config: Path, context_with)
             node.destroy_node()
 
 
+@pytest.mark.parametrize("robot", ["jackal", "husky"])
+def test_every_node_starts_with_jackal_fast_over_a_robot_config(robot: str, context_with):
+    """The 1.0 m/s settings layered as a user layers them (later files win)."""
+    context = context_with("--params-file", str(REPOSITORY / "config" / f"{robot}.yaml"),
+                           "--params-file", str(REPOSITORY / "config" / "jackal_fast.yaml"))
+    for node_type in NODES:
+        node = node_type(context=context)
+        try:
+            values = node.parameters.values
+            if "max_linear_speed" in values:
+                assert values["max_linear_speed"] == 1.0
+        finally:
+            node.destroy_node()
+
+
 def test_an_out_of_range_value_stops_the_node_naming_it(ros_context):
     with pytest.raises(ParameterError, match=r"max_linear_speed must be <= 2.0, got 9.0"):
         SupervisorNode(context=ros_context,

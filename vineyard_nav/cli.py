@@ -5,6 +5,7 @@
   vineyard-nav bench perception     row-fitting speed vs the paper's literal order
   vineyard-nav bench nmpc           NMPC solve times vs the naive do-mpc-style set-up
   vineyard-nav bench replay         offline bag replay frames per second
+  vineyard-nav bench graph          848x480 30 Hz cloud and depth through the live node graph
   vineyard-nav eval                 scenario suite over seeds, Table I style
   vineyard-nav eval faults          fault injection table (and --soak MINUTES)
   vineyard-nav replay BAG           replay a recorded bag, live or offline
@@ -112,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     bringup.set_defaults(handler=_bringup)
 
     bench = commands.add_parser("bench", help="benchmarks with a same-run baseline")
-    bench.add_argument("what", choices=("perception", "nmpc", "replay", "all"))
+    bench.add_argument("what", choices=("perception", "nmpc", "replay", "graph", "all"))
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--quick", action="store_true", help="fewer repeats")
     bench.set_defaults(handler=_bench)

@@ -53,17 +53,27 @@ def replay(quick: bool) -> tuple[dict[str, Any], str]:
     return result, format_bench(result)
 
 
+def graph(quick: bool) -> tuple[dict[str, Any], str]:
+    from vineyard_nav.tools.benchmarks.bench_graph import bench_graph, format_graph
+
+    result = bench_graph(quick=quick)
+    return result, format_graph(result)
+
+
 BENCHMARKS = {"perception": perception, "nmpc": nmpc, "replay": replay}
+# Not in "all": it starts the node graph over DDS, and belongs on a quiet machine.
+LIVE_BENCHMARKS = {"graph": graph}
 
 
 def main(what: str, as_json: bool = False, quick: bool = False) -> int:
     _limit_threads()
     names = list(BENCHMARKS) if what == "all" else [what]
+    benchmarks = {**BENCHMARKS, **LIVE_BENCHMARKS}
     results = {}
     for name in names:
         if not as_json:
             print(f"== bench {name} ==", flush=True)
-        result, table = BENCHMARKS[name](quick)
+        result, table = benchmarks[name](quick)
         results[name] = result
         if not as_json:
             print(table, flush=True)

@@ -38,12 +38,15 @@ class GraphCase:
     rate: float
     frames_per_second_target: float | None = None
     p95_target_ms: float | None = None
+    depth_stride: int = 1  # the nodes' depth_stride: every n-th pixel of each row and column
 
 
 CASES = (
     GraphCase("cloud 424x240 15 Hz (baseline)", "cloud", 424, 240, 15.0),
     GraphCase("cloud 848x480 30 Hz", "cloud", 848, 480, 30.0, 25.0, 50.0),
     GraphCase("depth 848x480 30 Hz", "depth", 848, 480, 30.0, 29.0, 33.0),
+    # The same default stream read at every second pixel: 424x240 density, no driver change.
+    GraphCase("depth 848x480 30 Hz stride 2", "depth", 848, 480, 30.0, 29.0, 33.0, 2),
 )
 # The nodes that publish diagnostics (the others are only looked for in the graph).
 DIAGNOSED_NODES = ("row_detector", "nmpc_controller", "supervisor")
@@ -92,9 +95,8 @@ def _restamp(data: bytearray, nanoseconds: int) -> bytearray:
 
 
 def _parameters(case: GraphCase) -> dict[str, dict[str, Any]]:
-    values: dict[str, dict[str, Any]] = {"/**/row_detector": {"input": case.stream},
-                                         "/**/supervisor": {"input": case.stream}}
-    return values
+    reading = {"input": case.stream, "depth_stride": case.depth_stride}
+    return {f"/**/{node}": dict(reading) for node in NODE_INPUTS}
 
 
 def _cpu_seconds(pids: dict[str, int]) -> dict[str, float]:
@@ -156,10 +158,10 @@ def run_case(case: GraphCase, frames: list[_Frame], types: dict[str, str], durat
     profile = dds_environment().get(FASTDDS_PROFILE_VARIABLE)
     if profile:  # the same large shared-memory segments as the node processes
         os.environ[FASTDDS_PROFILE_VARIABLE] = profile
-    overrides = write_parameters(directory / f"{case.stream}_{case.width}.yaml",
-                                 _parameters(case))
+    label = f"{case.stream}_{case.width}_{case.depth_stride}"
+    overrides = write_parameters(directory / f"{label}.yaml", _parameters(case))
     graph = NodeGraph(params_files=[config_file("sim"), overrides], nodes=NAVIGATION_NODES,
-                      log_directory=directory / f"logs_{case.stream}_{case.width}",
+                      log_directory=directory / f"logs_{label}",
                       environment=environment)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -179,7 +181,7 @@ def run_case(case: GraphCase, frames: list[_Frame], types: dict[str, str], durat
                       for topic, msgtype in types.items()}
         _wait_ready(listener, publishers, graph, startup_timeout)
         before = _snapshot(listener, graph)
-        published, late = _play(frames, publishers, case.rate, duration)
+        published, skipped = _play(frames, publishers, case.rate, duration)
         played = time.monotonic() - before["time"]
         after = _snapshot(listener, graph)
         time.sleep(1.3)  # one more diagnostics period so the last frames are counted
@@ -192,7 +194,7 @@ def run_case(case: GraphCase, frames: list[_Frame], types: dict[str, str], durat
         graph.stop()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
-    return _report(case, published, late, played, before, after, counts, diagnostics)
+    return _report(case, published, skipped, played, before, after, counts, diagnostics)
 
 
 def _spin(executor, stop: threading.Event) -> None:
@@ -237,24 +239,31 @@ def _snapshot(listener: _Listener, graph) -> dict[str, Any]:
 
 def _play(frames: list[_Frame], publishers: dict[str, Any], rate: float,
           duration: float) -> tuple[int, int]:
-    """Publish the frames in a loop at `rate`; (frames published, ticks that ran late)."""
+    """Publish the frames in a loop at `rate`; (frames published, ticks skipped).
+
+    A tick the publisher reaches more than a period late is skipped, as a driver drops a
+    frame it could not hand over in time: catching up would send bursts no camera sends.
+    """
     period = 1.0 / rate
     start = time.monotonic()
-    published = late = 0
-    while (due := start + published * period) < start + duration:
+    published = skipped = tick = 0
+    while (due := start + tick * period) < start + duration:
         remaining = due - time.monotonic()
         if remaining > 0.0:
             time.sleep(remaining)
         elif remaining < -period:
-            late += 1
+            skipped += 1
+            tick += 1
+            continue
         stamp = time.time_ns()
         for topic, data in frames[published % len(frames)].messages:
             publishers[topic].publish(bytes(_restamp(data, stamp)))
         published += 1
-    return published, late
+        tick += 1
+    return published, skipped
 
 
-def _report(case: GraphCase, published: int, late: int, played: float, before, after,
+def _report(case: GraphCase, published: int, skipped: int, played: float, before, after,
             counts: dict[str, int], diagnostics: dict[str, dict[str, str]]) -> dict[str, Any]:
     detector = diagnostics.get("row_detector", {})
     supervisor = diagnostics.get("supervisor", {})
@@ -267,8 +276,10 @@ def _report(case: GraphCase, published: int, late: int, played: float, before, a
               for key in detector if key.startswith("stage_")}
     row = {
         "case": case.name, "stream": case.stream, "width": case.width, "height": case.height,
-        "rate_hz": case.rate, "seconds": played, "frames_published": published,
-        "publisher_late_ticks": late, "frames_processed": processed,
+        "rate_hz": case.rate, "depth_stride": case.depth_stride, "seconds": played,
+        "frames_published": published,
+        # Dropped at the source: the publisher (this process) reached the tick too late.
+        "frames_skipped_by_publisher": skipped, "frames_processed": processed,
         "frames_per_second": processed / played,
         "frames_rejected": rejected,
         # Published but neither fitted nor refused: lost in the subscriber's keep-last queue
@@ -323,13 +334,14 @@ def bench_graph(quick: bool = False, cases: tuple[GraphCase, ...] = CASES,
 
 
 def format_graph(result: dict[str, Any]) -> str:
-    header = (f"{'case':<31} {'pub':>5} {'fit':>5} {'fps':>5} {'drop':>5} {'rej':>4} "
+    header = (f"{'case':<29} {'pub':>5} {'skip':>5} {'fit':>5} {'fps':>5} {'drop':>5} {'rej':>4} "
               f"{'cmd/s':>6} {'med':>6} {'p95':>6} {'trans':>6} {'fit95':>6} {'target':>7}")
     lines = [header, "-" * len(header)]
     for row in result["rows"]:
         met = {None: "-", True: "met", False: "MISSED"}[row["meets_targets"]]
         lines.append(
-            f"{row['case']:<31} {row['frames_published']:>5} {row['frames_processed']:>5.0f} "
+            f"{row['case']:<29} {row['frames_published']:>5} "
+            f"{row['frames_skipped_by_publisher']:>5} {row['frames_processed']:>5.0f} "
             f"{row['frames_per_second']:>5.1f} {row['frames_dropped_in_transport']:>5.0f} "
             f"{row['frames_rejected']:>4.0f} {row['nmpc_commands_per_second']:>6.1f} "
             f"{row['pipeline_latency_median_ms']:>6.1f} {row['pipeline_latency_p95_ms']:>6.1f} "
@@ -342,7 +354,8 @@ def format_graph(result: dict[str, Any]) -> str:
     lines.append(
         f"{result['duration_s']:g} s per case on {result['cpu_count']} cores, load average "
         f"{load_before[0]:.1f} before, {load_after[0]:.1f} after; med / p95: cloud publication "
-        f"to command [ms] (supervisor); trans: publication to the row detector [ms]; drop: "
-        f"published, neither fitted nor refused; targets: depth >= 29 fps and p95 <= 33 ms, "
-        f"cloud >= 25 fps and p95 <= 50 ms at 848x480 30 Hz")
+        f"to command [ms] (supervisor); trans: publication to the row detector's callback "
+        f"[ms], queueing included; skip: ticks the publisher missed; drop: published, neither "
+        f"fitted nor refused (lost from the depth-2 queue); targets: depth >= 29 fps and p95 "
+        f"<= 33 ms, cloud >= 25 fps and p95 <= 50 ms at 848x480 30 Hz")
     return "\n".join(lines)

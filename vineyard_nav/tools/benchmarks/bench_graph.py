@@ -322,10 +322,14 @@ def bench_graph(quick: bool = False, cases: tuple[GraphCase, ...] = CASES,
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="graph_bench_") as name:
         directory = Path(name)
+        recorded: dict[tuple[str, int, int, float], Path] = {}
         with tqdm(cases, desc="bench graph", unit="case") as bar:
             for case in bar:
                 bar.set_postfix_str(f"recording {case.name}")
-                loaded, types = load_frames(record_stream(case, directory, frames))
+                key = (case.stream, case.width, case.height, case.rate)
+                if key not in recorded:  # a stride reads the same stream differently
+                    recorded[key] = record_stream(case, directory, frames)
+                loaded, types = load_frames(recorded[key])
                 bar.set_postfix_str(f"playing {case.name}")
                 rows.append(run_case(case, loaded, types, duration, directory))
     return {"duration_s": duration, "recorded_frames": frames, "cpu_count": psutil.cpu_count(),

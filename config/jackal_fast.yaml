@@ -14,8 +14,10 @@
     max_linear_speed: 1.0
 /**/nmpc_controller:
   ros__parameters:
-    # 2 s ahead: 2 m at 1.0 m/s, inside the 6 m the fitter sees; no less than 0.8 m ahead.
-    horizon: 20
+    # 3.2 s ahead (2 s x sqrt(1.0 / 0.4)): 3.2 m at 1.0 m/s, inside the 6 m the fitter
+    # sees. The turns are 2 m wide at omega_max 0.5 rad/s: with 2 s the rover parks in
+    # front of a box in the row (the guard stops it 0.09 m short), with 3 s it passes.
+    horizon: 32
     time_step: 0.1
 /**/supervisor:
   ros__parameters:

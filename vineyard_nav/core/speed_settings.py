@@ -4,9 +4,9 @@ The defaults are tuned at the paper's 0.4 m/s, and several already follow the co
 speed on their own: the NMPC drops obstacle points beyond horizon x v_max plus a margin,
 the collision guard's stop and slow-down zones are its braking distance at the commanded
 speed, and the delay compensation integrates the commands applied since the frame. What
-does not is set here from v_max: the horizon (a time that must also stay a distance), the
-guard's view (it must reach past its own zones at full speed), the blind coast out of the
-row. The lane tracker keeps its per-frame gain: a gain per metre of travel (twice as much
+does not is set here from v_max: the horizon (longer in time at speed, as the turns are
+wider, and never shorter in distance), the guard's view (it must reach past its own zones
+at full speed), the blind coast out of the row. The lane tracker keeps its per-frame gain: a gain per metre of travel (twice as much
 blending per frame at 1.0 m/s) measured worse in lock-step at 1.0 m/s (MAE 0.009 vs 0.008 m
 straight, 0.022 vs 0.018 m curved, omega_std up by a third). The row fitter's range is the
 sensor's, whatever the speed.
@@ -24,8 +24,8 @@ from typing import Any
 
 # The paper's speed, at which every default of the package is tuned.
 REFERENCE_SPEED = 0.4
-# The horizon's look-ahead at the reference speed is 2 s (0.8 m); a faster rover keeps at
-# least this much time (the solve and the frame age are times) and no less distance.
+# The horizon's look-ahead at the reference speed is 2 s (0.8 m); a faster rover looks
+# further in time too (its turns are wider), and no rover less far in distance.
 REFERENCE_HORIZON_TIME = 2.0
 REFERENCE_TIME_STEP = 0.1
 LONGEST_HORIZON = 40  # stages: beyond this a solve no longer fits the 0.1 s period here
@@ -63,10 +63,19 @@ class SpeedSettings:
 
 
 def horizon_stages(speed: float, time_step: float = REFERENCE_TIME_STEP) -> int:
-    """Stages that look REFERENCE_HORIZON_TIME ahead, and never less far than the reference
-    does at its speed (0.8 m), capped at what a solve can afford."""
+    """Stages that look REFERENCE_HORIZON_TIME ahead at the reference speed, longer above it
+    (by the square root of the speed ratio), never less far than the reference's 0.8 m,
+    capped at what a solve can afford.
+
+    At omega_max 0.5 rad/s the turning radius is v / omega_max, 2 m at 1.0 m/s: the plan
+    must start a sidestep around a box earlier, and the guard's slow-down zone (2.0 m at
+    1.0 m/s) must not be reached before the plan has left the box's line. Measured in
+    lock-step on obstacle_in_row at 1.0 m/s: 2 s parks the rover 0.09 m from the box
+    (stopped by the guard, no way round), 3 s passes it.
+    """
     distance = REFERENCE_HORIZON_TIME * REFERENCE_SPEED
-    seconds = max(REFERENCE_HORIZON_TIME, distance / max(speed, 1e-3))
+    ratio = max(speed / REFERENCE_SPEED, 1.0)
+    seconds = max(REFERENCE_HORIZON_TIME * math.sqrt(ratio), distance / max(speed, 1e-3))
     return int(min(max(round(seconds / time_step), 2), LONGEST_HORIZON))
 
 

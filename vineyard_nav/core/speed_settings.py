@@ -6,9 +6,10 @@ the collision guard's stop and slow-down zones are its braking distance at the c
 speed, and the delay compensation integrates the commands applied since the frame. What
 does not is set here from v_max: the horizon (longer in time at speed, as the turns are
 wider, and never shorter in distance), the guard's view (it must reach past its own zones
-at full speed), the blind coast out of the row. The lane tracker keeps its per-frame gain: a gain per metre of travel (twice as much
-blending per frame at 1.0 m/s) measured worse in lock-step at 1.0 m/s (MAE 0.009 vs 0.008 m
-straight, 0.022 vs 0.018 m curved, omega_std up by a third). The row fitter's range is the
+at full speed), the blind coast out of the row. The lane tracker keeps its per-frame
+gain: a gain per metre of travel (twice as much blending per frame at 1.0 m/s) measured
+worse in lock-step at 1.0 m/s (MAE 0.009 vs 0.008 m straight, 0.022 vs 0.018 m curved,
+omega_std up by a third). The row fitter's range is the
 sensor's, whatever the speed.
 
 `speed_settings(v_max)` gives them; `node_parameters` writes them as the nodes'

@@ -43,8 +43,17 @@ def lockstep_faults(name: str) -> list:
 
 
 def run_controller(scenario: str | Scenario, seed: int, controller: str, output: Path,
-                   lockstep: bool = False) -> tuple[str, dict[str, Any]]:
-    """One run of one controller ("nmpc" or "baseline"): (outcome, metrics)."""
+                   lockstep: bool = False, speed: float | None = None
+                   ) -> tuple[str, dict[str, Any]]:
+    """One run of one controller ("nmpc" or "baseline"): (outcome, metrics). speed: a v_max
+    [m/s] with the settings it implies (core.speed_settings), else the config's 0.4."""
+    from vineyard_nav.core.speed_settings import (
+        lockstep_overrides,
+        node_parameters,
+        speed_settings,
+    )
+
+    settings = speed_settings(speed) if speed is not None else None
     name = scenario if isinstance(scenario, str) else scenario.name
     if lockstep:
         from vineyard_nav.tools.evaluation.lockstep import (
@@ -55,13 +64,15 @@ def run_controller(scenario: str | Scenario, seed: int, controller: str, output:
 
         run = run_baseline_lockstep if controller == "baseline" else run_lockstep
         result = run(LockstepOptions(scenario=scenario, seed=seed,
-                                     faults=lockstep_faults(name)))
+                                     faults=lockstep_faults(name),
+                                     **(lockstep_overrides(settings) if settings else {})))
     else:
         suffix = "_baseline" if controller == "baseline" else ""
         result = run_closed_loop(ClosedLoopOptions(
             scenario=scenario, seed=seed, output=output / f"{name}_{seed}{suffix}",
             controller=controller, still_limit=5.0 if controller == "baseline" else 0.0,
-            faults=closed_loop_faults(name)))
+            faults=closed_loop_faults(name),
+            node_parameters=node_parameters(settings) if settings else {}))
     return result.outcome, result.metrics
 
 
@@ -75,9 +86,10 @@ class SuiteRuns:
 
 
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
-              baseline: bool = True) -> SuiteRuns:
+              baseline: bool = True, speed: float | None = None) -> SuiteRuns:
     """Each scenario over seeds through the live node graph, or in simulated lock-step; with
-    baseline, the naive baseline right after ours on the same world and seed."""
+    baseline, the naive baseline right after ours on the same world and seed; speed: a
+    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4."""
     suite = SuiteRuns()
     controllers = ("nmpc", "baseline") if baseline else ("nmpc",)
     runs = [(name, seed, controller) for name in scenarios for seed in range(seeds)
@@ -85,7 +97,8 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
     with tqdm(runs, desc="eval", unit="run") as bar:
         for name, seed, controller in bar:
             bar.set_postfix_str(f"{name} seed {seed} {controller}")
-            outcome, metrics = run_controller(name, seed, controller, output, lockstep)
+            outcome, metrics = run_controller(name, seed, controller, output, lockstep,
+                                              speed)
             rows = suite.baseline if controller == "baseline" else suite.ours
             rows.setdefault(name, []).append(metrics)
             tqdm.write(f"{name} seed {seed} {controller}: {outcome}, MAE "
@@ -136,7 +149,11 @@ def main(arguments: argparse.Namespace) -> int:
         return _randomised(arguments, output, lockstep, started)
     scenarios = arguments.scenarios or SUITE
     baseline = getattr(arguments, "baseline", True)
-    suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline)
+    speed = getattr(arguments, "speed", None)
+    suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline,
+                      speed=speed)
+    if speed is not None:
+        print(f"v_max {speed} m/s with the settings it implies (core.speed_settings)")
     comparisons = compare_all(suite.ours, suite.baseline) if baseline else None
     print(format_table(suite.ours, baseline=suite.baseline if baseline else None,
                        comparisons=comparisons))

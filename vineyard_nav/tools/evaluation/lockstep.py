@@ -66,6 +66,8 @@ class LockstepOptions:
     # A rover standing still this long [s] (no speed, no turn, none commanded) has given up
     # or is held for good (a guard blocking on weeds): the run ends there, "stopped".
     stopped_limit: float = 10.0
+    max_linear_speed: float = 0.4  # v_max of the NMPC and the supervisor's clamp [m/s]
+    supervisor: dict[str, Any] = field(default_factory=dict)  # SupervisorConfig overrides
 
 
 @dataclass
@@ -88,7 +90,7 @@ class _Stack:
                      {"footprint_circles": 2, "footprint_length": 0.508,
                       "obstacle_clearance": 0.28})
         lane_mode = LaneMode(str(scenario.lane_mode))
-        limits = VelocityLimits(0.0, 0.4, 0.5)
+        limits = VelocityLimits(0.0, options.max_linear_speed, 0.5)
         self.lidar = scenario.sensor == "lidar"
         if self.lidar:  # a body-frame sensor seeing all around, as the closed loop sets it
             lidar = scenario.lidar
@@ -118,7 +120,7 @@ class _Stack:
                           **options.nmpc}),
             LaneTrackerConfig(**options.tracker))
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
-        self.context = SupervisorContext(config=SupervisorConfig())
+        self.context = SupervisorContext(config=SupervisorConfig(**options.supervisor))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
@@ -131,7 +133,8 @@ class _Stack:
                                  traversable_vegetation=True,  # as config/sim.yaml
                                  min_voxel_points=2 if self.lidar else 3),
             sensor)
-        self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
+        self.forwarder = CommandForwarder(CommandLimits(0.0, options.max_linear_speed, 0.5),
+                                          self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame

@@ -8,6 +8,7 @@ import py_trees
 from py_trees.common import Status
 
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.headland import HeadlandPhase
 from vineyard_nav.supervision.context import Decision, Mission, Source, SupervisorContext
 
 LOST_ROW = (RowStatus.NEAR_PERPENDICULAR, RowStatus.NO_ROW)
@@ -75,20 +76,62 @@ class ExitRow(py_trees.behaviour.Behaviour):
         # (end posts lined up across the view), not a misalignment.
         lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
             context.row_status is RowStatus.NEAR_PERPENDICULAR and context.facing_row())
-        if not lost or context.recovering or context.travelled < config.end_of_row_min_travel:
+        if not lost or context.recovering or (
+                context.row_travelled() < config.end_of_row_min_travel):
             context.coast_start = None
             return Status.FAILURE
         if context.coast_start is None:
             context.coast_start = context.travelled
         coasted = context.travelled - context.coast_start
+        # With rows to go, past the row end the last fit saw is out of the row: the turn's
+        # own exit drive takes over from there, so the coast does not eat headland depth.
+        if context.rows_remaining() and (coasted >= context.exit_distance() or (
+                context.row_seen_until is not None and context.row_end_ahead() <= 0.0)):
+            context.begin_turn()
+            context.decision = Decision("headland turn", Source.HEADLAND,
+                                        f"row {context.rows_done} done: turning "
+                                        f"{context.turn_side().value}")
+            return Status.RUNNING
         if coasted >= context.exit_distance():
             context.mission_complete = True
+            context.rows_done += 1
             context.coast_start = None
             context.decision = Decision("mission complete", Source.NONE,
                                         f"end of row after {context.travelled:.1f} m")
             return Status.SUCCESS
         context.decision = Decision(self.name, Source.COAST,
                                     f"row {context.row_status.value}: coasting straight")
+        return Status.RUNNING
+
+
+class TurnInHeadland(py_trees.behaviour.Behaviour):
+    """The headland turn while one is under way: its state machine's command, or a stop
+    with the reason when the next lane was not found."""
+
+    def __init__(self, context: SupervisorContext) -> None:
+        super().__init__("headland turn")
+        self.context = context
+
+    def update(self) -> Status:
+        context = self.context
+        turn = context.headland
+        if turn is None:
+            return Status.FAILURE
+        if turn.phase is HeadlandPhase.FAILED:
+            context.mission_failed = turn.report.reason if turn.report else "turn failed"
+            context.decision = Decision("mission failed", Source.NONE, context.mission_failed)
+            return Status.SUCCESS
+        if not turn.active:
+            if context.turn_started is not None:  # entered and aligned: the NMPC drives
+                context.finish_turn()
+            return Status.FAILURE
+        command = turn.command()
+        if not turn.active:  # the last move ended the turn
+            return self.update()
+        context.note_command(Source.HEADLAND, command.linear, command.angular, context.now)
+        context.decision = Decision(self.name, Source.HEADLAND,
+                                    f"{turn.phase.value} toward row {context.row_index + 1} "
+                                    f"({context.turn_side().value})")
         return Status.RUNNING
 
 

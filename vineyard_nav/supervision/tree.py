@@ -5,7 +5,9 @@
   |- idle               not started, or stopped
   |- mission complete   end of row confirmed
   |- no data            camera / row estimate stale
+  |- mission failed     the headland turn did not find the next lane: stopped, reported
   |- sensor blind       the row detector's view is blind: hold until it sees again
+  |- headland turn      between rows of a multi-row mission: exit, pivot, cross, enter
   |- exit row           after travel, coast through a lost view; complete at the row end
   |- recover alignment  fallback P-controller until aligned
   |- approach target    the target-approach controller while it works
@@ -24,6 +26,7 @@ from vineyard_nav.supervision.behaviours import (
     ExitRow,
     Hold,
     Recover,
+    TurnInHeadland,
     approach_requested,
 )
 from vineyard_nav.supervision.context import Decision, Source, SupervisorContext
@@ -46,8 +49,11 @@ def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
         _guarded("no data", context, lambda c: c.row_is_stale(),
                  lambda c: "no camera frame / row estimate within "
                            f"{c.config.input_timeout:.2f} s"),
+        _guarded("mission failed", context, lambda c: bool(c.mission_failed),
+                 lambda c: c.mission_failed),
         _guarded("sensor blind", context, lambda c: c.row_status is RowStatus.BLIND,
                  lambda c: "the sensor cannot see; holding until the view returns"),
+        TurnInHeadland(context),
         ExitRow(context),
         Recover(context),
         py_trees.composites.Sequence("approach", memory=False, children=[

@@ -10,6 +10,7 @@ against run, and the live loop's extra error is what the machine adds.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -35,8 +36,15 @@ from vineyard_nav.supervision.context import Source, SupervisorConfig, Superviso
 from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
+from vineyard_nav.tools.evaluation.multirow import (
+    MultiRowTrace,
+    mission_settings,
+    multirow_metrics,
+    plot_multirow,
+)
 
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
+ENTRY_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 
 
 @dataclass
@@ -51,6 +59,9 @@ class LockstepOptions:
     settle_after_goal: float = 6.0
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+    # SupervisorConfig overrides on top of the scenario's mission (see multirow.MISSIONS).
+    supervisor: dict[str, Any] = field(default_factory=dict)
+    output: Any = None  # a directory for the multi-row plot and trace, or None
 
 
 @dataclass
@@ -67,7 +78,8 @@ class _Stack:
     """Row fitter, row follower, fallback and supervisor wired as the node graph wires them."""
 
     def __init__(self, simulation: Simulation, scenario: Scenario, options: LockstepOptions):
-        margin = 0.4 if scenario.rover == "husky" else 0.3
+        husky = scenario.rover == "husky"
+        margin = 0.4 if husky else 0.3
         footprint = ({"footprint_circles": 3, "footprint_length": 0.99, "obstacle_clearance": 0.40}
                      if scenario.rover == "husky" else  # as config/<robot>.yaml
                      {"footprint_circles": 2, "footprint_length": 0.508,
@@ -90,12 +102,15 @@ class _Stack:
                           **options.nmpc}),
             LaneTrackerConfig(**options.tracker))
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
-        self.context = SupervisorContext(config=SupervisorConfig())
+        mission = {**mission_settings(scenario), **options.supervisor}
+        if husky and "headland_turn_radius" not in mission:
+            mission["headland_turn_radius"] = 0.6
+        elif "headland_turn_radius" not in mission:
+            mission["headland_turn_radius"] = 0.35  # half the Jackal's diagonal
+        self.context = SupervisorContext(config=SupervisorConfig(**mission))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
-        # The supervisor's collision guard on its own view of the camera, as the node runs it.
-        husky = scenario.rover == "husky"
         self.guard = CollisionGuard(
             CollisionGuardConfig(rover_length=0.99 if husky else 0.508,
                                  rover_width=0.67 if husky else 0.43,
@@ -104,6 +119,8 @@ class _Stack:
         self.forwarder = CommandForwarder(CommandLimits(0.0, 0.4, 0.5), self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
+        self.last_command_time: float | None = None
+        self.row_index = 0
 
     def observe(self, points, rgb, stamp: float) -> None:
         """The guard's view of one frame, moved by the motion since the last one."""
@@ -130,6 +147,11 @@ class _Stack:
         seen = extent[1] - extent[0] if extent is not None else None
         if status is RowStatus.OK and borders is not None:
             self.context.note_row_width(borders)
+        self.context.note_row_extent(extent)
+        trusted = status in TRUSTED and borders is not None and (seen or 0.0) >= ENTRY_EVIDENCE
+        middle = borders.middle if borders is not None else None
+        self.context.note_lane(trusted, middle.angle if middle else None,
+                               middle.intercept * math.cos(middle.angle) if middle else None)
         self.context.note_row_heading(borders.middle.angle if borders is not None else None,
                                       seen if seen is not None else 0.0)
         if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
@@ -164,6 +186,12 @@ class _Stack:
                 wanted = (command.linear, command.angular)
         sent = self.forwarder.forward(*wanted, now, driving=decision.source is not Source.NONE)
         self.context.travelled = self.forwarder.travelled
+        if self.last_command_time is not None:
+            self.context.note_motion(self.forwarder.odometer.motion(self.last_command_time, now))
+        self.last_command_time = now
+        if self.context.row_index != self.row_index:  # a new lane: the old tracks are gone
+            self.row_index = self.context.row_index
+            self.follower.reset()
         state = "blocked" if sent.blocked else sent.guard.state.value
         self.guard_states[state] = self.guard_states.get(state, 0) + 1
         return sent.linear, sent.angular
@@ -179,6 +207,9 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     world = simulation.world
     stack = _Stack(simulation, scenario, options)
     goal_progress = float(world.progress(*world.goal(world.lane_mode)))
+    rows = stack.context.config.rows_to_traverse
+    trace = MultiRowTrace()
+    time_limit = options.time_limit * rows
     dt = 1.0 / options.physics_rate
     frame_period, publish_period = 1.0 / options.camera_rate, 1.0 / options.publish_rate
     pending: deque[tuple[float, float, RowFitResult]] = deque()
@@ -186,7 +217,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     command = (0.0, 0.0)
     outcome, goal_time, finished_at = "running", None, None
     now = 0.0
-    while now < options.time_limit:
+    while now < time_limit:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
             frame = simulation.capture()
@@ -205,9 +236,19 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
         state = simulation.step(command[0], command[1], dt, now)
         stack.drive(*command, dt)
         now += dt
+        odometry = simulation.odometry_sample()
+        if odometry is not None:  # as the node's odom subscription feeds it
+            stack.forwarder.odometer.add_odometry(now, odometry.linear, odometry.angular)
+        trace.add(now, state.x, state.y, state.yaw, stack.context)
         if state.collision:
             outcome = "collision"
             break
+        if rows > 1:
+            if stack.context.mission_complete or stack.context.mission_failed:
+                outcome = "goal_reached" if stack.context.mission_complete else "turn_failed"
+                goal_time = goal_time or state.time
+                break
+            continue
         if outcome == "running" and world.progress(state.x, state.y) >= goal_progress:
             outcome, goal_time, finished_at = "goal_reached", state.time, now
         if finished_at is not None and (stack.context.mission_complete or
@@ -216,6 +257,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
     metrics["guard_states"] = dict(stack.guard_states)
+    if rows > 1:
+        metrics.update(multirow_metrics(world, trace, stack.context, outcome))
+        if options.output is not None:
+            plot_multirow(options.output, world, trace, stack.context,
+                          f"{scenario.name} seed {scenario.seed}: {outcome}")
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
 
 

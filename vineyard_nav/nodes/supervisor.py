@@ -17,6 +17,7 @@ transport, deserialisation and our nodes, the pipeline this package is responsib
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections import OrderedDict
@@ -100,6 +101,7 @@ SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
          *GUARD, *SENSOR, *VIEW, *NODE)
+LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
 
@@ -169,6 +171,11 @@ class SupervisorNode(GraphNode):
         self.guard_nearest_publisher = self.create_publisher(PointStamped, "guard/nearest", 1)
         self.mission_publisher = self.create_publisher(String, "supervisor/mission",
                                                        latched_qos())
+        # Multi-row progress as JSON: row_index, rows_done, phase, turn_side, completion.
+        self.progress_publisher = self.create_publisher(String, "supervisor/progress",
+                                                        latched_qos())
+        self.last_progress: str | None = None
+        self.last_motion_time: float | None = None
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         for source, topic in CONTROLLER_TOPICS.items():
             self.create_subscription(
@@ -241,6 +248,13 @@ class SupervisorNode(GraphNode):
         evidence = extent[1] - extent[0] if extent is not None else 0.0
         self.state.note_row_heading(borders.middle.angle if borders is not None else None,
                                     evidence)
+        # Where the row ends (the headland turn's exit) and the lane the turn enters.
+        self.state.note_row_extent(extent)
+        middle = borders.middle if borders is not None else None
+        trusted = (middle is not None and evidence >= LANE_EVIDENCE
+                   and self.state.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING))
+        self.state.note_lane(trusted, middle.angle if middle else None,
+                             middle.intercept * math.cos(middle.angle) if middle else None)
 
     def _on_frame_arrival(self, message: TimeReference) -> None:
         """When the driver published the frame with this stamp (row/frame_arrival)."""
@@ -329,6 +343,8 @@ class SupervisorNode(GraphNode):
         lane_changed = values["lane_mode"] != self.lane_mode
         self.lane_mode = values["lane_mode"]
         self.state.config = supervisor_config(values)
+        if not self.state.headland.active:  # a turn under way keeps its geometry
+            self.state.headland = self.state.config.headland_turn()
         self.state.mission = Mission(values["mission"])
         self.mission_publisher.publish(String(data=self.state.mission.value))
         if lane_changed:
@@ -350,11 +366,16 @@ class SupervisorNode(GraphNode):
             self.get_logger().info(
                 f"behaviour: {decision.behaviour} [{decision.source}] - {decision.reason}")
             self.state_publisher.publish(String(data=decision.behaviour))
+        progress = json.dumps(self.state.progress())
+        if progress != self.last_progress:
+            self.last_progress = progress
+            self.progress_publisher.publish(String(data=progress))
         return decision, changed
 
     def _mission_running(self) -> bool:
         state = self.state
-        return state.started and not state.mission_complete and not state.emergency_stop
+        return (state.started and not state.mission_complete and not state.emergency_stop
+                and not state.mission_failed)
 
     def _on_timer(self) -> None:
         decision, _ = self._tick()
@@ -386,8 +407,13 @@ class SupervisorNode(GraphNode):
         else:
             self.zeros_left -= 1
         driving = running and self.state.decision.source is not Source.NONE
-        forwarded = self.forwarder.forward(linear, angular, self._ros_now(), driving=driving)
+        sent_at = self._ros_now()
+        forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
         self.state.travelled = self.forwarder.travelled
+        if self.last_motion_time is not None and sent_at > self.last_motion_time:
+            self.state.note_motion(self.forwarder.odometer.motion(self.last_motion_time,
+                                                                  sent_at))
+        self.last_motion_time = sent_at
         self._note_guard(forwarded)
         now = self._now()
         self.last_sent, self.last_linear = now, forwarded.linear
@@ -436,6 +462,9 @@ class SupervisorNode(GraphNode):
                 "mission": self.state.mission.value,
                 "mission_complete": self.state.mission_complete,
                 "travelled_m": self.state.travelled, "commands_sent": self.forwarded,
+                **{f"mission_{key}": value for key, value in self.state.progress().items()
+                   if not key.startswith("mission")},
+                "mission_failed": self.state.mission_failed,
                 "latency_median_ms": median, "latency_p95_ms": p95,
                 "pipeline_latency_median_ms": pipeline_median,
                 "pipeline_latency_p95_ms": pipeline_p95,

@@ -28,11 +28,16 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
             if lockstep:
                 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
 
-                result = run_lockstep(LockstepOptions(scenario=name, seed=seed))
+                result = run_lockstep(LockstepOptions(scenario=name, seed=seed,
+                                                      output=output))
             else:
                 result = run_closed_loop(ClosedLoopOptions(
                     scenario=name, seed=seed, output=output / f"{name}_{seed}"))
             rows.setdefault(name, []).append(result.metrics)
+            if "turn_times" in result.metrics:  # a multi-row mission: per lane and turn
+                from vineyard_nav.tools.evaluation.multirow import describe_multirow
+
+                tqdm.write(describe_multirow(f"{name} seed {seed}", result.metrics))
             tqdm.write(f"{name} seed {seed}: {result.outcome}, MAE "
                        f"{result.metrics['mae']:.3f} m, v_avg {result.metrics['v_avg']:.3f}")
     return rows
@@ -80,6 +85,10 @@ def main(arguments: argparse.Namespace) -> int:
         print("lock-step in simulated time: no DDS, no wall clock, "
               "capture-to-command latency 0.05 s")
     print(format_table(rows))
+    if any("turn_times" in run for runs in rows.values() for run in runs):
+        from vineyard_nav.tools.evaluation.multirow import format_multirow_table
+
+        print(format_multirow_table(rows))
     (output / "suite.json").write_text(json.dumps(rows, indent=2, default=float))
     print(f"wrote {output / 'suite.json'} and a plot per run in {output} "
           f"({time.monotonic() - started:.0f} s)")

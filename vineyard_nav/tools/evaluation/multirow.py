@@ -158,6 +158,30 @@ def describe_multirow(name: str, metrics: dict[str, Any]) -> str:
             + (f", failed: {metrics['mission_failed']}" if metrics["mission_failed"] else ""))
 
 
+def format_multirow_table(rows: dict[str, list[dict[str, Any]]]) -> str:
+    """Markdown: one line per multi-row run, worst turn of each measure."""
+    lines = ["| scenario | success | collision | rows done | turn time max [s] | depth past "
+             f"end max [m] | |entry offset| max at {ENTRY_DEPTH:g} m [m] | |entry heading| "
+             "max [deg] | stop past end [m] | row MAE mean [m] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def worst(values) -> str:
+        finite = [abs(value) for value in values if math.isfinite(value)]
+        return f"{max(finite):.3f}" if finite and len(finite) == len(values) else "-"
+
+    for name, runs in rows.items():
+        for run in runs:
+            if "turn_times" not in run:
+                continue
+            lines.append(
+                f"| {name} | {run['success']} | {run['collision']} | {run['rows_done']}/"
+                f"{len(run['lanes'])} | {worst(run['turn_times'])} | "
+                f"{worst(run['turn_depths'])} | {worst(run['entry_offsets'])} | "
+                f"{worst(run['entry_headings_deg'])} | {run['stopped_past_end']:.2f} | "
+                f"{run['mae']:.3f} |")
+    return "\n".join(lines)
+
+
 PHASE_COLOURS = {"in_row": "#1f5fbf", "exiting": "#9467bd", "turning": "#d62728",
                  "crossing": "#ff7f0e", "entering": "#2ca02c", "failed": "black"}
 
@@ -174,9 +198,9 @@ def plot_multirow(directory: Path, world, trace: MultiRowTrace, context: Supervi
     directory.mkdir(parents=True, exist_ok=True)
     arrays = trace.arrays()
     figure, axes = plt.subplots(figsize=(12, 7))
-    for row in world.row_lines.values():
-        points = row.point_at(np.linspace(row.start, row.end, 200))
-        axes.plot(points[:, 0], points[:, 1], color="#3f7f2f", lw=3, alpha=0.6)
+    plants = np.array([(plant.x, plant.y) for plant in world.plants])
+    if len(plants):
+        axes.scatter(plants[:, 0], plants[:, 1], s=6, c="#3f7f2f", label="vines")
     for boundary in world.boundaries or ():
         axes.plot([boundary.start[0], boundary.end[0]], [boundary.start[1], boundary.end[1]],
                   color="#6b4f2f", lw=4, alpha=0.7)

@@ -1,0 +1,145 @@
+"""The supervisor's multi-row mission: the row end starts the headland turn instead of
+ending the mission, the turn drives as its own source, hands over in the new lane, stops
+with a reason when the lane is missing, and e-stop / stop / start work mid-turn."""
+
+from __future__ import annotations
+
+import math
+
+from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.headland import HeadlandPhase
+from vineyard_nav.core.pose import integrate_pose
+from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.tree import Supervisor
+
+DT = 1 / 15
+
+
+class Rover:
+    """The supervisor ticked at 15 Hz, the forwarded command applied to a perfect rover."""
+
+    def __init__(self, **settings) -> None:
+        self.context = SupervisorContext(config=SupervisorConfig(**settings))
+        self.supervisor = Supervisor(self.context)
+        self.context.start()
+        self.now = 0.0
+
+    def tick(self, status=RowStatus.OK, lane=None, extent=(0.5, 1.0)):
+        """One frame and tick; lane is (trusted, heading, offset) for the turn's entry."""
+        context = self.context
+        self.now += DT
+        context.note_row_status(status, self.now)
+        context.note_row_heading(0.0 if status is RowStatus.OK else None, 5.0)
+        if status is RowStatus.OK:
+            context.note_row_extent(extent)
+        if lane is not None:
+            context.note_lane(*lane)
+        context.note_command(Source.NMPC, 0.4, 0.0, self.now)
+        decision, _ = self.supervisor.tick(self.now)
+        command = (0.0, 0.0)
+        if decision.source is Source.COAST:
+            command = (context.config.exit_speed, 0.0)
+        elif decision.source is not Source.NONE:
+            fresh = context.fresh_command(decision.source)
+            command = (fresh.linear, fresh.angular) if fresh else (0.0, 0.0)
+        context.travelled += max(command[0], 0.0) * DT
+        context.note_motion(integrate_pose((0.0, 0.0, 0.0), *command, DT))
+        return decision
+
+    def to_row_end(self):
+        """Along the row, then past the end of what the last fit saw."""
+        for _ in range(150):
+            self.tick()
+        for _ in range(400):
+            decision = self.tick(RowStatus.EMPTY_VIEW)
+            if decision.source is Source.HEADLAND:
+                return decision
+        raise AssertionError(f"no headland turn: {self.context.decision}")
+
+    def to_entry(self):
+        for _ in range(3000):
+            decision = self.tick(RowStatus.NEAR_PERPENDICULAR, lane=(False, None, None))
+            if self.context.headland_phase() is HeadlandPhase.ENTERING and (
+                    not self.context.headland._moves):
+                return decision
+        raise AssertionError(f"never entering: {self.context.decision}")
+
+
+def test_one_row_still_ends_the_mission_at_the_row_end():
+    rover = Rover()
+    for _ in range(150):
+        rover.tick()
+    for _ in range(400):
+        decision = rover.tick(RowStatus.EMPTY_VIEW)
+        assert decision.source is not Source.HEADLAND
+        if rover.context.mission_complete:
+            break
+    assert rover.context.mission_complete and rover.context.rows_done == 1
+
+
+def test_the_row_end_of_a_two_row_mission_starts_the_turn_toward_the_first_side():
+    rover = Rover(rows_to_traverse=2, first_turn="right")
+    decision = rover.to_row_end()
+    context = rover.context
+    assert decision.behaviour == "headland turn" and not context.mission_complete
+    assert context.rows_done == 1 and context.row_index == 0
+    assert context.headland.report.side.value == "right"
+    # The turn starts where the last fit's row ended, not after the full blind coast.
+    assert context.headland.report.row_end_ahead <= 0.0
+    progress = context.progress()
+    assert progress["phase"] in ("exiting", "turning") and progress["rows_done"] == 1
+
+
+def test_the_new_lane_found_hands_over_to_the_nmpc_and_the_next_turn_alternates():
+    rover = Rover(rows_to_traverse=3, first_turn="left")
+    rover.to_row_end()
+    rover.to_entry()
+    for _ in range(10):
+        decision = rover.tick(lane=(True, 0.0, 0.0))
+        if decision.source is Source.NMPC:
+            break
+    context = rover.context
+    assert decision.source is Source.NMPC, context.decision
+    assert context.row_index == 1 and context.rows_done == 1
+    assert len(context.turn_times) == 1
+    assert context.turn_side().value == "right"  # serpentine
+    assert context.row_travelled() < 0.5  # the new row's travel starts from here
+
+
+def test_a_missing_lane_stops_the_mission_with_the_reason():
+    rover = Rover(rows_to_traverse=2, search_distance=0.3, search_wait_frames=2)
+    rover.to_row_end()
+    rover.to_entry()
+    for _ in range(3000):
+        decision = rover.tick(RowStatus.NO_ROW, lane=(False, None, None))
+        if rover.context.mission_failed:
+            break
+    decision = rover.tick(RowStatus.NO_ROW, lane=(False, None, None))
+    assert decision.behaviour == "mission failed" and decision.source is Source.NONE
+    assert "not found" in rover.context.mission_failed
+    assert rover.context.progress()["mission_failed"]
+
+
+def test_emergency_stop_and_stop_hold_the_turn_and_start_begins_a_new_mission():
+    rover = Rover(rows_to_traverse=2)
+    rover.to_row_end()
+    for _ in range(40):
+        rover.tick(RowStatus.NEAR_PERPENDICULAR)
+    assert rover.context.headland.active
+    rover.context.emergency_stop = True
+    assert rover.tick(RowStatus.NEAR_PERPENDICULAR).source is Source.NONE
+    rover.context.emergency_stop = False  # still latched until start: the turn is held
+    rover.context.stop()
+    assert rover.tick(RowStatus.NEAR_PERPENDICULAR).source is Source.NONE
+    rover.context.start()
+    assert not rover.context.headland.active and rover.context.rows_done == 0
+    assert rover.tick().source is Source.NMPC
+
+
+def test_stale_row_input_holds_the_turn():
+    rover = Rover(rows_to_traverse=2)
+    rover.to_row_end()
+    rover.now += 1.0
+    decision, _ = rover.supervisor.tick(rover.now)
+    assert decision.source is Source.NONE and decision.behaviour == "no data"
+    assert math.isfinite(rover.context.headland.pose[0])

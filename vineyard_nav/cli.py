@@ -105,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--output", type=Path, default=Path("output/demo"))
     demo.add_argument("--timeout", type=float, default=150.0, help="wall-clock limit [s]")
+    demo.add_argument("--lockstep", action="store_true",
+                      help="the same core in simulated time, without DDS (multi-row "
+                           "missions on a loaded machine)")
     demo.set_defaults(handler=_demo)
 
     bringup = commands.add_parser("bringup", help="start the node graph")

@@ -9,6 +9,12 @@ never fires while a mission runs. When no mission runs (idle, done, stopped, e-s
 sends a few zeros and then falls silent, so other cmd_vel publishers and twist_mux inputs
 take over.
 
+A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end instead of
+ending there: the supervisor generates the turn's pivots and straight drives itself (source
+headland, like the coast out of the row) and sends them through the same clamp and guard;
+supervisor/progress (std_msgs/String, JSON) carries the row index, the rows done, the turn's
+phase and side, and why a mission stopped short.
+
 Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
 capture stamp (what the rover lives with: the sensor's own processing, transport and us), and
 from the frame's publication by its driver (row/frame_arrival, from the DDS source timestamp:

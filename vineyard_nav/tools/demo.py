@@ -22,7 +22,30 @@ def _progress_bar():
     return bar, update
 
 
+def lockstep_demo(arguments: argparse.Namespace) -> int:
+    """The core in simulated time: the whole mission, with the multi-row measures and plot."""
+    from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
+    from vineyard_nav.tools.evaluation.multirow import describe_multirow
+
+    started = time.monotonic()
+    print(f"vineyard-nav demo (lock-step, simulated time): scenario {arguments.scenario}, "
+          f"seed {arguments.seed}", flush=True)
+    result = run_lockstep(LockstepOptions(scenario=arguments.scenario, seed=arguments.seed,
+                                          output=arguments.output))
+    metrics = result.metrics
+    if "turn_times" in metrics:
+        print(describe_multirow(result.scenario.name, metrics))
+        print(f"plot: {arguments.output}/{result.scenario.name}_seed_{result.scenario.seed}"
+              "_multirow.png")
+    else:
+        print(describe(result))
+    print(f"outcome: {result.outcome}; wall time {time.monotonic() - started:.0f} s")
+    return 0 if metrics["success"] else 1
+
+
 def main(arguments: argparse.Namespace) -> int:
+    if getattr(arguments, "lockstep", False):
+        return lockstep_demo(arguments)
     started = time.monotonic()
     print(f"vineyard-nav demo: scenario {arguments.scenario}, seed {arguments.seed}; starting "
           "the simulator and the node graph (row_detector, nmpc_controller, "

@@ -31,6 +31,7 @@ from vineyard_nav.paths import (
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.bringup import NAVIGATION_NODES, NodeGraph
 from vineyard_nav.tools.evaluation.ground_truth import ClearanceField
+from vineyard_nav.tools.evaluation.multirow import mission_settings
 
 # A fault schedule entry: at this many seconds after the rover first moves, set these
 # simulator parameters (e.g. {"fault_blackout": True}).
@@ -100,6 +101,10 @@ def scenario_parameters(scenario: Scenario, camera_mount) -> dict[str, dict[str,
         parameters["/**/supervisor"] = {"guard_rover_length": 0.99, "guard_rover_width": 0.67}
     if scenario.targets:
         parameters.setdefault("/**/supervisor", {})["mission"] = "traverse_and_approach"
+    mission = mission_settings(scenario)
+    if mission:  # a block scenario's multi-row mission, the pivot circle of its rover
+        mission["headland_turn_radius"] = 0.6 if scenario.rover == "husky" else 0.35
+        parameters.setdefault("/**/supervisor", {}).update(mission)
     return parameters
 
 
@@ -225,6 +230,7 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
     finished_at: float | None = None
     length = max(simulator.goal_progress, 1e-6)
     last_report = last_watch = 0.0
+    multirow = mission_settings(simulator.scenario).get("rows_to_traverse", 1) > 1
     while time.monotonic() < deadline:
         # Callbacks return at once; the timeout only sets how often an idle loop looks round.
         executor.spin_once(timeout_sec=0.02)
@@ -253,6 +259,12 @@ def _spin(executor, simulator, monitor, graph, options) -> list[tuple[float, str
         if simulator.outcome == "collision":
             events.append((simulator.elapsed(), "collision"))
             break
+        if multirow:  # the start lane's end is the first turn, not the goal
+            if monitor.behaviours and monitor.behaviours[-1] in ("mission complete",
+                                                                 "mission failed"):
+                events.append((simulator.elapsed(), monitor.behaviours[-1]))
+                break
+            continue
         if simulator.outcome == "goal_reached" and finished_at is None:
             finished_at = time.monotonic()
             events.append((simulator.elapsed(), "goal reached"))

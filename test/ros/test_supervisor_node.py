@@ -166,3 +166,21 @@ def test_invalid_parameter_is_rejected_with_reason(executor, ros_context):
         [Parameter("mission", value="traverse_and_approach")])
     assert results[0].successful
     assert rig.supervisor.state.mission.value == "traverse_and_approach"
+
+
+def test_multi_row_progress_is_published_as_json(executor, ros_context):
+    import json
+
+    rig = Rig(executor, ros_context, rows_to_traverse=3, first_turn="right", row_skip=1)
+    progress: list[dict] = []
+    latched = rig.peer.create_subscription(
+        String, "supervisor/progress", lambda m: progress.append(json.loads(m.data)),
+        rig.supervisor.progress_publisher.qos_profile)
+    assert latched is not None
+    assert rig.call("start").success
+    rig.drive(0.5)
+    assert spin_until(executor, lambda: bool(progress), timeout=5.0)
+    latest = progress[-1]
+    assert latest["rows_to_traverse"] == 3 and latest["row_index"] == 0
+    assert latest["phase"] == "in_row" and latest["turn_side"] == "right"
+    assert latest["rows_done"] == 0 and not latest["mission_failed"]

@@ -17,6 +17,7 @@ from vineyard_nav.core.headland import (
     HeadlandPhase,
     HeadlandTurn,
     LaneObservation,
+    TurnReport,
     TurnSide,
 )
 from vineyard_nav.core.pose import Pose
@@ -51,6 +52,9 @@ class Command:
     linear: float
     angular: float
     received: float
+
+
+MAX_ROW_WIDTHS = 600  # the last 40 s of fits at 15 Hz: the crossing's width is their median
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,6 +220,8 @@ class SupervisorContext:
     row_seen_travelled: float = 0.0  # travelled at that fit
     turn_times: list[tuple[float, float]] = field(default_factory=list)  # (begin, end) [s]
     turn_started: float | None = None
+    row_widths: list[float] = field(default_factory=list)  # this row's two-sided fits [m]
+    turn_reports: list[TurnReport] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.headland = self.config.headland_turn()
@@ -281,15 +287,26 @@ class SupervisorContext:
         self.rows_done += 1
         self.coast_start = None
         self.turn_started = self.now
-        width = self.row_width if self.row_width is not None else 1.5
+        width = self.lane_width()
         self.headland.begin(self.turn_side(), width, self.row_end_ahead(),
                             self.config.row_skip + 1)
+
+    def lane_width(self) -> float:
+        """The row's width for the crossing: the median of this row's two-sided fits, since
+        the last few before the row end see only its thinning end plants and read narrow."""
+        widths = self.row_widths[-MAX_ROW_WIDTHS:]
+        if not widths:
+            return self.row_width if self.row_width is not None else 1.5
+        return float(sorted(widths)[len(widths) // 2])
 
     def finish_turn(self) -> None:
         """The NMPC takes over in the new lane: a new row's traverse begins."""
         self.row_index += 1
         self.row_start_travelled = self.travelled
         self.row_seen_until = None
+        self.row_widths = []
+        if self.headland.report is not None:
+            self.turn_reports.append(self.headland.report)
         self.trusted_heading, self.trusted_heading_travelled = None, float("-inf")
         self.recovering = False
         self.status_streak = 0
@@ -342,6 +359,7 @@ class SupervisorContext:
         width = (borders.left.intercept - borders.right.intercept) / math.hypot(1.0, slope)
         if 0.2 < width < 20.0:
             self.row_width = width
+            self.row_widths.append(width)
 
     def exit_distance(self) -> float:
         """How far to coast blind out of the row: longer in wide rows (see the config)."""
@@ -375,6 +393,7 @@ class SupervisorContext:
         self.mission_failed = ""
         self.row_seen_until = None
         self.turn_times, self.turn_started = [], None
+        self.row_widths, self.turn_reports = [], []
         self.headland.cancel()
 
     def stop(self) -> None:

@@ -136,6 +136,7 @@ def multirow_metrics(world, trace: MultiRowTrace, context: SupervisorContext,
         "rows_done": context.rows_done, "mission_failed": context.mission_failed,
         "lanes": lanes, "rows": rows, "turn_times": turns,
         "turn_depths": _turn_depths(world, arrays, lanes),
+        "cross_distances": [report.cross_distance for report in context.turn_reports],
         "entry_offsets": [row.get("entry_offset", math.nan) for row in entries],
         "entry_headings_deg": [row.get("entry_heading_deg", math.nan) for row in entries],
         "stopped_past_end": last.get("past_end", math.nan),
@@ -200,7 +201,7 @@ def plot_multirow(directory: Path, world, trace: MultiRowTrace, context: Supervi
     figure, axes = plt.subplots(figsize=(12, 7))
     plants = np.array([(plant.x, plant.y) for plant in world.plants])
     if len(plants):
-        axes.scatter(plants[:, 0], plants[:, 1], s=6, c="#3f7f2f", label="vines")
+        axes.scatter(plants[:, 0], plants[:, 1], s=4, c="#3f7f2f")
     for boundary in world.boundaries or ():
         axes.plot([boundary.start[0], boundary.end[0]], [boundary.start[1], boundary.end[1]],
                   color="#6b4f2f", lw=4, alpha=0.7)
@@ -213,6 +214,10 @@ def plot_multirow(directory: Path, world, trace: MultiRowTrace, context: Supervi
         chosen = phases == phase
         if chosen.any():
             axes.scatter(arrays["x"][chosen], arrays["y"][chosen], s=2, c=colour, label=phase)
+    extent = np.concatenate([plants, np.column_stack((arrays["x"], arrays["y"]))]) if len(
+        plants) else np.column_stack((arrays["x"], arrays["y"]))
+    axes.set_xlim(extent[:, 0].min() - 3.0, extent[:, 0].max() + 3.0)
+    axes.set_ylim(extent[:, 1].min() - 1.5, extent[:, 1].max() + 1.5)
     axes.set_aspect("equal")
     axes.set_xlabel("x [m]")
     axes.set_ylabel("y [m]")

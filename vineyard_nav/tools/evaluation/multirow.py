@@ -162,8 +162,8 @@ def describe_multirow(name: str, metrics: dict[str, Any]) -> str:
 def format_multirow_table(rows: dict[str, list[dict[str, Any]]]) -> str:
     """Markdown: one line per multi-row run, worst turn of each measure."""
     lines = ["| scenario | success | collision | rows done | turn time max [s] | depth past "
-             f"end max [m] | |entry offset| max at {ENTRY_DEPTH:g} m [m] | |entry heading| "
-             "max [deg] | stop past end [m] | row MAE mean [m] |",
+             f"end max [m] | entry offset at {ENTRY_DEPTH:g} m, max abs [m] | entry heading "
+             "error, max abs [deg] | stop past end [m] | row MAE mean [m] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
 
     def worst(values) -> str:

@@ -214,9 +214,11 @@ def plot_multirow(directory: Path, world, trace: MultiRowTrace, context: Supervi
         chosen = phases == phase
         if chosen.any():
             axes.scatter(arrays["x"][chosen], arrays["y"][chosen], s=2, c=colour, label=phase)
-    extent = np.concatenate([plants, np.column_stack((arrays["x"], arrays["y"]))]) if len(
-        plants) else np.column_stack((arrays["x"], arrays["y"]))
-    axes.set_xlim(extent[:, 0].min() - 3.0, extent[:, 0].max() + 3.0)
+    shown = [np.column_stack((arrays["x"], arrays["y"])), plants.reshape(-1, 2)]
+    shown += [np.array([boundary.start, boundary.end])[:, :2]
+              for boundary in world.boundaries or ()]
+    extent = np.concatenate(shown)
+    axes.set_xlim(extent[:, 0].min() - 1.0, extent[:, 0].max() + 1.0)
     axes.set_ylim(extent[:, 1].min() - 1.5, extent[:, 1].max() + 1.5)
     axes.set_aspect("equal")
     axes.set_xlabel("x [m]")

@@ -143,3 +143,18 @@ def test_stale_row_input_holds_the_turn():
     decision, _ = rover.supervisor.tick(rover.now)
     assert decision.source is Source.NONE and decision.behaviour == "no data"
     assert math.isfinite(rover.context.headland.pose[0])
+
+
+def test_a_row_end_seen_far_ahead_does_not_send_the_rover_past_the_blind_coast():
+    """A fit that reads the headland's hedge as more row: the exit still ends where the
+    blind coast would have."""
+    rover = Rover(rows_to_traverse=2)
+    for _ in range(150):
+        rover.tick(extent=(0.5, 6.0))
+    for _ in range(400):
+        if rover.tick(RowStatus.EMPTY_VIEW).source is Source.HEADLAND:
+            break
+    context = rover.context
+    assert context.headland.report.row_end_ahead <= 0.0
+    assert context.headland._exit_x <= (context.config.headland_turn_radius
+                                         + context.config.headland_margin)

@@ -87,7 +87,7 @@ class ExitRow(py_trees.behaviour.Behaviour):
         # own exit drive takes over from there, so the coast does not eat headland depth.
         if context.rows_remaining() and (coasted >= context.exit_distance() or (
                 context.row_seen_until is not None and context.row_end_ahead() <= 0.0)):
-            context.begin_turn()
+            context.begin_turn(coasted)
             context.decision = Decision("headland turn", Source.HEADLAND,
                                         f"row {context.rows_done} done: turning "
                                         f"{context.turn_side().value}")

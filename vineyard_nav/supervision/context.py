@@ -282,13 +282,16 @@ class SupervisorContext:
         first = TurnSide(self.config.first_turn)
         return first if self.row_index % 2 == 0 else first.other
 
-    def begin_turn(self) -> None:
-        """The row is done and more remain: start the headland turn."""
+    def begin_turn(self, coasted: float = 0.0) -> None:
+        """The row is done and more remain: start the headland turn, `coasted` metres after
+        the view was lost. The row end is where the last fit saw it, but never further than
+        the blind coast still had to go: a fit that mistakes the headland's boundary for more
+        row must not send the rover across the headland."""
         self.rows_done += 1
         self.coast_start = None
         self.turn_started = self.now
-        width = self.lane_width()
-        self.headland.begin(self.turn_side(), width, self.row_end_ahead(),
+        ahead = min(self.row_end_ahead(), self.exit_distance() - coasted)
+        self.headland.begin(self.turn_side(), self.lane_width(), ahead,
                             self.config.row_skip + 1)
 
     def lane_width(self) -> float:

@@ -64,7 +64,7 @@ def run_controller(scenario: str | Scenario, seed: int, controller: str, output:
 
         run = run_baseline_lockstep if controller == "baseline" else run_lockstep
         result = run(LockstepOptions(scenario=scenario, seed=seed,
-                                     faults=lockstep_faults(name),
+                                     faults=lockstep_faults(name), output=output,
                                      **(lockstep_overrides(settings) if settings else {})))
     else:
         suffix = "_baseline" if controller == "baseline" else ""
@@ -101,6 +101,10 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
                                               speed)
             rows = suite.baseline if controller == "baseline" else suite.ours
             rows.setdefault(name, []).append(metrics)
+            if "turn_times" in metrics:  # a multi-row mission: per lane and turn
+                from vineyard_nav.tools.evaluation.multirow import describe_multirow
+
+                tqdm.write(describe_multirow(f"{name} seed {seed} {controller}", metrics))
             tqdm.write(f"{name} seed {seed} {controller}: {outcome}, MAE "
                        f"{metrics['mae']:.3f} m, v_avg {metrics['v_avg']:.3f}")
     return suite
@@ -157,6 +161,10 @@ def main(arguments: argparse.Namespace) -> int:
     comparisons = compare_all(suite.ours, suite.baseline) if baseline else None
     print(format_table(suite.ours, baseline=suite.baseline if baseline else None,
                        comparisons=comparisons))
+    if any("turn_times" in run for runs in suite.ours.values() for run in runs):
+        from vineyard_nav.tools.evaluation.multirow import format_multirow_table
+
+        print(format_multirow_table(suite.ours))
     if comparisons is not None:
         print(summary(comparisons))
     (output / "suite.json").write_text(json.dumps(

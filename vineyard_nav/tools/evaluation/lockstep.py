@@ -42,8 +42,15 @@ from vineyard_nav.supervision.context import Source, SupervisorConfig, Superviso
 from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
+from vineyard_nav.tools.evaluation.multirow import (
+    MultiRowTrace,
+    mission_settings,
+    multirow_metrics,
+    plot_multirow,
+)
 
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
+ENTRY_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 
 
 @dataclass
@@ -68,6 +75,7 @@ class LockstepOptions:
     stopped_limit: float = 10.0
     max_linear_speed: float = 0.4  # v_max of the NMPC and the supervisor's clamp [m/s]
     supervisor: dict[str, Any] = field(default_factory=dict)  # SupervisorConfig overrides
+    output: Any = None  # a directory for the multi-row plot and trace, or None
 
 
 @dataclass
@@ -84,7 +92,8 @@ class _Stack:
     """Row fitter, row follower, fallback and supervisor wired as the node graph wires them."""
 
     def __init__(self, simulation: Simulation, scenario: Scenario, options: LockstepOptions):
-        margin = 0.4 if scenario.rover == "husky" else 0.3
+        husky = scenario.rover == "husky"
+        margin = 0.4 if husky else 0.3
         footprint = ({"footprint_circles": 3, "footprint_length": 0.99, "obstacle_clearance": 0.40}
                      if scenario.rover == "husky" else  # as config/<robot>.yaml
                      {"footprint_circles": 2, "footprint_length": 0.508,
@@ -120,13 +129,17 @@ class _Stack:
                           **options.nmpc}),
             LaneTrackerConfig(**options.tracker))
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
-        self.context = SupervisorContext(config=SupervisorConfig(**options.supervisor))
+        mission = {**mission_settings(scenario), **options.supervisor}
+        if husky and "headland_turn_radius" not in mission:
+            mission["headland_turn_radius"] = 0.6
+        elif "headland_turn_radius" not in mission:
+            mission["headland_turn_radius"] = 0.35  # half the Jackal's diagonal
+        self.context = SupervisorContext(config=SupervisorConfig(**mission))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0
         self.solve_times: list[float] = []  # [s], every NMPC step's
         # The supervisor's collision guard on its own view of the camera, as the node runs it.
-        husky = scenario.rover == "husky"
         self.guard = CollisionGuard(
             CollisionGuardConfig(rover_length=0.99 if husky else 0.508,
                                  rover_width=0.67 if husky else 0.43,
@@ -138,6 +151,8 @@ class _Stack:
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
+        self.last_command_time: float | None = None
+        self.row_index = 0
 
     def observe(self, points, rgb, stamp: float) -> None:
         """The guard's view of one frame, moved by the motion since the last one."""
@@ -178,6 +193,11 @@ class _Stack:
         seen = extent[1] - extent[0] if extent is not None else None
         if status is RowStatus.OK and borders is not None:
             self.context.note_row_width(borders)
+        self.context.note_row_extent(extent)
+        trusted = status in TRUSTED and borders is not None and (seen or 0.0) >= ENTRY_EVIDENCE
+        middle = borders.middle if borders is not None else None
+        self.context.note_lane(trusted, middle.angle if middle else None,
+                               middle.intercept * math.cos(middle.angle) if middle else None)
         self.context.note_row_heading(borders.middle.angle if borders is not None else None,
                                       seen if seen is not None else 0.0)
         if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
@@ -213,6 +233,12 @@ class _Stack:
                 wanted = (command.linear, command.angular)
         sent = self.forwarder.forward(*wanted, now, driving=decision.source is not Source.NONE)
         self.context.travelled = self.forwarder.travelled
+        if self.last_command_time is not None:
+            self.context.note_motion(self.forwarder.odometer.motion(self.last_command_time, now))
+        self.last_command_time = now
+        if self.context.row_index != self.row_index:  # a new lane: the old tracks are gone
+            self.row_index = self.context.row_index
+            self.follower.reset()
         state = "blocked" if sent.blocked else sent.guard.state.value
         self.guard_states[state] = self.guard_states.get(state, 0) + 1
         return sent.linear, sent.angular
@@ -228,6 +254,9 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     world = simulation.world
     stack = _Stack(simulation, scenario, options)
     goal_progress = float(world.progress(*world.goal(world.lane_mode)))
+    rows = stack.context.config.rows_to_traverse
+    trace = MultiRowTrace()
+    time_limit = options.time_limit * rows
     dt = 1.0 / options.physics_rate
     frame_period, publish_period = 1.0 / options.camera_rate, 1.0 / options.publish_rate
     pending: deque[tuple[float, float, RowFitResult]] = deque()
@@ -238,7 +267,7 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     if stack.lidar:
         frame_period = 1.0 / scenario.lidar.rate
     now = stopped_since = 0.0
-    while now < options.time_limit:
+    while now < time_limit:
         if now >= next_frame - 1e-9:
             next_frame += frame_period
             faults = _faults_at(options.faults, now, moving_since)
@@ -266,9 +295,19 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
         if moving_since is None and abs(state.v) > 0.02:
             moving_since = now
         now += dt
+        odometry = simulation.odometry_sample()
+        if odometry is not None:  # as the node's odom subscription feeds it
+            stack.forwarder.odometer.add_odometry(now, odometry.linear, odometry.angular)
+        trace.add(now, state.x, state.y, state.yaw, stack.context)
         if state.collision:
             outcome = "collision"
             break
+        if rows > 1:
+            if stack.context.mission_complete or stack.context.mission_failed:
+                outcome = "goal_reached" if stack.context.mission_complete else "turn_failed"
+                goal_time = goal_time or state.time
+                break
+            continue
         if _moving(command, state):
             stopped_since = now
         elif outcome == "running" and now - stopped_since > options.stopped_limit:
@@ -291,6 +330,11 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     metrics["guard_blocked_fraction"] = (stack.guard_states.get("blocked", 0) / ticks
                                          if ticks else 0.0)
     metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
+    if rows > 1:
+        metrics.update(multirow_metrics(world, trace, stack.context, outcome))
+        if options.output is not None:
+            plot_multirow(options.output, world, trace, stack.context,
+                          f"{scenario.name} seed {scenario.seed}: {outcome}")
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
 
 

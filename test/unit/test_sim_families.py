@@ -23,7 +23,9 @@ from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.sim.world import VineyardWorld
 
-SEEDS = range(20)
+# Eight drawn worlds per family keep the unit run under a minute; `vineyard-nav eval
+# --randomised N` draws as many as wanted.
+SEEDS = range(8)
 RANGE_SEEDS = range(60)
 REQUIRED = {"straight", "curved", "rough", "cover_crop", "gappy", "pergola", "winter", "wide"}
 SPACING = {"straight": (1.5, 3.0), "curved": (1.5, 2.5), "rough": (1.5, 2.5),

@@ -4,26 +4,35 @@ object in the headland and a lidar rover started off the row's heading."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from vineyard_nav.paths import scenario_file
+from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.evaluate import lockstep_faults
 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
 
 
-def run(name: str, **options):
-    return run_lockstep(LockstepOptions(scenario=name, faults=lockstep_faults(name),
+def run(name: str, start_along: float, **options):
+    """The scenario with the rover started further down the row (the part of the row the
+    test is about, in half the simulated time)."""
+    scenario = Scenario.from_yaml(scenario_file(name))
+    scenario = dataclasses.replace(scenario, start=dataclasses.replace(
+        scenario.start, along=start_along))
+    return run_lockstep(LockstepOptions(scenario=scenario, faults=lockstep_faults(name),
                                         **options))
 
 
 def test_a_person_stepping_into_the_lane_is_never_touched_and_the_row_is_completed():
-    result = run("person_steps_out")
+    result = run("person_steps_out", start_along=5.0)
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["min_person_clearance"] > 0.05, describe(result)
     assert not result.metrics["collided"]
 
 
 def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
-    result = run("sensor_blackout")
+    result = run("sensor_blackout", start_along=9.0)
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["guard_states"].get("blind", 0) > 0
     log = result.log
@@ -38,7 +47,7 @@ def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
 
 
 def test_an_object_past_the_row_end_stops_the_exit_coast_before_it():
-    result = run("crate_in_headland")
+    result = run("crate_in_headland", start_along=13.0)
     assert not result.metrics["collided"], describe(result)
     assert result.metrics["min_clearance"] > 0.0, describe(result)
 
@@ -46,8 +55,8 @@ def test_an_object_past_the_row_end_stops_the_exit_coast_before_it():
 def test_a_lidar_rover_started_off_the_rows_heading_completes_the_row():
     """A 360-degree lidar puts most of its points outside the crop: measured over the
     crop's footprint, a frame that shows both rows is never an empty view."""
-    result = run("lidar_off_heading")
+    result = run("lidar_off_heading", start_along=8.0)
     assert result.outcome == "goal_reached", describe(result)
     assert not result.metrics["collided"]
-    in_row = [status for time, status in result.metrics["row_statuses"] if time < 30.0]
+    in_row = [status for time, status in result.metrics["row_statuses"] if time < 20.0]
     assert in_row and "empty_view" not in in_row and "blind" not in in_row

@@ -150,9 +150,11 @@ def _stopped_and_held(run: Run, since: str, until: str) -> None:
     late = run.commands_between(times[since] + STOP_LIMIT, times[until])
     assert latency <= STOP_LIMIT, (since, latency, late[np.any(late[:, :2] != 0.0, axis=1)])
     first_zero = times[since] + latency
-    # Zero from then on, and the supervisor kept sending it (so twist_mux does not time out).
+    # Zero from then on: a few zeros so the robot stops, then silence, so that other cmd_vel
+    # publishers and twist_mux inputs can take over while no mission runs.
     held = run.commands_between(first_zero, times[until])
-    assert len(held) > 5 * (times[until] - first_zero), (len(held), first_zero, times)
+    assert 1 <= len(held) <= 10, (len(held), first_zero, times)
+    assert np.all(held[:, :2] == 0.0), held
     samples = run.samples_between(first_zero, times[until])
     rest = np.flatnonzero(np.abs(samples["v"]) < AT_REST)
     assert len(rest), samples[-5:]

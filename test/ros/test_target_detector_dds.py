@@ -84,8 +84,11 @@ class Robot:
 def robot(executor, ros_context, ros_domain, tmp_path):
     environment = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
+    # The supervisor's collision guard reads a camera of its own here, so that the only
+    # subscriber of CLOUD_TOPIC to count is the detector's.
     graph = NodeGraph(nodes=("supervisor", "target_detector"), respawn=False,
-                      log_directory=tmp_path / "logs", environment=environment)
+                      log_directory=tmp_path / "logs", environment=environment,
+                      extra_arguments={"supervisor": ["-p", "cloud_topic:=guard_camera"]})
     graph.start()
     try:
         yield Robot(executor, ros_context, tmp_path / "logs")

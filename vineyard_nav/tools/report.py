@@ -81,7 +81,8 @@ class Section:
     planned: bool = False
 
 
-SUITE_TABLE = json_table("suite.json", "vineyard_nav.tools.evaluation.table:format_table")
+# The suite prints its table (ours with the baseline's row under each scenario) itself.
+SUITE_TABLE = tables_from_stdout
 
 SECTIONS: tuple[Section, ...] = (
     Section("bench_perception", "Perception: row fitting against the paper's literal order",

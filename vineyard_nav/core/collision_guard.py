@@ -28,7 +28,7 @@ from vineyard_nav.core.footprint_sweep import contact_turning, first_contact
 from vineyard_nav.core.free_space import objects_seen_through, seen_through
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.sensor_model import SensorModel
-from vineyard_nav.core.vegetation import excess_green
+from vineyard_nav.core.vegetation import excess_green, traversable
 from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (
     CropBox,
@@ -310,19 +310,10 @@ class CollisionGuard:
         if config.traversable_vegetation and colours is not None and len(colours) == len(band):
             green = np.bincount(inverse, weights=excess_green(colours[band]),
                                 minlength=len(unique)) / np.maximum(counts, 1)
-            keep &= ~self._vegetation(cells[first], centres[:, 2], green)
+            columns = (cells[first][:, 0], cells[first][:, 1])
+            keep &= ~traversable(columns, centres[:, 2], green,
+                                 config.vegetation_excess_green, config.vegetation_max_height)
         return centres[keep]
-
-    def _vegetation(self, cells: np.ndarray, heights: np.ndarray,
-                    green: np.ndarray) -> np.ndarray:
-        """Cells of columns made only of low green cells."""
-        config = self.config
-        low_green = (green >= config.vegetation_excess_green) & (
-            heights < config.vegetation_max_height)
-        column = (cells[:, 0] << 32) ^ (cells[:, 1] & 0xFFFFFFFF)
-        columns, inverse = np.unique(column, return_inverse=True)
-        other = np.bincount(inverse, weights=~low_green, minlength=len(columns))
-        return other[inverse] == 0
 
     def _remember(self, observed: np.ndarray, frame_in_sensor: np.ndarray | None,
                   levelling: np.ndarray, motion: Pose | None) -> np.ndarray:

@@ -26,6 +26,7 @@ import numpy as np
 
 from vineyard_nav.core.footprint_sweep import contact_turning, first_contact
 from vineyard_nav.core.free_space import objects_seen_through, seen_through
+from vineyard_nav.core.porosity import PorousColumns, porous_vegetation
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.sensor_model import SensorModel
 from vineyard_nav.core.vegetation import excess_green, traversable
@@ -127,6 +128,13 @@ class CollisionGuardConfig:
     vegetation_max_height: float = setting(
         0.5, "Vegetation reaching this height [m] is an obstacle even when green.",
         minimum=0.0, maximum=3.0)
+    # 0.03 trades dry weeds passed (0.02-0.37 within 2 m) against solid objects (0.00-0.01);
+    # re-measured by `pytest -q test/unit/test_porosity.py` and the eval's straight family.
+    vegetation_porosity: float = setting(
+        0.03, "Low vegetation of any colour (dry weeds, straw) is not an obstacle when at "
+        "least this share of the returns inside its silhouette come from behind it (core."
+        "porosity); a crate, a post or legs end every ray inside theirs. Above 1: off.",
+        minimum=0.0, maximum=1.01)
     remember_range: float = setting(
         1.5, "Obstacle points nearer than this to base_link [m] are remembered when they "
         "leave the sensor's view, until the rays show the space free again.",
@@ -219,6 +227,7 @@ class CollisionGuard:
         self._memory = _Memory()
         self._ground: GroundPlane | None = None
         config = self.config
+        self._porous = PorousColumns(config.voxel_size, config.remember_travel)
         self._box = CropBox(-config.rear_range, config.front_range, -config.lateral_range,
                             config.lateral_range, -1.0, 1.0)
         self._search = GroundSearch(band=0.6, inlier_tolerance=config.ground_tolerance,
@@ -229,6 +238,7 @@ class CollisionGuard:
         self.view = None
         self._memory = _Memory()
         self._ground = None
+        self._porous.move(None)
 
     # Frames -------------------------------------------------------------------------------
     def observe(self, points_sensor: np.ndarray, sensor_to_base: np.ndarray, stamp: float,
@@ -264,7 +274,8 @@ class CollisionGuard:
         valid = int(np.count_nonzero(finite)) * stride
         view = check_view(levelled.T, self.sensor, self.visibility, pixels=pixels,
                           stride=stride, valid_points=valid)
-        observed = self._obstacles(levelled, sample_colours)
+        self._porous.move(motion)
+        observed = self._obstacles(levelled, sample_colours, total[:3, 3])
         frame_in_sensor = None
         if self.sensor is not None and len(self._memory.points):
             to_sensor = np.linalg.inv(self.sensor.sensor_to_base) @ matrix
@@ -288,9 +299,10 @@ class CollisionGuard:
                     & (np.abs(y) <= self.visibility.ground_patch_half_width))
         return bool(np.any(corridor))
 
-    def _obstacles(self, levelled: np.ndarray, colours: np.ndarray | None) -> np.ndarray:
+    def _obstacles(self, levelled: np.ndarray, colours: np.ndarray | None,
+                   origin: np.ndarray) -> np.ndarray:
         """Voxel centres (M, 3) of the cells in the height band with enough points, from
-        (3, N) levelled points (z is height above the ground)."""
+        (3, N) levelled points (z is height above the ground) seen from `origin`."""
         config = self.config
         x, y, z = levelled[0], levelled[1], levelled[2]
         band = x >= -config.rear_range
@@ -307,13 +319,22 @@ class CollisionGuard:
                                                    return_inverse=True, return_counts=True)
         keep = counts >= config.min_voxel_points
         centres = (cells[first] + 0.5) * config.voxel_size
-        if config.traversable_vegetation and colours is not None and len(colours) == len(band):
+        if not config.traversable_vegetation:
+            return centres[keep]
+        columns = (cells[first][:, 0], cells[first][:, 1])
+        point_voxel = np.full(levelled.shape[1], -1, dtype=np.int64)
+        point_voxel[band] = inverse.reshape(-1)
+        remembered = self._porous.covers(centres[:, :2])
+        porous, fresh = porous_vegetation(
+            columns, centres[:, 2], keep, point_voxel, levelled, origin,
+            config.vegetation_max_height, config.vegetation_porosity, remembered=remembered)
+        self._porous.add(centres[fresh, :2])
+        if colours is not None and len(colours) == len(band):
             green = np.bincount(inverse, weights=excess_green(colours[band]),
                                 minlength=len(unique)) / np.maximum(counts, 1)
-            columns = (cells[first][:, 0], cells[first][:, 1])
             keep &= ~traversable(columns, centres[:, 2], green,
                                  config.vegetation_excess_green, config.vegetation_max_height)
-        return centres[keep]
+        return centres[keep & ~porous]
 
     def _remember(self, observed: np.ndarray, frame_in_sensor: np.ndarray | None,
                   levelling: np.ndarray, motion: Pose | None) -> np.ndarray:

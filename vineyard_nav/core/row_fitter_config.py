@@ -133,6 +133,13 @@ class RowFitterConfig:
         0.5, "Vegetation reaching this height above the ground [m] is an obstacle even when "
         "green: only what the rover's body pushes through is dropped.",
         minimum=0.0, maximum=2.0)
+    # 0.03 trades dry weeds passed (0.02-0.37 within 2 m) against solid objects (0.00-0.01);
+    # re-measured by `pytest -q test/unit/test_porosity.py` and the eval's straight family.
+    vegetation_porosity: float = setting(
+        0.03, "With traversable_vegetation, low vegetation of any colour (dry weeds, straw) "
+        "is dropped too when at least this share of the returns inside its silhouette come "
+        "from behind it (core.porosity; a crate or a post ends every ray inside its own). "
+        "Above 1: off.", minimum=0.0, maximum=1.01)
     nominal_row_width: float = setting(
         1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
         "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).",

@@ -186,14 +186,16 @@ def test_sparse_canopy_and_posts_still_fit():
 def test_bare_rows_of_posts_and_trunks_fit():
     """Winter: no leaves, only trunks every 1.1 m and posts every 2 m on the plant line.
 
-    Such a view is mostly ground, below f_points = 0.2, so the test lowers f_points as a bare
-    vineyard's configuration would.
+    Such a view is mostly ground, below f_points = 0.2; both borders still fit, so it is a
+    row, not an empty view, with the default configuration as with a lowered f_points.
     """
     scene = Vineyard(canopy_density=0.0, canopy_thickness=0.1, trunk_width=0.1,
                      post_spacing=2.0, next_rows=False)
-    assert fit(scene).status is RowStatus.EMPTY_VIEW
-    result = fit(scene, RowFitterConfig(min_point_fraction=0.02))
+    result = fit(scene)
+    assert result.view_fraction < RowFitterConfig().min_point_fraction
+    assert result.status is RowStatus.OK
     assert_borders(result, scene)
+    assert_borders(fit(scene, RowFitterConfig(min_point_fraction=0.02)), scene)
     assert len(result.left_border_cells) < 40  # it really is sparse
 
 

@@ -155,7 +155,12 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
     grid = OccupancyGrid(occupied, np.zeros_like(occupied), origin, config.grid_resolution)
     cells = grid.occupied_cells()
     frame.counts["occupied_cells"] = len(cells)
-    if frame.view_fraction < config.min_point_fraction or frame.counts["valid"] == 0:
+    # f_points alone empties views that still hold both rows: leafless winter vines (trunks,
+    # a cordon and posts over mostly ground), a low camera pitched down over a wide lane or
+    # a pergola's, the last metres of a row. Such a view is empty only when the borders do
+    # not both fit either; a real row end or open field fits at most one.
+    sparse = frame.view_fraction < config.min_point_fraction
+    if frame.counts["valid"] == 0 or (sparse and len(cells) < config.min_border_cells):
         timer.lap("grid")
         return frame.result(RowStatus.EMPTY_VIEW, grid=grid)
     if len(cells) < config.min_border_cells:
@@ -172,7 +177,10 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
     if not sides.fitted:
         direction = dominant_direction(cells, config.direction_step_deg, bin_width)
-    return _classify(frame, sides, direction, width, config, grid)
+    result = _classify(frame, sides, direction, width, config, grid)
+    if sparse and result.status is not RowStatus.OK:
+        return frame.result(RowStatus.EMPTY_VIEW, grid=grid)
+    return result
 
 
 def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],

@@ -35,7 +35,9 @@ class RowFitterConfig:
     min_point_fraction: float = setting(
         0.2, "f_points (paper 0.2): when less than this share of the points seen over the "
         "crop's footprint (ahead, within the lateral range, below z_max) stands in the height "
-        "band, the view is empty (end of row, open field): EMPTY_VIEW. Over the footprint "
+        "band and the two borders do not both fit, the view is empty (end of row, open "
+        "field): EMPTY_VIEW; bare winter rows and wide lanes are mostly ground yet fit. "
+        "Over the footprint "
         "rather than the whole frame, so a 360-degree lidar's points behind the rover do not "
         "empty a view of both rows; a frame that cannot see at all is BLIND instead.",
         minimum=0.0, maximum=1.0)

@@ -34,6 +34,12 @@ WIDEST_ROW = math.pi / 2.0
 # guard's range at most a few square centimetres of face (a grass tip, a speck of noise),
 # too small to be an object the rover can hit; it is dropped, but never remembered as porous.
 MIN_SILHOUETTE_RETURNS = 12
+# The row fitter's minimum: the NMPC keeps R from what it is given, so a low cluster it gets
+# must be judged solid on enough returns; weeds 3-4 m ahead give 15-25 and would stop it in
+# front of a lane of them, a 0.3 m box there about 200. The guard, not the planner, stops
+# the rover for anything nearer (with MIN_SILHOUETTE_RETURNS). Re-measured by
+# `pytest -q test/unit/test_porosity.py` and the eval's gappy and straight families.
+PLANNING_MIN_RETURNS = 40
 
 
 def column_clusters(cell_x: np.ndarray, cell_y: np.ndarray) -> tuple[np.ndarray, int]:
@@ -70,10 +76,12 @@ def column_clusters(cell_x: np.ndarray, cell_y: np.ndarray) -> tuple[np.ndarray,
 
 
 def silhouette_porosity(frame: np.ndarray, origin: np.ndarray, members: np.ndarray,
-                        clusters: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+                        clusters: int, margin: float,
+                        min_returns: int = MIN_SILHOUETTE_RETURNS
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Per cluster, the share of the frame's returns inside its silhouette that come from
     behind it (NaN: no verdict, too few returns or a silhouette wrapping around), and
-    whether it is tiny (fewer than MIN_SILHOUETTE_RETURNS returns, not wrapping around).
+    whether it is tiny (fewer than min_returns returns, not wrapping around).
 
     frame: (3, N) every valid return of the frame, in any frame with z up (the levelled
     rover frame); origin: the sensor's position in it; members: (N,) the cluster of each
@@ -126,15 +134,16 @@ def silhouette_porosity(frame: np.ndarray, origin: np.ndarray, members: np.ndarr
     inside = order[starts + np.arange(len(owner))]
     behind = distance[inside] > farthest[owner] + margin
     passed = np.bincount(pair_cluster[owner], weights=behind, minlength=clusters)
-    verdict = (total >= MIN_SILHOUETTE_RETURNS) & ~wrapped
+    verdict = (total >= min_returns) & ~wrapped
     share[verdict] = passed[verdict] / total[verdict]
-    return share, (total < MIN_SILHOUETTE_RETURNS) & ~wrapped
+    return share, (total < min_returns) & ~wrapped
 
 
 def porous_vegetation(columns: tuple[np.ndarray, np.ndarray], heights: np.ndarray,
                       obstacle: np.ndarray, point_voxel: np.ndarray, frame: np.ndarray,
                       origin: np.ndarray, max_height: float, threshold: float,
-                      margin: float = 0.1, remembered: np.ndarray | None = None
+                      margin: float = 0.1, remembered: np.ndarray | None = None,
+                      min_returns: int = MIN_SILHOUETTE_RETURNS
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Which voxels belong to low clusters the rays see through (porous vegetation).
 
@@ -172,7 +181,7 @@ def porous_vegetation(columns: tuple[np.ndarray, np.ndarray], heights: np.ndarra
     cluster_of_voxel = cluster_of_column[column_of]
     point_voxel = np.asarray(point_voxel, np.int64).reshape(-1)
     members = np.where(point_voxel >= 0, cluster_of_voxel[np.maximum(point_voxel, 0)], -1)
-    share, tiny = silhouette_porosity(frame, origin, members, clusters, margin)
+    share, tiny = silhouette_porosity(frame, origin, members, clusters, margin, min_returns)
     porous = np.nan_to_num(share, nan=-1.0) >= threshold
     in_low = obstacle & (cluster_of_voxel >= 0)
     cluster = np.maximum(cluster_of_voxel, 0)

@@ -27,7 +27,7 @@ import numpy as np
 
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.inner_borders import RowFitResult, _fit_rows, _Levelling, _Survivors
-from vineyard_nav.core.porosity import porous_vegetation
+from vineyard_nav.core.porosity import PLANNING_MIN_RETURNS, porous_vegetation
 from vineyard_nav.core.row_fitter_config import RowFitterConfig
 from vineyard_nav.core.sensor_model import SensorModel
 from vineyard_nav.core.transforms import transform_points
@@ -202,7 +202,8 @@ class RowFitter:
         frame += matrix[:3, 3].astype(np.float32)[:, None]
         return porous_vegetation(columns, heights, np.ones(len(keys), dtype=bool),
                                  voxel[valid], frame, origin, config.vegetation_max_height,
-                                 config.vegetation_porosity)[0]
+                                 config.vegetation_porosity,
+                                 min_returns=PLANNING_MIN_RETURNS)[0]
 
 
 # Returns the porosity test follows at most: as many as the collision guard's.

@@ -241,12 +241,14 @@ def test_the_first_contact_follows_the_arc():
 
 
 def test_the_forwarder_clamps_guards_counts_and_reports_blocked():
-    from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
+    from vineyard_nav.core.nmpc_config import VelocityLimits
+    from vineyard_nav.supervision.forwarding import CommandForwarder
 
-    limits = CommandLimits(0.0, 0.4, 0.5)
-    assert limits.clamp(3.0, -9.0) == (0.4, -0.5)
-    assert limits.clamp(-1.0, 0.2) == (0.0, 0.2)
-    assert limits.clamp(float("nan"), 0.2) == (0.0, 0.0)
+    limits = VelocityLimits(0.0, 0.4, 0.5)
+    assert limits.clip(3.0, -9.0) == (0.4, -0.5)
+    assert limits.clip(-1.0, 0.2) == (0.0, 0.2)
+    assert limits.clip(float("nan"), 0.2) == (0.0, 0.0)
+    assert limits.clip(0.2, float("inf")) == (0.0, 0.0)
     guard = CollisionGuard(JACKAL)
     forwarder = CommandForwarder(limits, guard, blocked_after=1.0)
     guard.view = _view(np.zeros((0, 2)))

@@ -66,6 +66,10 @@ class VelocityLimits:
         return None
 
     def clip(self, linear: float, angular: float) -> tuple[float, float]:
+        """The command within the limits; a stop when either part is not finite (a NaN would
+        pass min/max untouched and reach the wheels)."""
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            return 0.0, 0.0
         return (clamp(linear, self.linear_min, self.linear_max),
                 clamp(angular, -self.angular_max, self.angular_max))
 

@@ -11,10 +11,10 @@ out.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from vineyard_nav.core.collision_guard import CollisionGuard, GuardDecision, GuardState
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.odometry import Odometer
 
 # A forwarding gap longer than this [s] is not counted as travel (the node was not sending).
@@ -22,20 +22,10 @@ MAX_TRAVEL_INTERVAL = 0.2
 MOVING = 0.02  # [m/s] below this the rover counts as standing still
 
 
-@dataclass(frozen=True, slots=True)
-class CommandLimits:
-    """The robot's velocity limits; linear_min <= 0 <= linear_max."""
-
-    linear_min: float = 0.0
-    linear_max: float = 0.4
-    angular_max: float = 0.5
-
-    def clamp(self, linear: float, angular: float) -> tuple[float, float]:
-        """Never NaN, never beyond the limits."""
-        if not (math.isfinite(linear) and math.isfinite(angular)):
-            return 0.0, 0.0
-        linear = min(max(linear, self.linear_min), self.linear_max)
-        return linear, min(max(angular, -self.angular_max), self.angular_max)
+# The wheels' limits are the controller's own VelocityLimits: one clip, so what the planner
+# treats as feasible is exactly what the forwarder lets through. The older name stays for the
+# callers that still import it.
+CommandLimits = VelocityLimits
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,7 +41,7 @@ class Forwarded:
 class CommandForwarder:
     """Clamp, guard, record, count: everything between a decision and cmd_vel."""
 
-    def __init__(self, limits: CommandLimits, guard: CollisionGuard | None,
+    def __init__(self, limits: VelocityLimits, guard: CollisionGuard | None,
                  odometer: Odometer | None = None, blocked_after: float = 1.0,
                  blocked_distance: float = 1.0) -> None:
         self.limits = limits
@@ -77,7 +67,7 @@ class CommandForwarder:
         """The command to send at `now` for the active controller's (linear, angular);
         driving is False when no controller is in charge (a hold: the command is zero, and
         standing still then is not being blocked)."""
-        linear, angular = self.limits.clamp(linear, angular) if driving else (0.0, 0.0)
+        linear, angular = self.limits.clip(linear, angular) if driving else (0.0, 0.0)
         decision = self._guarded(linear, angular, now)
         self._count_travel(now)
         self.odometer.add_command(now, decision.linear, decision.angular)

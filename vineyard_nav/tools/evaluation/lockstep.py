@@ -39,7 +39,7 @@ from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
 from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
-from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
+from vineyard_nav.supervision.forwarding import CommandForwarder
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
 from vineyard_nav.tools.evaluation.multirow import (
@@ -146,8 +146,7 @@ class _Stack:
                                  traversable_vegetation=True,  # as config/sim.yaml
                                  min_voxel_points=2 if self.lidar else 3),
             sensor)
-        self.forwarder = CommandForwarder(CommandLimits(0.0, options.max_linear_speed, 0.5),
-                                          self.guard)
+        self.forwarder = CommandForwarder(limits, self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame

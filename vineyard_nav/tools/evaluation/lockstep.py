@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -88,10 +89,44 @@ class LockstepResult:
     world: Any
 
 
-class _Stack:
+class _Pilot:
+    """The controller seat of the lock-step loop: what varies between the stack and the
+    baseline; the sensing schedule, physics, faults and outcome are the loop's. The defaults
+    are a single-row controller whose run ends on the goal line, before a stall is judged."""
+
+    rows = 1
+    frame_period: float
+    ends_at_goal = True
+    fallbacks = 0
+
+    def sense(self, simulation: Simulation, faults: SensorFaults, now: float) -> None:
+        raise NotImplementedError
+
+    def next_command(self, now: float) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def moved(self, simulation: Simulation, state, command: tuple[float, float], now: float,
+              dt: float) -> None:
+        """After the physics step from `now`."""
+
+    def mission_outcome(self) -> str | None:
+        """How a multi-row mission ended, or None while it runs."""
+        return None
+
+    def settled(self, since_goal: float) -> bool:
+        """Whether a run `since_goal` seconds past the goal line ends now."""
+        return True
+
+    def add_metrics(self, metrics: dict[str, Any], simulation: Simulation, outcome: str,
+                    scenario: Scenario) -> None:
+        """The controller's own figures beside the run's."""
+
+
+class _Stack(_Pilot):
     """Row fitter, row follower, fallback and supervisor wired as the node graph wires them."""
 
     def __init__(self, simulation: Simulation, scenario: Scenario, options: LockstepOptions):
+        self.options = options
         husky = scenario.rover == "husky"
         margin = 0.4 if husky else 0.3
         footprint = ({"footprint_circles": 3, "footprint_length": 0.99, "obstacle_clearance": 0.40}
@@ -152,6 +187,15 @@ class _Stack:
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
         self.last_command_time: float | None = None
         self.row_index = 0
+        self.rows = self.context.config.rows_to_traverse
+        self.trace = MultiRowTrace()
+        self.frame_period = (1.0 / scenario.lidar.rate if self.lidar
+                             else 1.0 / options.camera_rate)
+        self.publish_period = 1.0 / options.publish_rate
+        # (due, capture stamp, fit) of the frames whose command is still `latency` away.
+        self.pending: deque[tuple[float, float, RowFitResult]] = deque()
+        self.next_publish = 0.0
+        self.applied = (0.0, 0.0)
 
     def observe(self, points, rgb, stamp: float) -> None:
         """The guard's view of one frame, moved by the motion since the last one."""
@@ -242,99 +286,160 @@ class _Stack:
         self.guard_states[state] = self.guard_states.get(state, 0) + 1
         return sent.linear, sent.angular
 
-    def drive(self, linear: float, angular: float, dt: float) -> None:
-        """Dead reckoning of the fallback, per physics step."""
-        self.fallback.advance(angular, dt)
+    def sense(self, simulation: Simulation, faults: SensorFaults, now: float) -> None:
+        """One capture: the guard sees it at once, the fit's command is `latency` away."""
+        if self.lidar:
+            points, rgb = simulation.scan(faults).valid_points(), None
+        else:
+            frame = simulation.capture(faults=faults)
+            points, rgb = frame.points, frame.rgb
+        self.observe(points, rgb, now)
+        self.pending.append((now + self.options.latency, now, self.fit(points, rgb, now)))
+
+    def next_command(self, now: float) -> tuple[float, float]:
+        """The fits now due, then the supervisor's forward on a fresh fit or its repeat."""
+        fresh = False
+        while self.pending and self.pending[0][0] <= now + 1e-9:
+            _, stamp, result = self.pending.popleft()
+            self.on_frame(result, stamp, now)
+            fresh = True
+        if fresh or now >= self.next_publish - 1e-9:
+            self.next_publish = now + self.publish_period
+            self.applied = self.command(now)
+            self.follower.note_applied(now, *self.applied)
+            self.motion.add(now, *self.applied)
+        return self.applied
+
+    def moved(self, simulation: Simulation, state, command: tuple[float, float], now: float,
+              dt: float) -> None:
+        """The physics step from `now`: the fallback's dead reckoning, the wheel odometry,
+        the trace."""
+        self.fallback.advance(command[1], dt)
+        if self.options.odometry:
+            self.note_odometry(now, simulation.odometry_sample())
+        after = now + dt
+        odometry = simulation.odometry_sample()
+        if odometry is not None:  # as the node's odom subscription feeds it
+            self.forwarder.odometer.add_odometry(after, odometry.linear, odometry.angular)
+        self.trace.add(after, state.x, state.y, state.yaw, self.context)
+
+    ends_at_goal = False
+
+    def mission_outcome(self) -> str | None:
+        if self.context.mission_complete or self.context.mission_failed:
+            return "goal_reached" if self.context.mission_complete else "turn_failed"
+        return None
+
+    def settled(self, since_goal: float) -> bool:
+        return self.context.mission_complete or since_goal > self.options.settle_after_goal
+
+    def add_metrics(self, metrics: dict[str, Any], simulation: Simulation, outcome: str,
+                    scenario: Scenario) -> None:
+        metrics["guard_states"] = dict(self.guard_states)
+        metrics["row_statuses"] = self.statuses
+        metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
+                                              default=float("nan"))
+        ticks = sum(self.guard_states.values())
+        # The share of the supervisor's ticks the collision guard blocked: a rover that stops
+        # in an open lane is usually held by the guard, not by the NMPC.
+        metrics["guard_blocked_fraction"] = (self.guard_states.get("blocked", 0) / ticks
+                                             if ticks else 0.0)
+        metrics.update(solver_metrics(self.solve_times, self.fallbacks))
+        if self.rows > 1:
+            world = simulation.world
+            metrics.update(multirow_metrics(world, self.trace, self.context, outcome))
+            if self.options.output is not None:
+                plot_multirow(self.options.output, world, self.trace, self.context,
+                              f"{scenario.name} seed {scenario.seed}: {outcome}")
+
+
+class _BaselinePilot(_Pilot):
+    """The naive baseline in the loop's controller seat: each frame's command reaches the
+    rover `latency` seconds after its capture and holds until the next one."""
+
+    def __init__(self, simulation: Simulation, options: LockstepOptions) -> None:
+        self.controller = BaselineController(BaselineConfig(**options.baseline))
+        self.camera_to_base = simulation.camera.camera_to_base
+        self.frame_period = 1.0 / options.camera_rate
+        self.latency = options.latency
+        self.pending: deque[tuple[float, BaselineCommand]] = deque()
+        self.applied = (0.0, 0.0)
+
+    def sense(self, simulation: Simulation, faults: SensorFaults, now: float) -> None:
+        frame = simulation.capture(faults=faults)
+        self.pending.append((now + self.latency,
+                             self.controller.step(frame.points, self.camera_to_base, now)))
+
+    def next_command(self, now: float) -> tuple[float, float]:
+        while self.pending and self.pending[0][0] <= now + 1e-9:
+            self.applied = self.pending.popleft()[1].command
+        return self.applied
 
 
 def run_lockstep(options: LockstepOptions) -> LockstepResult:
+    return _run(options, lambda simulation, scenario: _Stack(simulation, scenario, options))
+
+
+def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:
+    """The naive baseline on the same world, seed, camera rate and latency as run_lockstep:
+    each frame's command reaches the rover `latency` seconds after its capture and holds
+    until the next one."""
+    return _run(options, lambda simulation, scenario: _BaselinePilot(simulation, options))
+
+
+def _run(options: LockstepOptions,
+         seat: Callable[[Simulation, Scenario], _Pilot]) -> LockstepResult:
+    """Capture on the pilot's schedule, step the physics, judge the outcome: one loop for
+    every controller, so the stack and the baseline meet exactly the same world."""
     scenario = resolve_scenario(options.scenario, options.seed)
     simulation = Simulation.from_scenario(scenario)
     world = simulation.world
-    stack = _Stack(simulation, scenario, options)
+    pilot = seat(simulation, scenario)
     goal_progress = float(world.progress(*world.goal(world.lane_mode)))
-    rows = stack.context.config.rows_to_traverse
-    trace = MultiRowTrace()
+    rows = pilot.rows
     time_limit = options.time_limit * rows
     dt = 1.0 / options.physics_rate
-    frame_period, publish_period = 1.0 / options.camera_rate, 1.0 / options.publish_rate
-    pending: deque[tuple[float, float, RowFitResult]] = deque()
-    next_frame = next_publish = 0.0
-    command = (0.0, 0.0)
+    next_frame = 0.0
     outcome, goal_time, finished_at = "running", None, None
     moving_since: float | None = None
-    if stack.lidar:
-        frame_period = 1.0 / scenario.lidar.rate
     now = stopped_since = 0.0
     while now < time_limit:
         if now >= next_frame - 1e-9:
-            next_frame += frame_period
-            faults = _faults_at(options.faults, now, moving_since)
-            if stack.lidar:
-                points, rgb = simulation.scan(faults).valid_points(), None
-            else:
-                frame = simulation.capture(faults=faults)
-                points, rgb = frame.points, frame.rgb
-            stack.observe(points, rgb, now)
-            pending.append((now + options.latency, now, stack.fit(points, rgb, now)))
-        fresh = False
-        while pending and pending[0][0] <= now + 1e-9:
-            _, stamp, result = pending.popleft()
-            stack.on_frame(result, stamp, now)
-            fresh = True
-        if fresh or now >= next_publish - 1e-9:
-            next_publish = now + publish_period
-            command = stack.command(now)
-            stack.follower.note_applied(now, *command)
-            stack.motion.add(now, *command)
+            next_frame += pilot.frame_period
+            pilot.sense(simulation, _faults_at(options.faults, now, moving_since), now)
+        command = pilot.next_command(now)
         state = simulation.step(command[0], command[1], dt, now)
-        stack.drive(*command, dt)
-        if options.odometry:
-            stack.note_odometry(now, simulation.odometry_sample())
+        pilot.moved(simulation, state, command, now, dt)
         if moving_since is None and abs(state.v) > 0.02:
             moving_since = now
         now += dt
-        odometry = simulation.odometry_sample()
-        if odometry is not None:  # as the node's odom subscription feeds it
-            stack.forwarder.odometer.add_odometry(now, odometry.linear, odometry.angular)
-        trace.add(now, state.x, state.y, state.yaw, stack.context)
         if state.collision:
             outcome = "collision"
             break
         if rows > 1:
-            if stack.context.mission_complete or stack.context.mission_failed:
-                outcome = "goal_reached" if stack.context.mission_complete else "turn_failed"
+            ended = pilot.mission_outcome()
+            if ended is not None:
+                outcome = ended
                 goal_time = goal_time or state.time
                 break
             continue
+        reached = outcome == "running" and world.progress(state.x, state.y) >= goal_progress
+        if reached and pilot.ends_at_goal:
+            outcome, goal_time = "goal_reached", state.time
+            break
         if _moving(command, state):
             stopped_since = now
         elif outcome == "running" and now - stopped_since > options.stopped_limit:
             outcome = "stopped"
             break
-        if outcome == "running" and world.progress(state.x, state.y) >= goal_progress:
+        if reached:
             outcome, goal_time, finished_at = "goal_reached", state.time, now
-        if finished_at is not None and (stack.context.mission_complete or
-                                        now - finished_at > options.settle_after_goal):
+        if finished_at is not None and pilot.settled(now - finished_at):
             break
     log = ground_truth_log(world, simulation.rover, outcome, goal_time)
     metrics = run_metrics(log)
-    metrics["guard_states"] = dict(stack.guard_states)
-    metrics["row_statuses"] = stack.statuses
-    metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
-                                          default=float("nan"))
-    ticks = sum(stack.guard_states.values())
-    # The share of the supervisor's ticks the collision guard blocked: a rover that stops
-    # in an open lane is usually held by the guard, not by the NMPC.
-    metrics["guard_blocked_fraction"] = (stack.guard_states.get("blocked", 0) / ticks
-                                         if ticks else 0.0)
-    metrics.update(solver_metrics(stack.solve_times, stack.fallbacks))
-    if rows > 1:
-        metrics.update(multirow_metrics(world, trace, stack.context, outcome))
-        if options.output is not None:
-            plot_multirow(options.output, world, trace, stack.context,
-                          f"{scenario.name} seed {scenario.seed}: {outcome}")
-    return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+    pilot.add_metrics(metrics, simulation, outcome, scenario)
+    return LockstepResult(scenario, outcome, metrics, pilot.fallbacks, log, world)
 
 
 def _faults_at(faults, now: float, moving_since: float | None) -> SensorFaults:
@@ -361,48 +466,6 @@ def solver_metrics(solve_times: list[float], fallbacks: int) -> dict[str, float]
     return {"nmpc_median_ms": float(np.median(times)) if len(times) else math.nan,
             "nmpc_p95_ms": float(np.percentile(times, 95)) if len(times) else math.nan,
             "nmpc_fallbacks": float(fallbacks)}
-
-
-def run_baseline_lockstep(options: LockstepOptions) -> LockstepResult:
-    """The naive baseline on the same world, seed, camera rate and latency as run_lockstep:
-    each frame's command reaches the rover `latency` seconds after its capture and holds
-    until the next one."""
-    scenario = resolve_scenario(options.scenario, options.seed)
-    simulation = Simulation.from_scenario(scenario)
-    world = simulation.world
-    controller = BaselineController(BaselineConfig(**options.baseline))
-    camera_to_base = simulation.camera.camera_to_base
-    goal_progress = float(world.progress(*world.goal(world.lane_mode)))
-    dt, frame_period = 1.0 / options.physics_rate, 1.0 / options.camera_rate
-    pending: deque[tuple[float, BaselineCommand]] = deque()
-    next_frame, command, stopped_since = 0.0, (0.0, 0.0), 0.0
-    outcome, goal_time, now = "running", None, 0.0
-    moving_since: float | None = None
-    while now < options.time_limit:
-        if now >= next_frame - 1e-9:
-            next_frame += frame_period
-            frame = simulation.capture(faults=_faults_at(options.faults, now, moving_since))
-            pending.append((now + options.latency,
-                            controller.step(frame.points, camera_to_base, now)))
-        while pending and pending[0][0] <= now + 1e-9:
-            command = pending.popleft()[1].command
-        state = simulation.step(command[0], command[1], dt, now)
-        if moving_since is None and abs(state.v) > 0.02:
-            moving_since = now
-        now += dt
-        if state.collision:
-            outcome = "collision"
-            break
-        if world.progress(state.x, state.y) >= goal_progress:
-            outcome, goal_time = "goal_reached", state.time
-            break
-        if _moving(command, state):
-            stopped_since = now
-        elif now - stopped_since > options.stopped_limit:
-            outcome = "stopped"
-            break
-    log = ground_truth_log(world, simulation.rover, outcome, goal_time)
-    return LockstepResult(scenario, outcome, run_metrics(log), 0, log, world)
 
 
 def describe(result: LockstepResult) -> str:

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
+from closed_loop_runs import shortened
 from vineyard_nav.cli import main as cli_main
-from vineyard_nav.paths import scenario_file
-from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.lockstep import (
     LockstepOptions,
     describe,
@@ -15,13 +13,8 @@ from vineyard_nav.tools.evaluation.lockstep import (
 )
 
 
-def short(name: str, length: float = 6.0) -> Scenario:
-    scenario = Scenario.from_yaml(scenario_file(name))
-    return replace(scenario, row=replace(scenario.row, length=length))
-
-
 def test_lockstep_baseline_reaches_the_end_of_a_short_straight_row():
-    result = run_baseline_lockstep(LockstepOptions(scenario=short("straight_1p5"),
+    result = run_baseline_lockstep(LockstepOptions(scenario=shortened("straight_1p5", 6.0),
                                                    time_limit=40.0))
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["success"]
@@ -30,7 +23,7 @@ def test_lockstep_baseline_reaches_the_end_of_a_short_straight_row():
 
 
 def test_lockstep_baseline_is_deterministic_for_a_seed():
-    options = LockstepOptions(scenario=short("straight_1p5", 3.0), seed=2, time_limit=6.0)
+    options = LockstepOptions(scenario=shortened("straight_1p5", 3.0), seed=2, time_limit=6.0)
     first, second = run_baseline_lockstep(options), run_baseline_lockstep(options)
     assert first.metrics["mae"] == second.metrics["mae"]
 
@@ -39,7 +32,7 @@ def test_the_baseline_node_alone_drives_the_simulator_over_dds(ros_domain, tmp_p
     from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
 
     result = run_closed_loop(ClosedLoopOptions(
-        scenario=short("straight_1p5"), output=tmp_path, controller="baseline",
+        scenario=shortened("straight_1p5", 6.0), output=tmp_path, controller="baseline",
         still_limit=5.0, timeout=60.0, domain_id=ros_domain))
     assert result.outcome == "goal_reached", result.events
     assert result.metrics["mae"] < 0.15

@@ -5,22 +5,13 @@ A short straight row keeps this inside CI's budget; `vineyard-nav eval` runs the
 
 import pytest
 
-from conftest import assert_robot_commands_within_limits, next_domain_id
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
-
-SHORT_ROW = {"name": "short_straight", "seed": 4, "rover": "jackal", "lane_mode": "centre",
-             "row": {"shape": "straight", "length": 8.0, "spacing": 1.5},
-             "plants": {"spacing": 1.1, "jitter": 0.08, "canopy_density": 0.8},
-             "start": {"along": 0.5, "offset": 0.15, "heading_deg": 5.0}}
+from closed_loop_runs import SHORT_ROW, drive
+from conftest import assert_robot_commands_within_limits
 
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
-    output = tmp_path_factory.mktemp("closed_loop")
-    return run_closed_loop(ClosedLoopOptions(scenario=Scenario.from_dict(SHORT_ROW), seed=4,
-                                             timeout=120.0, output=output,
-                                             domain_id=next_domain_id()))
+    return drive(SHORT_ROW, tmp_path_factory.mktemp("closed_loop"), timeout=120.0)
 
 
 def test_rover_completes_the_row_without_collision(short_run):

@@ -1,10 +1,6 @@
 """The short fault cases of `vineyard-nav eval faults`, closed loop through real DDS."""
 
-from test_closed_loop_dds import SHORT_ROW
-
-from conftest import next_domain_id
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from closed_loop_runs import SHORT_ROW, drive
 from vineyard_nav.tools.evaluation.faults import FaultCase, judge
 
 BLACKOUT = FaultCase("camera blackout", "stop within 0.5 s, resume when data returns",
@@ -13,9 +9,7 @@ BLACKOUT = FaultCase("camera blackout", "stop within 0.5 s, resume when data ret
 
 
 def test_camera_blackout_stops_the_rover_within_half_a_second_and_it_resumes(tmp_path):
-    result = run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(SHORT_ROW), seed=4, timeout=120.0, output=tmp_path,
-        faults=list(BLACKOUT.schedule), domain_id=next_domain_id()))
+    result = drive(SHORT_ROW, tmp_path, timeout=120.0, faults=list(BLACKOUT.schedule))
     verdict = judge(BLACKOUT, result.samples, result.commands, result.events, result.outcome)
     assert verdict["stop_command_s"] <= 0.5, verdict
     assert not verdict["collision"] and verdict["resumed"], verdict
@@ -30,9 +24,7 @@ INVALID_DEPTH = FaultCase("all-invalid cloud", "blind: stop within 0.5 s and 0.5
 def test_a_cloud_with_no_valid_point_is_blindness_the_rover_stops_and_resumes(tmp_path):
     """Frames keep coming, every pixel invalid: the guard and the row detector both call it
     blind (not an empty view), the rover stops within half a metre, then drives on."""
-    result = run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(SHORT_ROW), seed=4, timeout=120.0, output=tmp_path,
-        faults=list(INVALID_DEPTH.schedule), domain_id=next_domain_id()))
+    result = drive(SHORT_ROW, tmp_path, timeout=120.0, faults=list(INVALID_DEPTH.schedule))
     verdict = judge(INVALID_DEPTH, result.samples, result.commands, result.events,
                     result.outcome)
     assert verdict["stop_command_s"] <= 0.5, verdict

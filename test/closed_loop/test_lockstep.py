@@ -6,19 +6,13 @@ from dataclasses import replace
 
 import pytest
 
-from vineyard_nav.paths import scenario_file
-from vineyard_nav.sim.scenario import Scenario
+from closed_loop_runs import shortened
 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
-
-
-def short(name: str, length: float = 8.0) -> Scenario:
-    scenario = Scenario.from_yaml(scenario_file(name))
-    return replace(scenario, row=replace(scenario.row, length=length))
 
 
 @pytest.mark.parametrize("name", ["straight_1p5", "misaligned_start"])
 def test_lockstep_row_is_traversed_centred_and_smooth(name):
-    result = run_lockstep(LockstepOptions(scenario=short(name), time_limit=60.0))
+    result = run_lockstep(LockstepOptions(scenario=shortened(name, 8.0), time_limit=60.0))
     metrics = result.metrics
     assert result.outcome == "goal_reached", describe(result)
     assert not metrics["collided"]
@@ -30,7 +24,7 @@ def test_lockstep_row_is_traversed_centred_and_smooth(name):
 
 
 def test_lockstep_is_deterministic():
-    options = LockstepOptions(scenario=short("straight_1p5", 4.0), time_limit=8.0)
+    options = LockstepOptions(scenario=shortened("straight_1p5", 4.0), time_limit=8.0)
     first, second = run_lockstep(options), run_lockstep(options)
     assert first.metrics["mae"] == second.metrics["mae"]
     assert first.metrics["omega_std"] == second.metrics["omega_std"]
@@ -40,7 +34,7 @@ def test_a_start_across_the_row_is_turned_onto_it_and_the_row_completed():
     """65 degrees off: every first frame is near-perpendicular with one border fitted, so
     the fallback has no trusted direction; it is seeded from that border instead of
     holding still for good."""
-    scenario = short("misaligned_start", 6.0)
+    scenario = shortened("misaligned_start", 6.0)
     across = replace(scenario, start=replace(scenario.start, heading_deg=65.0))
     result = run_lockstep(LockstepOptions(scenario=across, time_limit=60.0))
     assert result.outcome == "goal_reached", describe(result)
@@ -50,7 +44,7 @@ def test_a_start_across_the_row_is_turned_onto_it_and_the_row_completed():
 def test_lockstep_two_row_mission_turns_left_into_lane_1_without_collision(tmp_path):
     """turn_left_2m, rows shortened: the row end, the headland turn on the fitted row width
     and the simulator's wheel odometry, and the NMPC again in lane 1."""
-    result = run_lockstep(LockstepOptions(scenario=short("turn_left_2m", 8.0), time_limit=60.0,
+    result = run_lockstep(LockstepOptions(scenario=shortened("turn_left_2m", 8.0), time_limit=60.0,
                                           output=tmp_path))
     metrics = result.metrics
     from vineyard_nav.tools.evaluation.multirow import describe_multirow

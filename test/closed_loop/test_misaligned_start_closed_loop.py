@@ -20,18 +20,11 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import (
-    assert_robot_commands_within_limits,
-    next_domain_id,
-    supervisor_transitions,
-)
+from closed_loop_runs import drive
+from conftest import assert_robot_commands_within_limits, supervisor_transitions
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import (
-    ClosedLoopOptions,
-    ClosedLoopResult,
-    run_closed_loop,
-)
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopResult
 
 LENGTH = 8.0  # [m] of row
 DRIVING = ("fallback", "nmpc")  # the sources that steer the rover out of its start pose
@@ -104,10 +97,9 @@ class Run:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Run:
     clock = ClockPairs()
-    result = run_closed_loop(ClosedLoopOptions(
-        scenario=short_misaligned_start(), seed=10, timeout=100.0,
-        output=tmp_path_factory.mktemp("misaligned_start_closed_loop"), on_tick=clock,
-        domain_id=next_domain_id()))
+    result = drive(short_misaligned_start(),
+                   tmp_path_factory.mktemp("misaligned_start_closed_loop"), timeout=100.0,
+                   on_tick=clock)
     return Run(result, clock)
 
 

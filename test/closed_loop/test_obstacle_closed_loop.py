@@ -11,13 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import assert_robot_commands_within_limits, next_domain_id
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import (
-    ClosedLoopOptions,
-    ClosedLoopResult,
-    run_closed_loop,
-)
+from closed_loop_runs import drive
+from conftest import assert_robot_commands_within_limits
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopResult
 
 BOX_ALONG, BOX_LATERAL, BOX_SIZE = 4.0, 0.3, 0.3
 SHORT_OBSTACLE_ROW = {
@@ -31,9 +27,8 @@ SHORT_OBSTACLE_ROW = {
 
 @pytest.fixture(scope="module")
 def obstacle_run(tmp_path_factory) -> ClosedLoopResult:
-    return run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(SHORT_OBSTACLE_ROW), seed=8, timeout=90.0,
-        output=tmp_path_factory.mktemp("obstacle_closed_loop"), domain_id=next_domain_id()))
+    return drive(SHORT_OBSTACLE_ROW, tmp_path_factory.mktemp("obstacle_closed_loop"),
+                 timeout=90.0)
 
 
 def test_nothing_is_touched(obstacle_run):

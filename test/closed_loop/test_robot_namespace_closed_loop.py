@@ -21,9 +21,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from conftest import next_domain_id
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
+from closed_loop_runs import drive
 
 NAMESPACE = "j100_0000"
 CMD_VEL = f"/{NAMESPACE}/cmd_vel"
@@ -134,11 +132,9 @@ class Operator:
 @pytest.fixture(scope="module")
 def namespaced_run(tmp_path_factory):
     operator = Operator()
-    result = run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(ROW), seed=5, timeout=150.0,
-        output=tmp_path_factory.mktemp("namespaced"), domain_id=next_domain_id(),
-        namespace=NAMESPACE, node_parameters=NODE_PARAMETERS,
-        simulator_parameters=SIMULATOR_PARAMETERS, on_tick=operator))
+    result = drive(ROW, tmp_path_factory.mktemp("namespaced"), timeout=150.0,
+                   namespace=NAMESPACE, node_parameters=NODE_PARAMETERS,
+                   simulator_parameters=SIMULATOR_PARAMETERS, on_tick=operator)
     return result, operator
 
 

@@ -22,21 +22,12 @@ import pytest
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from conftest import (
-    assert_robot_commands_within_limits,
-    next_domain_id,
-    supervisor_transitions,
-)
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import (
-    ClosedLoopOptions,
-    ClosedLoopResult,
-    run_closed_loop,
-)
+from closed_loop_runs import SHORT_ROW, drive
+from conftest import assert_robot_commands_within_limits, supervisor_transitions
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopResult
 
-ROW = {"name": "start_stop_straight", "seed": 4, "rover": "jackal", "lane_mode": "centre",
-       "row": {"shape": "straight", "length": 8.0, "spacing": 1.5},
-       "plants": {"spacing": 1.1, "jitter": 0.08, "canopy_density": 0.8},
+# The short row, started on its centre line and heading.
+ROW = {**SHORT_ROW, "name": "start_stop_straight",
        "start": {"along": 0.5, "offset": 0.0, "heading_deg": 0.0}}
 STOP_AT = 2.0  # progress along the row [m] at which `stop` is called
 ESTOP_AT = 3.5  # ... and the emergency stop sent, after the restart
@@ -136,10 +127,8 @@ class Run:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Run:
     operator = Operator()
-    result = run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(ROW), seed=4, timeout=100.0,
-        output=tmp_path_factory.mktemp("start_stop_closed_loop"), on_tick=operator,
-        domain_id=next_domain_id()))
+    result = drive(ROW, tmp_path_factory.mktemp("start_stop_closed_loop"), timeout=100.0,
+                   on_tick=operator)
     return Run(result, operator)
 
 

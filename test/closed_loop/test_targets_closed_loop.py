@@ -15,13 +15,9 @@ import re
 import numpy as np
 import pytest
 
-from conftest import assert_robot_commands_within_limits, next_domain_id
-from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.closed_loop import (
-    ClosedLoopOptions,
-    ClosedLoopResult,
-    run_closed_loop,
-)
+from closed_loop_runs import drive
+from conftest import assert_robot_commands_within_limits
+from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopResult
 
 SHORT_TARGET_ROW = {
     "name": "short_target_box", "seed": 9, "rover": "jackal", "lane_mode": "centre",
@@ -37,10 +33,8 @@ STILL_FOR = 2.0
 
 @pytest.fixture(scope="module")
 def target_run(tmp_path_factory) -> ClosedLoopResult:
-    output = tmp_path_factory.mktemp("targets_closed_loop")
-    return run_closed_loop(ClosedLoopOptions(
-        scenario=Scenario.from_dict(SHORT_TARGET_ROW), seed=9, timeout=100.0, output=output,
-        domain_id=next_domain_id()))
+    return drive(SHORT_TARGET_ROW, tmp_path_factory.mktemp("targets_closed_loop"),
+                 timeout=100.0)
 
 
 def approach_log(result: ClosedLoopResult) -> str:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from vineyard_nav.core.nmpc_config import (
     NmpcResult,
     VelocityLimits,
 )
+from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
 from vineyard_nav.core.nmpc_problem import (
     PARKED_OBSTACLE,
     build_problem,
@@ -44,46 +45,16 @@ from vineyard_nav.core.nmpc_problem import (
     select_obstacles,
     squared_distances,
 )
-from vineyard_nav.core.pose import (
-    ORIGIN_POSE,
-    half_angle_state,
-    heading_of,
-    integrate_pose,
-    pose_of_state,
-    rotate_half_angle,
-    to_frame,
-)
-from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE
+from vineyard_nav.core.pose import heading_of
+from vineyard_nav.core.unicycle import CONTROL_SIZE
 
 # Slack allowed on an obstacle distance before a solution counts as colliding (metres).
 OBSTACLE_TOLERANCE = 1e-3
-# Rounding allowed on a plan's accumulated age before it counts as too old [s].
-AGE_TOLERANCE = 1e-9
 # Share of the obstacle slots per stage a solve cut by its cap retries with: the nearest
 # points stay, and the answer is still checked against every point.
 DEGRADED_SLOT_SHARE = 0.5
 # Prefix of the status of an answer from the reduced retry.
 DEGRADED = "degraded"
-
-
-@dataclass(slots=True)
-class _Plan:
-    """A primal-dual iterate in the rover frame of one step, ready to warm start the next."""
-
-    states: np.ndarray  # (N + 1, 4)
-    controls: np.ndarray  # (N, 2)
-    slacks: np.ndarray  # (N,)
-    state_duals: np.ndarray  # (N + 1, 4) bound multipliers
-    control_duals: np.ndarray  # (N, 2)
-    slack_duals: np.ndarray  # (N,)
-    constraint_duals: np.ndarray  # (N, stride of one stage's constraints)
-    # Real time since this plan was an optimum [s] (0: fresh): what the fallback limits.
-    age: float = 0.0
-    # Stages shifted out since the optimum, and the time since stage 0 not shifted out yet
-    # [s] (the rounding remainder, within half a time step either way): frames faster than
-    # 1 / dt then still shift, one stage every few frames.
-    stages_shifted: int = 0
-    lag: float = 0.0
 
 
 class NmpcController:
@@ -117,8 +88,8 @@ class NmpcController:
 
     def reset(self) -> None:
         """Forget the warm start and the fallback plan (e.g. after another controller drove)."""
-        self._plan: _Plan | None = None
-        self._previous_solution: _Plan | None = None
+        self._plan: Plan | None = None
+        self._previous_solution: Plan | None = None
         self._last_command = (0.0, 0.0)
 
     @property
@@ -157,7 +128,7 @@ class NmpcController:
         points = reachable_points(self.config, given, limits)
         previous_plan, self._plan = self._plan, None
         try:
-            self._plan = self._shifted_plan(previous_plan, applied, elapsed)
+            self._plan = shifted_plan(previous_plan, applied, elapsed, self.config)
             result = self._solve(lane, row_borders, points, applied, limits)
         except Exception as error:  # never raise into the control loop
             result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
@@ -204,7 +175,7 @@ class NmpcController:
         warm = self._plan is not None and config.warm_start
         guess = self._plan if warm else self._previous_solution
         if guess is None:
-            guess = self._cold_guess(applied, limits)
+            guess = cold_guess(applied, limits, config, self._layout.constraint_stride)
         radii = obstacle_radii(self.config, points)
         selection = select_obstacles(config, points, radii, guess.states[1:])
         lane_weight = lane_weight_for(config, lane, points, limits)
@@ -234,7 +205,7 @@ class NmpcController:
         self._plan = self._previous_solution = solution
         return self._answer(solution, status, iterations)
 
-    def _degraded(self, iterate: _Plan, status: str, iterations: int, fixed, selection,
+    def _degraded(self, iterate: Plan, status: str, iterations: int, fixed, selection,
                   points, radii, row_borders: Lane | None, limits) -> NmpcResult:
         """A solve cut by its cap retried, warm from where it stopped, with the nearest share
         of the obstacle slots only, before the shifted plan or a stop.
@@ -261,8 +232,8 @@ class NmpcController:
                                 FallbackKind.CAPPED_ITERATE)
         return self._fall_back(status, iterations, points, radii)
 
-    def _capped_iterate(self, plan: _Plan, status: str, points, radii,
-                        row_borders: Lane | None) -> _Plan | None:
+    def _capped_iterate(self, plan: Plan, status: str, points, radii,
+                        row_borders: Lane | None) -> Plan | None:
         """The iterate IPOPT stopped at, if its controls really drive a safe trajectory.
 
         On a busy machine the wall-time cap cuts warm solves that are one or two iterations
@@ -273,13 +244,7 @@ class NmpcController:
         """
         if status not in CAPPED_STATUSES or not np.all(np.isfinite(plan.controls)):
             return None
-        dt = self.config.time_step
-        pose = ORIGIN_POSE
-        states = [ORIGIN_STATE]
-        for linear, angular in plan.controls:
-            pose = integrate_pose(pose, float(linear), float(angular), dt)
-            states.append(half_angle_state(pose))
-        rolled = replace(plan, states=np.array(states, dtype=float))
+        rolled = replace(plan, states=rollout(plan.controls, self.config.time_step))
         if self._violates(rolled, points, radii):
             return None
         if row_borders is not None and not self._inside_row(rolled.states, row_borders):
@@ -299,7 +264,7 @@ class NmpcController:
         need_right = min(margin, float(right[0])) - OBSTACLE_TOLERANCE
         return bool(np.all(left[1:] >= need_left) and np.all(right[1:] >= need_right))
 
-    def _violates(self, plan: _Plan, points: np.ndarray, radii: np.ndarray) -> bool:
+    def _violates(self, plan: Plan, points: np.ndarray, radii: np.ndarray) -> bool:
         """Whether a plan comes closer than allowed to any point, selected or not."""
         if not len(points) or self.config.obstacles_per_stage == 0:
             return False
@@ -308,7 +273,7 @@ class NmpcController:
         allowed = np.maximum(np.sqrt(radii) - OBSTACLE_TOLERANCE, 0.0) ** 2
         return bool(np.any(distances < allowed[None, :]))
 
-    def _call_solver(self, guess: _Plan, fixed, selection, limits, warm: bool):
+    def _call_solver(self, guess: Plan, fixed, selection, limits, warm: bool):
         """One solver call from a plan; returns (plan, status, success, iterations)."""
         layout = self._layout
         lower, upper = layout.bounds(limits)
@@ -358,12 +323,12 @@ class NmpcController:
             stats.get("iter_count", 0)
         )
 
-    def _plan_from(self, output: dict) -> _Plan:
+    def _plan_from(self, output: dict) -> Plan:
         layout = self._layout
         primal = np.asarray(output["x"]).ravel()
         bound_duals = np.asarray(output["lam_x"]).ravel()
         constraint_duals = np.asarray(output["lam_g"]).ravel()
-        return _Plan(
+        return Plan(
             states=primal[layout.state_index],
             controls=primal[layout.control_index],
             slacks=primal[layout.slack_index],
@@ -373,81 +338,9 @@ class NmpcController:
             constraint_duals=constraint_duals[layout.constraint_index],
         )
 
-    # ------------------------------------------------------------------ warm start
-
-    def _shifted_plan(self, plan: _Plan | None, applied, elapsed: float) -> _Plan | None:
-        """The last plan moved into the new rover frame and shifted by the elapsed time.
-
-        The rover moved by the applied command for `elapsed` seconds; the old plan's states
-        are re-expressed relative to that pose, and stages shift so that stage 0 is the one
-        nearest to now: by round((lag + elapsed) / dt), the remainder carried to the next
-        step. The tail repeats the last control; duals shift with their stages.
-        """
-        config = self.config
-        if plan is None:
-            return None
-        since = plan.lag + elapsed
-        shift = round(since / config.time_step)
-        if plan.stages_shifted + shift > config.horizon:
-            return None
-        pose = integrate_pose(ORIGIN_POSE, float(applied[0]), float(applied[1]), elapsed)
-        states = self._extended_states(plan, shift)
-        moved = np.empty_like(states)
-        moved[:, 0:2] = to_frame(states[:, 0:2], pose)
-        moved[:, 2:4] = rotate_half_angle(states[:, 2:4], pose[2])
-        moved[0] = ORIGIN_STATE
-        keep = np.minimum(np.arange(config.horizon) + shift, config.horizon - 1)
-        keep_states = np.minimum(np.arange(config.horizon + 1) + shift, config.horizon)
-        return _Plan(
-            states=moved,
-            controls=plan.controls[keep],
-            slacks=plan.slacks[keep],
-            state_duals=plan.state_duals[keep_states],
-            control_duals=plan.control_duals[keep],
-            slack_duals=plan.slack_duals[keep],
-            constraint_duals=plan.constraint_duals[keep],
-            age=plan.age + elapsed,
-            stages_shifted=plan.stages_shifted + shift,
-            lag=since - shift * config.time_step,
-        )
-
-    def _extended_states(self, plan: _Plan, shift: int) -> np.ndarray:
-        """States from stage `shift` on, extended past the horizon with the last control."""
-        horizon, dt = self.config.horizon, self.config.time_step
-        pose = pose_of_state(plan.states[-1])
-        linear, angular = (float(value) for value in plan.controls[-1])
-        extra = []
-        for _ in range(shift):
-            pose = integrate_pose(pose, linear, angular, dt)
-            extra.append(half_angle_state(pose))
-        states = np.vstack([plan.states, *extra]) if extra else plan.states
-        return states[shift : shift + horizon + 1]
-
-    def _cold_guess(self, applied, limits: VelocityLimits) -> _Plan:
-        """A constant-command rollout: cruise at half speed if the rover stands still."""
-        config = self.config
-        horizon = config.horizon
-        linear, angular = limits.clip(float(applied[0]), float(applied[1]))
-        if abs(linear) < 0.05:
-            linear = 0.5 * limits.linear_max
-        pose = ORIGIN_POSE
-        states = [ORIGIN_STATE]
-        for _ in range(horizon):
-            pose = integrate_pose(pose, linear, angular, config.time_step)
-            states.append(half_angle_state(pose))
-        return _Plan(
-            states=np.array(states),
-            controls=np.tile([linear, angular], (horizon, 1)),
-            slacks=np.zeros(horizon),
-            state_duals=np.zeros((horizon + 1, STATE_SIZE)),
-            control_duals=np.zeros((horizon, CONTROL_SIZE)),
-            slack_duals=np.zeros(horizon),
-            constraint_duals=np.zeros((horizon, self._layout.constraint_stride)),
-        )
-
     # ------------------------------------------------------------------ answers
 
-    def _answer(self, plan: _Plan, status: str, iterations: int,
+    def _answer(self, plan: Plan, status: str, iterations: int,
                 fallback: FallbackKind = FallbackKind.NONE) -> NmpcResult:
         """The plan's first control; a fallback answer is never a success."""
         linear, angular = (float(value) for value in plan.controls[0])
@@ -462,18 +355,13 @@ class NmpcController:
         )
 
     def _fall_back(self, status, iterations, points, radii=None) -> NmpcResult:
-        """The shifted previous plan while it is young and collision-free, else a stop.
-
-        Young: at most fallback_plan_steps * dt of real time since it was an optimum,
-        whatever the frame rate.
-        """
-        config = self.config
+        """The shifted previous plan while it is young and collision-free, else a stop."""
         plan = self._plan
         if radii is None:
-            radii = obstacle_radii(config, points)
+            radii = obstacle_radii(self.config, points)
         usable = (
             plan is not None
-            and plan.age <= config.fallback_plan_steps * config.time_step + AGE_TOLERANCE
+            and young(plan, self.config)
             and not self._violates(plan, points, radii)
         )
         if not usable:

@@ -9,7 +9,7 @@ of the depth, and is applied along the ray as the stereo matcher's error is.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -22,29 +22,28 @@ from vineyard_nav.sim.scene import RayCaster
 
 SKY_COLOUR = np.array([175, 200, 230], dtype=np.uint8)
 SUN_DIRECTION = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
+# The scenario's camera section holds the one set of defaults (and their checks).
+_DEFAULT = CameraSettings()
 
 
 @dataclass(frozen=True)
 class DepthCameraModel:
     """Pinhole depth sensor; fx and fy follow from the two FOVs (pixels may be non-square)."""
 
-    width: int = 424
-    height: int = 240
-    horizontal_fov_deg: float = 87.0
-    vertical_fov_deg: float = 58.0
-    min_range: float = 0.4
-    max_range: float = 6.0
-    noise_coefficient: float = 0.002
-    dropout_fraction: float = 0.02
-    colour_noise: float = 4.0
+    width: int = _DEFAULT.width
+    height: int = _DEFAULT.height
+    horizontal_fov_deg: float = _DEFAULT.horizontal_fov_deg
+    vertical_fov_deg: float = _DEFAULT.vertical_fov_deg
+    min_range: float = _DEFAULT.min_range
+    max_range: float = _DEFAULT.max_range
+    noise_coefficient: float = _DEFAULT.noise_coefficient
+    dropout_fraction: float = _DEFAULT.dropout_fraction
+    colour_noise: float = _DEFAULT.colour_noise
 
     @classmethod
     def from_settings(cls, settings: CameraSettings) -> DepthCameraModel:
-        return cls(
-            settings.width, settings.height, settings.horizontal_fov_deg,
-            settings.vertical_fov_deg, settings.min_range, settings.max_range,
-            settings.noise_coefficient, settings.dropout_fraction, settings.colour_noise,
-        )
+        """The sensor a scenario's camera section describes (each field by its name)."""
+        return cls(**{field.name: getattr(settings, field.name) for field in fields(cls)})
 
     @classmethod
     def d455(cls, width: int = 424, height: int = 240, **overrides: float) -> DepthCameraModel:

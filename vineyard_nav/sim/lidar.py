@@ -18,20 +18,23 @@ from vineyard_nav.sim.meshes import REFLECTIVITY
 from vineyard_nav.sim.scenario_sections import LidarMountSettings, LidarSettings
 from vineyard_nav.sim.scene import RayCaster
 
+# The scenario's lidar section holds the one set of defaults (and their checks).
+_DEFAULT = LidarSettings()
+
 
 @dataclass(frozen=True)
 class LidarModel:
     """VLP-16: 16 beams from -15 to +15 degrees, 0.2 degrees per column at 10 Hz."""
 
-    rings: int = 16
-    min_elevation_deg: float = -15.0
-    max_elevation_deg: float = 15.0
-    azimuth_step_deg: float = 0.2
-    min_range: float = 0.4
-    max_range: float = 100.0
-    range_noise: float = 0.01
-    rotation_rate_hz: float = 10.0
-    dropout_fraction: float = 0.0
+    rings: int = _DEFAULT.rings
+    min_elevation_deg: float = _DEFAULT.min_elevation_deg
+    max_elevation_deg: float = _DEFAULT.max_elevation_deg
+    azimuth_step_deg: float = _DEFAULT.azimuth_step_deg
+    min_range: float = _DEFAULT.min_range
+    max_range: float = _DEFAULT.max_range
+    range_noise: float = _DEFAULT.range_noise
+    rotation_rate_hz: float = _DEFAULT.rate
+    dropout_fraction: float = _DEFAULT.dropout_fraction
 
     @classmethod
     def from_settings(cls, settings: LidarSettings) -> LidarModel:

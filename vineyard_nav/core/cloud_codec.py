@@ -158,23 +158,31 @@ def _packed_float32_xyz(view: np.ndarray) -> np.ndarray | None:
 
 
 def decode_cloud(message: Any, with_colour: bool = False,
-                 packed_colour: bool = False) -> DecodedCloud:
+                 packed_colour: bool = False, stride: int = 1) -> DecodedCloud:
     """The finite x, y, z (and optionally colour) of any PointCloud2 layout.
 
     packed_colour keeps the colour as packed uint32 (one strided copy, no unpacking) for
-    consumers that decode the colour of a few points only.
+    consumers that decode the colour of a few points only. stride reads every stride-th
+    pixel of each row and column of an organised cloud (core.pixel_stride), before any
+    copy; an unorganised cloud (a lidar sweep) is read whole. total_points counts the
+    pixels read.
     """
+    if stride < 1:
+        raise ValueError(f"stride must be at least 1, got {stride}")
     view = structured_view(message)
     _require_xyz(view)
-    flat = view.reshape(-1)
+    if stride > 1 and view.ndim == 2 and view.shape[0] > 1:
+        view = view[::stride, ::stride]
     xyz = _packed_float32_xyz(view)
     if xyz is None:
         dtype = np.result_type(*(view.dtype[a] for a in "xyz"))
         if not np.issubdtype(dtype, np.floating):
             dtype = np.dtype(np.float32)
-        xyz = np.empty((flat.shape[0], 3), dtype=dtype)
+        # Field by field from the (possibly strided) view: the padding is never copied.
+        xyz = np.empty((*view.shape, 3), dtype=dtype)
         for column, axis in enumerate("xyz"):
-            xyz[:, column] = flat[axis]
+            xyz[..., column] = view[axis]
+        xyz = xyz.reshape(-1, 3)
     # One test over the flat array; the per-row mask only when a point is not finite
     # (np.all along a 3-wide axis alone cost 1.7 ms of a 2 ms decode at 424x240).
     finite_values = np.isfinite(xyz)
@@ -187,13 +195,13 @@ def decode_cloud(message: Any, with_colour: bool = False,
     if with_colour or packed_colour:
         colour_field = "rgb" if "rgb" in names else "rgba" if "rgba" in names else None
         if colour_field is not None and view.dtype[colour_field].itemsize == 4:
-            packed = flat[colour_field]
+            packed = view[colour_field].reshape(-1)
             packed = packed if all_finite else packed[finite]
             if with_colour:
                 rgb = unpack_rgb(packed)
             if packed_colour:
                 packed_rgb = np.ascontiguousarray(packed).view(np.uint32)
-    return DecodedCloud(xyz, rgb, int(flat.shape[0]), organised=int(message.height) > 1,
+    return DecodedCloud(xyz, rgb, int(view.size), organised=int(message.height) > 1,
                         packed_rgb=packed_rgb)
 
 

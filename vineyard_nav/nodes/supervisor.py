@@ -200,9 +200,12 @@ class SupervisorNode(GraphNode):
             if topic:
                 self.create_subscription(Bool, topic, self._on_emergency_stop, 10,
                                          event_callbacks=external_subscription_events())
-        # The guard reads the raw sensor itself: it must not depend on the row detector.
+        # The guard reads the raw sensor itself: it must not depend on the row detector. It
+        # thins every frame to guard_max_points anyway, so a large one is decoded at the
+        # pixel stride that leaves that many (3 at 848x480), not whole.
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
-                                  colour=values[GUARD_PREFIX + "traversable_vegetation"])
+                                  colour=values[GUARD_PREFIX + "traversable_vegetation"],
+                                  budget=self.guard.config.max_points)
         subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)

@@ -24,6 +24,7 @@ from vineyard_nav.core.depth import (
     depth_image_metres,
     origin_free,
 )
+from vineyard_nav.core.pixel_stride import FITTER_PIXELS, MAX_STRIDE, pixel_stride, strided_pixels
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
 
@@ -57,7 +58,11 @@ SENSOR_INPUT = (
                   "compressedDepth CompressedImage input (16UC1 or 32FC1, png)."),
     ParameterSpec("camera_info_topic", "/camera/camera/depth/camera_info",
                   "CameraInfo of the depth image."),
-    ParameterSpec("depth_stride", 1, "Use every n-th depth pixel (1 = all).", 1, 8),
+    ParameterSpec("depth_stride", 0,
+                  "Read every n-th pixel of each row and column of a depth image or an "
+                  "organised cloud (1 = all); 0 derives it from the resolution: the row "
+                  "detector reads 848x480 as the 424x240 it is tuned on, the collision guard "
+                  "down to guard_max_points.", 0, MAX_STRIDE),
 )
 
 
@@ -66,18 +71,21 @@ class SensorInput:
 
     values: the node's parameters; reads input, cloud_topic, depth_topic,
     compressed_depth_topic (for input compressed_depth), camera_info_topic, depth_stride,
-    qos_reliability and qos_depth.
+    qos_reliability and qos_depth. budget: the pixels the consumer needs of a frame, from
+    which a depth_stride of 0 is derived (core.pixel_stride).
     """
 
     def __init__(self, node, values: dict[str, Any], on_frame: Callable[[SensorFrame], None],
                  on_reject: Callable[[Any, str], None], colour: bool = False,
-                 callback_group=None) -> None:
+                 callback_group=None, budget: int = FITTER_PIXELS) -> None:
         self.node = node
         self.on_frame = on_frame
         self.on_reject = on_reject
         self.colour = colour
         self.kind = values["input"]
-        self.stride = int(values.get("depth_stride", 1))
+        self.configured_stride = int(values.get("depth_stride", 0))
+        self.budget = int(budget)
+        self.stride = max(self.configured_stride, 1)  # the depth image's, set by CameraInfo
         self.camera_info: Intrinsics | None = None
         self.projector: DepthProjector | None = None
         if self.kind not in INPUTS:
@@ -101,7 +109,9 @@ class SensorInput:
 
     def _on_cloud(self, message: PointCloud2, info: dict) -> None:
         try:
-            cloud = decode_cloud(message, packed_colour=self.colour)
+            stride = pixel_stride(int(message.width), int(message.height), self.budget,
+                                  self.configured_stride)
+            cloud = decode_cloud(message, packed_colour=self.colour, stride=stride)
         except ValueError as error:
             self.on_reject(message.header, f"malformed cloud: {error}")
             return
@@ -123,6 +133,8 @@ class SensorInput:
             return
         if intrinsics != self.camera_info:
             self.camera_info = intrinsics
+            self.stride = pixel_stride(intrinsics.width, intrinsics.height, self.budget,
+                                       self.configured_stride)
             self.projector = DepthProjector(intrinsics, stride=self.stride)
 
     def _on_depth(self, message: Image, info: dict) -> None:
@@ -144,7 +156,6 @@ class SensorInput:
             self.on_reject(message.header, f"malformed {what}: {error}")
             return
         intrinsics = self.projector.intrinsics
-        pixels = len(range(0, intrinsics.width, self.stride)) * len(
-            range(0, intrinsics.height, self.stride))
+        pixels = strided_pixels(intrinsics.width, intrinsics.height, self.stride)
         self.on_frame(SensorFrame(message.header, points, None, pixels,
                                   info if isinstance(info, dict) else {}))

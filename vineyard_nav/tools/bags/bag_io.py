@@ -41,6 +41,7 @@ from vineyard_nav.core.depth import (
     depth_image_metres,
     without_origin_points,
 )
+from vineyard_nav.core.pixel_stride import FITTER_PIXELS, pixel_stride
 from vineyard_nav.core.transforms import rotation_from_quaternion
 from vineyard_nav.tools.bags.cloud_cdr import cloud_xyz, parse_pointcloud2, standard_layout
 from vineyard_nav.tools.bags.mcap_chunks import ChunkReader
@@ -282,7 +283,7 @@ class FrameReader:
 
     reader: AnyReader
     source: CameraSource
-    depth_stride: int = 1
+    depth_stride: int = 0  # 0: derived from the resolution (core.pixel_stride)
     read_error: str | None = None
     _intrinsics: Intrinsics | None = None
     _projector: DepthProjector | None = field(default=None, repr=False)
@@ -331,7 +332,10 @@ class FrameReader:
             return
         if intrinsics != self._intrinsics:
             self._intrinsics = intrinsics
-            self._projector = DepthProjector(intrinsics, stride=self.depth_stride)
+            # depth_stride 0: the row detector's own stride for this resolution.
+            stride = pixel_stride(intrinsics.width, intrinsics.height, FITTER_PIXELS,
+                                  self.depth_stride)
+            self._projector = DepthProjector(intrinsics, stride=stride)
 
     def _frame(self, index: int, log_time: int, raw: bytes | memoryview, msgtype: str,
                start: float) -> Frame | BadFrame:

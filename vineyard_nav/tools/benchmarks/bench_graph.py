@@ -38,15 +38,17 @@ class GraphCase:
     rate: float
     frames_per_second_target: float | None = None
     p95_target_ms: float | None = None
-    depth_stride: int = 1  # the nodes' depth_stride: every n-th pixel of each row and column
+    # The nodes' depth_stride: every n-th pixel of each row and column; 0, their default,
+    # derives it from the resolution (2 for the row detector, 3 for the guard at 848x480).
+    depth_stride: int = 0
 
 
 CASES = (
     GraphCase("cloud 424x240 15 Hz (baseline)", "cloud", 424, 240, 15.0),
     GraphCase("cloud 848x480 30 Hz", "cloud", 848, 480, 30.0, 25.0, 50.0),
     GraphCase("depth 848x480 30 Hz", "depth", 848, 480, 30.0, 29.0, 33.0),
-    # The same default stream read at every second pixel: 424x240 density, no driver change.
-    GraphCase("depth 848x480 30 Hz stride 2", "depth", 848, 480, 30.0, 29.0, 33.0, 2),
+    # The same stream decoded whole by both nodes: what the derived stride saves.
+    GraphCase("depth 848x480 30 Hz stride 1", "depth", 848, 480, 30.0, None, None, 1),
 )
 # The nodes that publish diagnostics (the others are only looked for in the graph).
 DIAGNOSED_NODES = ("row_detector", "nmpc_controller", "supervisor")

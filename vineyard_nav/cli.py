@@ -153,10 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
                           help="families for --randomised (default: all)")
     evaluate.add_argument("--max-row-length", type=float, default=None, metavar="M",
                           help="cut drawn rows to this length [m] (quick runs)")
-    evaluate.add_argument("--speed", type=float, default=None, metavar="V_MAX",
+    evaluate.add_argument("--speed", type=float, nargs="+", default=None, metavar="V_MAX",
                           help="v_max [m/s] with the horizon, guard range and row-end coast "
-                               "it implies (config/jackal_fast.yaml at 1.0); default: the "
-                               "config's 0.4")
+                               "it implies (config/jackal_fast.yaml at 1.0); several (--speed "
+                               "1.0 0.4) run each world and seed at each speed and print one "
+                               "table; default: the config's 0.4")
     evaluate.set_defaults(handler=_eval)
 
     replay = commands.add_parser("replay", help="replay a recorded bag")

@@ -3,14 +3,11 @@
 import array
 
 import numpy as np
-import pytest
 from sensor_msgs.msg import PointCloud2, PointField
 
 from vineyard_nav.core.cloud_codec import FLOAT32, decode_cloud
 from vineyard_nav.core.collision_guard import CollisionGuardConfig
 from vineyard_nav.core.pixel_stride import FITTER_PIXELS, pixel_stride, strided_pixels
-
-pytestmark = pytest.mark.unit
 
 
 def test_the_fitter_reads_848x480_as_the_424x240_it_is_tuned_on():

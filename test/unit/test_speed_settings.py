@@ -64,3 +64,17 @@ def test_the_lockstep_overrides_match_the_node_parameters():
     assert overrides["max_linear_speed"] == parameters["/**"]["max_linear_speed"]
     assert overrides["nmpc"]["horizon"] == parameters["/**/nmpc_controller"]["horizon"]
     assert overrides["supervisor"]["exit_speed"] == parameters["/**/supervisor"]["exit_speed"]
+
+
+def test_several_speeds_are_one_eval_run_with_the_speed_in_each_row():
+    from vineyard_nav.cli import build_parser
+    from vineyard_nav.tools.evaluation.evaluate import _speeds, speed_label
+
+    arguments = build_parser().parse_args(["eval", "--speed", "1.0", "0.4"])
+    speeds = _speeds(arguments.speed)
+    assert speeds == (1.0, 0.4)
+    assert [speed_label("straight_1p5", v, speeds) for v in speeds] == [
+        "straight_1p5 @ 1 m/s", "straight_1p5 @ 0.4 m/s"]
+    single = _speeds(build_parser().parse_args(["eval", "--speed", "1.0"]).speed)
+    assert speed_label("straight_1p5", 1.0, single) == "straight_1p5"
+    assert _speeds(build_parser().parse_args(["eval"]).speed) == (None,)

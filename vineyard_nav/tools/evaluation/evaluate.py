@@ -85,27 +85,42 @@ class SuiteRuns:
     baseline: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
 
+def speed_label(name: str, speed: float | None, speeds: tuple[float | None, ...]) -> str:
+    """The scenario's row name: with several speeds in one run, the speed is part of it."""
+    if len(speeds) < 2:
+        return name
+    return f"{name} @ {speed:g} m/s" if speed is not None else f"{name} @ config"
+
+
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
-              baseline: bool = True, speed: float | None = None) -> SuiteRuns:
+              baseline: bool = True, speed: float | None = None,
+              speeds: tuple[float | None, ...] | None = None) -> SuiteRuns:
     """Each scenario over seeds through the live node graph, or in simulated lock-step; with
     baseline, the naive baseline right after ours on the same world and seed; speed: a
-    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4."""
+    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4.
+
+    speeds: several v_max in one run, each scenario's row named with its speed; the speeds
+    of one world and seed run one after the other, so they share the machine's load.
+    """
     suite = SuiteRuns()
+    speeds = tuple(speeds) if speeds else (speed,)
     controllers = ("nmpc", "baseline") if baseline else ("nmpc",)
-    runs = [(name, seed, controller) for name in scenarios for seed in range(seeds)
-            for controller in controllers]
+    runs = [(name, seed, v_max, controller) for name in scenarios for seed in range(seeds)
+            for v_max in speeds for controller in controllers]
     with tqdm(runs, desc="eval", unit="run") as bar:
-        for name, seed, controller in bar:
-            bar.set_postfix_str(f"{name} seed {seed} {controller}")
-            outcome, metrics = run_controller(name, seed, controller, output, lockstep,
-                                              speed)
+        for name, seed, v_max, controller in bar:
+            label = speed_label(name, v_max, speeds)
+            bar.set_postfix_str(f"{label} seed {seed} {controller}")
+            directory = output if len(speeds) < 2 else output / f"speed_{v_max}"
+            outcome, metrics = run_controller(name, seed, controller, directory, lockstep,
+                                              v_max)
             rows = suite.baseline if controller == "baseline" else suite.ours
-            rows.setdefault(name, []).append(metrics)
+            rows.setdefault(label, []).append(metrics)
             if "turn_times" in metrics:  # a multi-row mission: per lane and turn
                 from vineyard_nav.tools.evaluation.multirow import describe_multirow
 
-                tqdm.write(describe_multirow(f"{name} seed {seed} {controller}", metrics))
-            tqdm.write(f"{name} seed {seed} {controller}: {outcome}, MAE "
+                tqdm.write(describe_multirow(f"{label} seed {seed} {controller}", metrics))
+            tqdm.write(f"{label} seed {seed} {controller}: {outcome}, MAE "
                        f"{metrics['mae']:.3f} m, v_avg {metrics['v_avg']:.3f}")
     return suite
 
@@ -153,11 +168,12 @@ def main(arguments: argparse.Namespace) -> int:
         return _randomised(arguments, output, lockstep, started)
     scenarios = arguments.scenarios or SUITE
     baseline = getattr(arguments, "baseline", True)
-    speed = getattr(arguments, "speed", None)
+    speeds = _speeds(getattr(arguments, "speed", None))
     suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline,
-                      speed=speed)
-    if speed is not None:
-        print(f"v_max {speed} m/s with the settings it implies (core.speed_settings)")
+                      speeds=speeds)
+    if speeds != (None,):
+        given = ", ".join(f"{v:g}" for v in speeds if v is not None)
+        print(f"v_max {given} m/s with the settings each implies (core.speed_settings)")
     comparisons = compare_all(suite.ours, suite.baseline) if baseline else None
     print(format_table(suite.ours, baseline=suite.baseline if baseline else None,
                        comparisons=comparisons))
@@ -172,6 +188,15 @@ def main(arguments: argparse.Namespace) -> int:
     print(f"wrote {output / 'suite.json'} in {output} ({time.monotonic() - started:.0f} s)")
     ok = all(run["success"] for runs in suite.ours.values() for run in runs)
     return 0 if ok else 1
+
+
+def _speeds(given) -> tuple[float | None, ...]:
+    """--speed as a tuple: none given is the config's own (None); one number or several."""
+    if given is None:
+        return (None,)
+    if isinstance(given, int | float):
+        return (float(given),)
+    return tuple(float(v) for v in given) or (None,)
 
 
 def _randomised(arguments: argparse.Namespace, output: Path, lockstep: bool,

@@ -40,6 +40,7 @@ from std_srvs.srv import Trigger
 
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -202,10 +203,13 @@ class SupervisorNode(GraphNode):
                                          event_callbacks=external_subscription_events())
         # The guard reads the raw sensor itself: it must not depend on the row detector. It
         # thins every frame to guard_max_points anyway, so a large one is decoded at the
-        # pixel stride that leaves that many (3 at 848x480), not whole.
+        # pixel stride that leaves that many (3 at 848x480), not whole; and while nothing is
+        # near it observes a camera faster than 15 Hz at 15 Hz (core.guard_frame_rate).
+        self.guard_frame_rate = GuardFrameRate()
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
                                   colour=values[GUARD_PREFIX + "traversable_vegetation"],
-                                  budget=self.guard.config.max_points)
+                                  budget=self.guard.config.max_points,
+                                  admit=self._admit_sensor_frame)
         subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
@@ -294,6 +298,11 @@ class SupervisorNode(GraphNode):
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _admit_sensor_frame(self, header) -> bool:
+        nothing_near = at_ease(self.forwarder.last_decision, self.guard.config,
+                               self.forwarder.limits.linear_max)
+        return self.guard_frame_rate.admit(stamp_seconds(header.stamp), nothing_near)
 
     def _on_sensor_frame(self, frame: SensorFrame) -> None:
         """The guard's own view of the raw sensor (whatever the row detector makes of it)."""
@@ -501,6 +510,7 @@ class SupervisorNode(GraphNode):
             "motion_source": ("odometry" if self.odometer.odometry_fresh(now)
                               else "commands"),
             "odometry_rejected": self.odometer.rejected,
+            "guard_frames_skipped": self.guard_frame_rate.skipped,
         }
 
 

@@ -72,12 +72,15 @@ class SensorInput:
     values: the node's parameters; reads input, cloud_topic, depth_topic,
     compressed_depth_topic (for input compressed_depth), camera_info_topic, depth_stride,
     qos_reliability and qos_depth. budget: the pixels the consumer needs of a frame, from
-    which a depth_stride of 0 is derived (core.pixel_stride).
+    which a depth_stride of 0 is derived (core.pixel_stride). admit: given a frame's header
+    before it is decoded, False skips it (the collision guard at a camera faster than it
+    needs, core.guard_frame_rate); None takes every frame.
     """
 
     def __init__(self, node, values: dict[str, Any], on_frame: Callable[[SensorFrame], None],
                  on_reject: Callable[[Any, str], None], colour: bool = False,
-                 callback_group=None, budget: int = FITTER_PIXELS) -> None:
+                 callback_group=None, budget: int = FITTER_PIXELS,
+                 admit: Callable[[Any], bool] | None = None) -> None:
         self.node = node
         self.on_frame = on_frame
         self.on_reject = on_reject
@@ -85,6 +88,7 @@ class SensorInput:
         self.kind = values["input"]
         self.configured_stride = int(values.get("depth_stride", 0))
         self.budget = int(budget)
+        self.admit = admit
         self.stride = max(self.configured_stride, 1)  # the depth image's, set by CameraInfo
         self.camera_info: Intrinsics | None = None
         self.projector: DepthProjector | None = None
@@ -108,6 +112,8 @@ class SensorInput:
                                      callback_group=callback_group)
 
     def _on_cloud(self, message: PointCloud2, info: dict) -> None:
+        if self.admit is not None and not self.admit(message.header):
+            return
         try:
             stride = pixel_stride(int(message.width), int(message.height), self.budget,
                                   self.configured_stride)
@@ -149,6 +155,8 @@ class SensorInput:
         """Decode (cheap next to the fit) and back-project one depth frame of either kind."""
         if self.projector is None:
             self.on_reject(message.header, f"no CameraInfo received yet for the {what}")
+            return
+        if self.admit is not None and not self.admit(message.header):
             return
         try:
             points = self.projector.points(metres(message))

@@ -7,7 +7,12 @@ from sensor_msgs.msg import PointCloud2, PointField
 
 from vineyard_nav.core.cloud_codec import FLOAT32, decode_cloud
 from vineyard_nav.core.collision_guard import CollisionGuardConfig
-from vineyard_nav.core.pixel_stride import FITTER_PIXELS, pixel_stride, strided_pixels
+from vineyard_nav.core.pixel_stride import (
+    FITTER_PIXELS,
+    pixel_stride,
+    point_stride,
+    strided_pixels,
+)
 
 
 def test_the_fitter_reads_848x480_as_the_424x240_it_is_tuned_on():
@@ -60,8 +65,18 @@ def test_a_strided_decode_reads_every_nth_pixel_of_each_row_and_column():
     np.testing.assert_array_equal(cloud.packed_rgb, indices[finite])
 
 
-def test_an_unorganised_cloud_is_read_whole_whatever_the_stride():
-    message, _ = _organised_cloud(1, 30)
+def test_an_unorganised_cloud_is_read_at_every_nth_point():
+    message, xyz = _organised_cloud(1, 30)
     cloud = decode_cloud(message, stride=3)
-    assert cloud.total_points == 30
-    assert len(cloud.xyz) == 29  # all but the one NaN point
+    expected = xyz.reshape(-1, 3)[::3]
+    assert cloud.total_points == 10
+    np.testing.assert_array_equal(cloud.xyz, expected[np.isfinite(expected).all(axis=1)])
+
+
+def test_the_stride_over_an_unorganised_cloud_keeps_the_budget():
+    budget = CollisionGuardConfig().max_points
+    assert point_stride(349_000, budget) == 8  # a D455 848x480 default (unordered) cloud
+    assert 349_000 // point_stride(349_000, budget) >= budget
+    assert point_stride(349_000, FITTER_PIXELS) == 3
+    assert point_stride(29_000, FITTER_PIXELS) == 1  # a VLP-16 sweep: all of it
+    assert point_stride(349_000, FITTER_PIXELS, configured=2) == 4

@@ -163,16 +163,16 @@ def decode_cloud(message: Any, with_colour: bool = False,
 
     packed_colour keeps the colour as packed uint32 (one strided copy, no unpacking) for
     consumers that decode the colour of a few points only. stride reads every stride-th
-    pixel of each row and column of an organised cloud (core.pixel_stride), before any
-    copy; an unorganised cloud (a lidar sweep) is read whole. total_points counts the
-    pixels read.
+    pixel of each row and column of an organised cloud, every stride-th point of an
+    unorganised one (core.pixel_stride), before any copy. total_points counts the points
+    read.
     """
     if stride < 1:
         raise ValueError(f"stride must be at least 1, got {stride}")
     view = structured_view(message)
     _require_xyz(view)
-    if stride > 1 and view.ndim == 2 and view.shape[0] > 1:
-        view = view[::stride, ::stride]
+    if stride > 1 and view.ndim == 2:
+        view = view[::stride, ::stride] if view.shape[0] > 1 else view[:, ::stride]
     xyz = _packed_float32_xyz(view)
     if xyz is None:
         dtype = np.result_type(*(view.dtype[a] for a in "xyz"))

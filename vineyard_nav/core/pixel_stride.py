@@ -31,6 +31,19 @@ def pixel_stride(width: int, height: int, budget: int, configured: int = 0) -> i
     return int(min(max(math.floor(math.sqrt(width * height / budget)), 1), MAX_STRIDE))
 
 
+def point_stride(points: int, budget: int, configured: int = 0) -> int:
+    """The stride over an unorganised cloud's points (realsense2_camera's default cloud,
+    a lidar sweep): every n-th point in the driver's order, so that at least `budget`
+    remain; a configured pixel stride n reads every n*n-th. The collision guard takes
+    every n-th point of a frame above its budget anyway: decoding only those is the same
+    view for less work."""
+    if configured >= 1:
+        return int(configured) ** 2
+    if points <= 0 or budget <= 0:
+        return 1
+    return int(min(max(points // budget, 1), MAX_STRIDE * MAX_STRIDE))
+
+
 def strided_pixels(width: int, height: int, stride: int) -> int:
     """Pixels a stride along both axes reads from a width x height frame."""
     return len(range(0, width, stride)) * len(range(0, height, stride))

@@ -24,7 +24,13 @@ from vineyard_nav.core.depth import (
     depth_image_metres,
     origin_free,
 )
-from vineyard_nav.core.pixel_stride import FITTER_PIXELS, MAX_STRIDE, pixel_stride, strided_pixels
+from vineyard_nav.core.pixel_stride import (
+    FITTER_PIXELS,
+    MAX_STRIDE,
+    pixel_stride,
+    point_stride,
+    strided_pixels,
+)
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
 
@@ -60,9 +66,10 @@ SENSOR_INPUT = (
                   "CameraInfo of the depth image."),
     ParameterSpec("depth_stride", 0,
                   "Read every n-th pixel of each row and column of a depth image or an "
-                  "organised cloud (1 = all); 0 derives it from the resolution: the row "
-                  "detector reads 848x480 as the 424x240 it is tuned on, the collision guard "
-                  "down to guard_max_points.", 0, MAX_STRIDE),
+                  "organised cloud, every n*n-th point of an unorganised one (1 = all); 0 "
+                  "derives it from the size: the row detector reads 848x480 as the 424x240 "
+                  "it is tuned on, the collision guard down to guard_max_points.",
+                  0, MAX_STRIDE),
 )
 
 
@@ -115,8 +122,10 @@ class SensorInput:
         if self.admit is not None and not self.admit(message.header):
             return
         try:
-            stride = pixel_stride(int(message.width), int(message.height), self.budget,
-                                  self.configured_stride)
+            width, height = int(message.width), int(message.height)
+            stride = (pixel_stride(width, height, self.budget, self.configured_stride)
+                      if height > 1 else
+                      point_stride(width, self.budget, self.configured_stride))
             cloud = decode_cloud(message, packed_colour=self.colour, stride=stride)
         except ValueError as error:
             self.on_reject(message.header, f"malformed cloud: {error}")

@@ -24,6 +24,8 @@ from typing import Any
 
 from tqdm import tqdm
 
+from vineyard_nav.tools.benchmarks.frame_costs import bench_frame_costs, format_frame_costs
+
 STAMP_OFFSET = 4  # after the CDR encapsulation header: Header.stamp (int32 sec, uint32 nsec)
 
 
@@ -334,9 +336,11 @@ def bench_graph(quick: bool = False, cases: tuple[GraphCase, ...] = CASES,
                 loaded, types = load_frames(recorded[key])
                 bar.set_postfix_str(f"playing {case.name}")
                 rows.append(run_case(case, loaded, types, duration, directory))
+        load_after = list(os.getloadavg())
+        costs = bench_frame_costs(cases, directory, recorded)
     return {"duration_s": duration, "recorded_frames": frames, "cpu_count": psutil.cpu_count(),
-            "load_average_before": list(load), "load_average_after": list(os.getloadavg()),
-            "rows": rows}
+            "load_average_before": list(load), "load_average_after": load_after,
+            "rows": rows, "frame_costs": costs}
 
 
 def format_graph(result: dict[str, Any]) -> str:
@@ -364,4 +368,7 @@ def format_graph(result: dict[str, Any]) -> str:
         f"[ms], queueing included; skip: ticks the publisher missed; drop: published, neither "
         f"fitted nor refused (lost from the depth-2 queue); targets: depth >= 29 fps and p95 "
         f"<= 33 ms, cloud >= 25 fps and p95 <= 50 ms at 848x480 30 Hz")
+    if result.get("frame_costs"):
+        lines += ["", "Where a frame's CPU goes (the same frames, no DDS):",
+                  format_frame_costs(result["frame_costs"])]
     return "\n".join(lines)

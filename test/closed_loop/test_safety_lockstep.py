@@ -31,6 +31,32 @@ def test_a_person_stepping_into_the_lane_is_never_touched_and_the_row_is_complet
     assert not result.metrics["collided"]
 
 
+def test_at_one_metre_per_second_a_person_standing_in_the_lane_is_waited_for():
+    """The scenario is timed for 0.4 m/s: the worker stands 1.1 m ahead of the bumper. At
+    1.0 m/s the same walk ends inside the braking distance, so the trigger moves back by
+    the extra 0.6 m the rover covers during the worker's 1.5 s walk: the same 1.1 m. The
+    rover stops for the worker, waits while they stand, and completes the row once they
+    have left."""
+    from vineyard_nav.core.speed_settings import lockstep_overrides, speed_settings
+
+    speed = 1.0
+    scenario = Scenario.from_yaml(scenario_file("person_steps_out"))
+    walk = 1.5  # seconds from the trigger to the worker standing on the centre line
+    scenario = dataclasses.replace(
+        scenario, start=dataclasses.replace(scenario.start, along=5.0),
+        people=tuple(dataclasses.replace(person, trigger_along=person.trigger_along
+                                         - walk * (speed - 0.4))
+                     for person in scenario.people))
+    result = run_lockstep(LockstepOptions(scenario=scenario,
+                                          **lockstep_overrides(speed_settings(speed))))
+    assert result.outcome == "goal_reached", describe(result)
+    assert result.metrics["min_person_clearance"] > 0.5, describe(result)
+    assert not result.metrics["collided"]
+    log = result.log  # from the first motion to the goal: a stop on the way is the wait
+    waited = (np.abs(log.linear) < 0.02) & (log.progress > 7.0) & (log.progress < 9.9)
+    assert np.count_nonzero(waited) * float(np.median(np.diff(log.time))) > 1.0
+
+
 def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
     result = run("sensor_blackout", start_along=9.0)
     assert result.outcome == "goal_reached", describe(result)

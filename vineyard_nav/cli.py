@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--scenario", default="straight_1p5")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--output", type=Path, default=Path("output/demo"))
-    demo.add_argument("--timeout", type=float, default=150.0, help="wall-clock limit [s]")
+    demo.add_argument("--timeout", type=float, default=None,
+                      help="wall-clock limit [s]; default 150 for each row of the mission")
     demo.add_argument("--lockstep", action="store_true",
                       help="the same core in simulated time, without DDS (multi-row "
                            "missions on a loaded machine)")

@@ -1,4 +1,5 @@
-"""`vineyard-nav demo`: the whole node graph driving the simulated rover down one row."""
+"""`vineyard-nav demo`: the whole node graph driving the simulated rover down one row, or
+through a block scenario's multi-row mission (with its top view)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import time
 
 from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
 from vineyard_nav.tools.evaluation.table import format_table
+
+ROW_TIMEOUT = 150.0  # [s] of wall clock for each row of the mission, its turn included
 
 
 def _progress_bar():
@@ -46,14 +49,20 @@ def lockstep_demo(arguments: argparse.Namespace) -> int:
 def main(arguments: argparse.Namespace) -> int:
     if getattr(arguments, "lockstep", False):
         return lockstep_demo(arguments)
+    from vineyard_nav.tools.evaluation.closed_loop import resolve_scenario
+    from vineyard_nav.tools.evaluation.multirow import describe_multirow, mission_settings
+
     started = time.monotonic()
+    rows = mission_settings(resolve_scenario(arguments.scenario, arguments.seed)).get(
+        "rows_to_traverse", 1)
+    timeout = arguments.timeout if arguments.timeout is not None else ROW_TIMEOUT * rows
     print(f"vineyard-nav demo: scenario {arguments.scenario}, seed {arguments.seed}; starting "
           "the simulator and the node graph (row_detector, nmpc_controller, "
           "fallback_controller, target_detector, target_approach, supervisor)", flush=True)
     bar, update = _progress_bar()
     try:
         result = run_closed_loop(ClosedLoopOptions(
-            scenario=arguments.scenario, seed=arguments.seed, timeout=arguments.timeout,
+            scenario=arguments.scenario, seed=arguments.seed, timeout=timeout,
             output=arguments.output, on_progress=update))
     finally:
         bar.close()
@@ -72,6 +81,9 @@ def main(arguments: argparse.Namespace) -> int:
           f"{metrics.get('pipeline_latency_p95_ms', float('nan')):.1f} ms (of it transport "
           f"p95 {metrics.get('transport_p95_ms', float('nan')):.1f} ms); row fit p95 "
           f"{metrics['fit_p95_ms']:.1f} ms, NMPC p95 {metrics['nmpc_p95_ms']:.1f} ms")
+    if rows > 1:
+        print(describe_multirow(result.scenario.name, metrics))
+        print(f"top view of the mission: {result.multirow_plot}")
     print(f"plot: {result.plot}\nmetrics: {arguments.output / 'metrics.json'}\n"
           f"node logs: {arguments.output / 'logs'}\n"
           f"wall time {time.monotonic() - started:.0f} s")

@@ -89,6 +89,7 @@ class ClosedLoopResult:
     world: Any
     events: list[tuple[float, str]] = field(default_factory=list)
     plot: Path | None = None
+    multirow_plot: Path | None = None  # the top view of a multi-row mission
 
 
 def resolve_scenario(scenario: str | Scenario, seed: int) -> Scenario:
@@ -218,12 +219,15 @@ def run_closed_loop(options: ClosedLoopOptions) -> ClosedLoopResult:
         if graph is not None:
             graph.stop()
         diagnostics = dict(monitor.diagnostics) if monitor is not None else {}
+        progress = list(monitor.progress) if monitor is not None else []
         for node in (simulator, monitor):
             if node is not None:
                 executor.remove_node(node)
         executor.shutdown()
         rclpy.try_shutdown(context=context)
     result = _evaluate(scenario, simulator, diagnostics, events)
+    if mission_settings(scenario).get("rows_to_traverse", 1) > 1:
+        _add_multirow(result, simulator, progress, output)
     _write(result, output)
     if simulator is not None:
         simulator.destroy_node()
@@ -356,6 +360,32 @@ def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopR
     commands = np.array(simulator.command_log, dtype=float).reshape(-1, 3)
     return ClosedLoopResult(scenario, metrics, log, simulator.outcome, diagnostics, samples,
                             commands, simulator.world, events)
+
+
+def _add_multirow(result: ClosedLoopResult, simulator, progress: list, output: Path) -> None:
+    """The multi-row measures and top view, from the ground truth and supervisor/progress
+    (its receipt times moved onto the simulator's clock)."""
+    from vineyard_nav.supervision.context import SupervisorConfig
+    from vineyard_nav.tools.evaluation.multirow import (
+        from_progress,
+        multirow_metrics,
+        plot_multirow,
+    )
+
+    config = SupervisorConfig(**mission_settings(result.scenario))
+    on_simulator_clock = [(received - simulator.started, message)
+                          for received, message in progress]
+    trace, record = from_progress(result.samples, on_simulator_clock, config)
+    ended = result.events[-1][1] if result.events else ""
+    outcome = ("collision" if result.outcome == "collision" else
+               "goal_reached" if ended == "mission complete" else
+               "turn_failed" if ended == "mission failed" else ended or "timeout")
+    result.outcome = outcome
+    result.metrics.update(multirow_metrics(result.world, trace, record, outcome))
+    result.metrics["success"] = bool(result.metrics["success"])
+    result.multirow_plot = plot_multirow(
+        output, result.world, trace, record,
+        f"{result.scenario.name} seed {result.scenario.seed}: {outcome} (DDS)")
 
 
 def ground_truth_log(world, rover, outcome: str, goal_time: float | None) -> RunLog:

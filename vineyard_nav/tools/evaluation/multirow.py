@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.supervision.context import SupervisorContext
+from vineyard_nav.supervision.context import SupervisorConfig, SupervisorContext
 
 ENTRY_DEPTH = 2.0  # [m] into a new lane where its entry is judged
 STOP_WITHIN = 4.0  # [m] past the last row's end the mission must have stopped
@@ -57,9 +57,55 @@ class MultiRowTrace:
         self.row.append(context.row_index)
         self.phase.append(context.headland_phase().value)
 
+    def add_sample(self, time: float, x: float, y: float, yaw: float, row: int,
+                   phase: str) -> None:
+        for name, value in (("time", time), ("x", x), ("y", y), ("yaw", yaw), ("row", row),
+                            ("phase", phase)):
+            getattr(self, name).append(value)
+
     def arrays(self) -> dict[str, np.ndarray]:
         return {name: np.asarray(getattr(self, name)) for name in
                 ("time", "x", "y", "yaw", "row", "phase")}
+
+
+@dataclass
+class MissionRecord:
+    """What the metrics need of a mission, read off supervisor/progress over DDS (the
+    lock-step loop hands its SupervisorContext, which has the same fields)."""
+
+    config: SupervisorConfig
+    rows_done: int = 0
+    mission_failed: str = ""
+    turn_times: list[tuple[float, float]] = field(default_factory=list)
+    turn_reports: list[Any] = field(default_factory=list)
+
+
+def from_progress(samples: np.ndarray, progress: list[tuple[float, dict[str, Any]]],
+                  config: SupervisorConfig) -> tuple[MultiRowTrace, MissionRecord]:
+    """The simulator's ground-truth samples (time on progress's clock), each with the row
+    and phase of the last supervisor/progress message before it, and the mission's turns:
+    from each phase change out of in_row to the next one back."""
+    record, trace = MissionRecord(config), MultiRowTrace()
+    times = np.array([time for time, _ in progress], dtype=float)
+    turn_began: float | None = None
+    previous = "in_row"
+    for time, message in progress:
+        phase = str(message.get("phase", "in_row"))
+        if previous == "in_row" and phase not in ("in_row", "failed"):
+            turn_began = time
+        elif phase == "in_row" and previous != "in_row" and turn_began is not None:
+            record.turn_times.append((turn_began, time))
+            turn_began = None
+        previous = phase
+        record.rows_done = int(message.get("rows_done", record.rows_done))
+        record.mission_failed = str(message.get("mission_failed", "") or "")
+    for sample in samples:
+        index = int(np.searchsorted(times, sample["time"], side="right")) - 1
+        message = progress[index][1] if index >= 0 else {}
+        trace.add_sample(float(sample["time"]), float(sample["x"]), float(sample["y"]),
+                         float(sample["yaw"]), int(message.get("row_index", 0)),
+                         str(message.get("phase", "in_row")))
+    return trace, record
 
 
 def planned_lanes(config) -> list[int]:
@@ -118,7 +164,7 @@ def _turn_depths(world, trace: dict[str, np.ndarray], lanes: list[int]) -> list[
     return depths
 
 
-def multirow_metrics(world, trace: MultiRowTrace, context: SupervisorContext,
+def multirow_metrics(world, trace: MultiRowTrace, context: SupervisorContext | MissionRecord,
                      outcome: str) -> dict[str, Any]:
     arrays = trace.arrays()
     lanes = planned_lanes(context.config)
@@ -187,8 +233,8 @@ PHASE_COLOURS = {"in_row": "#1f5fbf", "exiting": "#9467bd", "turning": "#d62728"
                  "crossing": "#ff7f0e", "entering": "#2ca02c", "failed": "black"}
 
 
-def plot_multirow(directory: Path, world, trace: MultiRowTrace, context: SupervisorContext,
-                  title: str) -> Path:
+def plot_multirow(directory: Path, world, trace: MultiRowTrace,
+                  context: SupervisorContext | MissionRecord, title: str) -> Path:
     """Top view of the whole run: every row, the headland boundaries, the path by phase."""
     import matplotlib
 

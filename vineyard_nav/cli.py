@@ -153,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--families", nargs="*", default=None,
                           help="families for --randomised (default: all)")
     evaluate.add_argument("--max-row-length", type=float, default=None, metavar="M",
-                          help="cut drawn rows to this length [m] (quick runs)")
+                          help="cut rows, drawn or the scenarios', to this length [m]")
     evaluate.add_argument("--speed", type=float, default=None, metavar="V_MAX",
                           help="v_max [m/s] with the horizon, guard range and row-end coast "
                                "it implies (config/jackal_fast.yaml at 1.0); default: the "

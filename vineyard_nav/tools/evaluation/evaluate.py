@@ -6,12 +6,13 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
 from vineyard_nav.tools.evaluation.comparison import compare_all, summary
@@ -85,11 +86,23 @@ class SuiteRuns:
     baseline: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
 
+def shortened(name: str, max_row_length: float | None) -> str | Scenario:
+    """The named scenario, its rows cut to max_row_length [m] when they are longer."""
+    if max_row_length is None:
+        return name
+    scenario = Scenario.from_yaml(scenario_file(name))
+    if scenario.row.length <= max_row_length:
+        return name
+    return replace(scenario, row=replace(scenario.row, length=max_row_length))
+
+
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
-              baseline: bool = True, speed: float | None = None) -> SuiteRuns:
+              baseline: bool = True, speed: float | None = None,
+              max_row_length: float | None = None) -> SuiteRuns:
     """Each scenario over seeds through the live node graph, or in simulated lock-step; with
     baseline, the naive baseline right after ours on the same world and seed; speed: a
-    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4."""
+    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4;
+    max_row_length: rows cut to this length [m] for a quick run."""
     suite = SuiteRuns()
     controllers = ("nmpc", "baseline") if baseline else ("nmpc",)
     runs = [(name, seed, controller) for name in scenarios for seed in range(seeds)
@@ -97,8 +110,8 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
     with tqdm(runs, desc="eval", unit="run") as bar:
         for name, seed, controller in bar:
             bar.set_postfix_str(f"{name} seed {seed} {controller}")
-            outcome, metrics = run_controller(name, seed, controller, output, lockstep,
-                                              speed)
+            outcome, metrics = run_controller(shortened(name, max_row_length), seed,
+                                              controller, output, lockstep, speed)
             rows = suite.baseline if controller == "baseline" else suite.ours
             rows.setdefault(name, []).append(metrics)
             if "turn_times" in metrics:  # a multi-row mission: per lane and turn
@@ -155,7 +168,7 @@ def main(arguments: argparse.Namespace) -> int:
     baseline = getattr(arguments, "baseline", True)
     speed = getattr(arguments, "speed", None)
     suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline,
-                      speed=speed)
+                      speed=speed, max_row_length=getattr(arguments, "max_row_length", None))
     if speed is not None:
         print(f"v_max {speed} m/s with the settings it implies (core.speed_settings)")
     comparisons = compare_all(suite.ours, suite.baseline) if baseline else None

@@ -120,19 +120,44 @@ def test_a_missing_lane_stops_the_mission_with_the_reason():
     assert rover.context.progress()["mission_failed"]
 
 
-def test_emergency_stop_and_stop_hold_the_turn_and_start_begins_a_new_mission():
+def test_emergency_stop_and_stop_hold_the_turn_and_start_resumes_it():
     rover = Rover(rows_to_traverse=2)
     rover.to_row_end()
     for _ in range(40):
         rover.tick(RowStatus.NEAR_PERPENDICULAR)
-    assert rover.context.headland.active
-    rover.context.emergency_stop = True
+    context = rover.context
+    assert context.headland.active
+    phase, pose = context.headland_phase(), context.headland.pose
+    context.emergency_stop = True
     assert rover.tick(RowStatus.NEAR_PERPENDICULAR).source is Source.NONE
-    rover.context.emergency_stop = False  # still latched until start: the turn is held
-    rover.context.stop()
+    context.emergency_stop = False  # still latched until start: the turn is held
+    context.stop()
     assert rover.tick(RowStatus.NEAR_PERPENDICULAR).source is Source.NONE
+    assert context.headland.pose == pose  # nothing moved while held
+    context.start()
+    assert context.headland_phase() is phase and context.rows_done == 1
+    decision = rover.tick(RowStatus.NEAR_PERPENDICULAR)
+    assert decision.source is Source.HEADLAND, decision
+    rover.to_entry()
+    for _ in range(10):
+        if rover.tick(lane=(True, 0.0, 0.0)).source is Source.NMPC:
+            break
+    assert context.row_index == 1 and context.row_travelled() < 0.5
+
+
+def test_a_start_after_a_failed_turn_begins_a_new_mission():
+    rover = Rover(rows_to_traverse=2, search_distance=0.0, search_sweep_deg=0.0,
+                  search_wait_frames=1)
+    rover.to_row_end()
+    rover.to_entry()
+    for _ in range(100):
+        rover.tick(RowStatus.NO_ROW, lane=(False, None, None))
+        if rover.context.mission_failed:
+            break
+    assert rover.context.mission_failed
     rover.context.start()
     assert not rover.context.headland.active and rover.context.rows_done == 0
+    assert not rover.context.mission_failed
     assert rover.tick().source is Source.NMPC
 
 
@@ -158,3 +183,48 @@ def test_a_row_end_seen_far_ahead_does_not_send_the_rover_past_the_blind_coast()
     assert context.headland.report.row_end_ahead <= 0.0
     assert context.headland._exit_x <= (context.config.headland_turn_radius
                                          + context.config.headland_margin)
+
+
+def test_a_hedge_read_as_more_row_still_turns_within_a_row_width_of_the_lost_view():
+    """The last trusted fits rest on the end plants and on the hedge beyond them, then the
+    view turns near-perpendicular (the hedge across it) for longer than
+    headland_heading_travel. The coast drives straight, so it is not handed to the
+    fallback, and it does not run on into the headland: the row's last plants leave the
+    view within about a row width of its end."""
+    rover = Rover(rows_to_traverse=2)
+    context = rover.context
+    context.row_width, context.row_widths = 2.0, [2.0] * 20
+    for _ in range(150):
+        rover.tick(extent=(0.5, 5.5))
+    lost_at = context.travelled
+    for _ in range(400):
+        decision = rover.tick(RowStatus.NEAR_PERPENDICULAR)
+        assert decision.source in (Source.COAST, Source.HEADLAND), decision
+        if decision.source is Source.HEADLAND:
+            break
+    assert decision.source is Source.HEADLAND, decision
+    reach = 2.0 + context.config.row_end_reach
+    assert context.travelled - lost_at <= reach + 0.05
+    assert context.headland.report.row_end_ahead <= 0.05
+
+
+def test_a_turn_the_guard_holds_at_a_standstill_stops_with_the_reason():
+    """An obstacle across the crossing: the guard zeroes every move, the turn fails after
+    headland_blocked_timeout instead of waiting for ever; a move let through resets it."""
+    rover = Rover(rows_to_traverse=2, headland_blocked_timeout=2.0)
+    rover.to_row_end()
+    context = rover.context
+    for _ in range(10):
+        rover.tick(RowStatus.NEAR_PERPENDICULAR)
+        context.note_forwarded((0.25, 0.0), (0.0, 0.0), rover.now)
+    context.note_forwarded((0.25, 0.0), (0.25, 0.0), rover.now)  # the way cleared a moment
+    for _ in range(int(1.9 / DT)):
+        rover.tick(RowStatus.NEAR_PERPENDICULAR)
+        context.note_forwarded((0.25, 0.0), (0.0, 0.0), rover.now)
+    assert context.headland.active and not context.mission_failed
+    for _ in range(5):
+        decision = rover.tick(RowStatus.NEAR_PERPENDICULAR)
+        context.note_forwarded((0.25, 0.0), (0.0, 0.0), rover.now)
+    decision = rover.tick(RowStatus.NEAR_PERPENDICULAR)
+    assert decision.behaviour == "mission failed" and decision.source is Source.NONE
+    assert "collision guard" in context.mission_failed

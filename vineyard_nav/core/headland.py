@@ -167,6 +167,14 @@ class HeadlandTurn:
         self.phase = HeadlandPhase.EXITING
         self._note_depth()
 
+    def fail(self, reason: str) -> None:
+        """Give up the turn (the way stays blocked): stopped, with the reason."""
+        if self.active:
+            self.phase = HeadlandPhase.FAILED
+            self._moves = []
+            if self.report is not None:
+                self.report.reason = reason
+
     def cancel(self) -> None:
         """Back in the row (an explicit start or stop): no turn is under way."""
         self.phase = HeadlandPhase.IN_ROW

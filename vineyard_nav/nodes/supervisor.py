@@ -420,6 +420,8 @@ class SupervisorNode(GraphNode):
         driving = running and self.state.decision.source is not Source.NONE
         sent_at = self._ros_now()
         forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
+        self.state.note_forwarded((linear, angular), (forwarded.linear, forwarded.angular),
+                                  self._now())
         self.state.travelled = self.forwarder.travelled
         if self.last_motion_time is not None and sent_at > self.last_motion_time:
             self.state.note_motion(self.forwarder.odometer.motion(self.last_motion_time,

@@ -83,10 +83,10 @@ class ExitRow(py_trees.behaviour.Behaviour):
         if context.coast_start is None:
             context.coast_start = context.travelled
         coasted = context.travelled - context.coast_start
-        # With rows to go, past the row end the last fit saw is out of the row: the turn's
-        # own exit drive takes over from there, so the coast does not eat headland depth.
-        if context.rows_remaining() and (coasted >= context.exit_distance() or (
-                context.row_seen_until is not None and context.row_end_ahead() <= 0.0)):
+        # With rows to go, past the row end is out of the row: the turn's own exit drive
+        # takes over from there, so the coast does not eat headland depth.
+        if context.rows_remaining() and (coasted >= context.exit_distance()
+                                         or context.row_end_left(coasted) <= 0.0):
             context.begin_turn(coasted)
             context.decision = Decision("headland turn", Source.HEADLAND,
                                         f"row {context.rows_done} done: turning "

@@ -54,6 +54,7 @@ class Command:
     received: float
 
 
+HELD_SPEED = 0.02  # [m/s, rad/s] a command below this in both is a standstill
 MAX_ROW_WIDTHS = 600  # the last 40 s of fits at 15 Hz: the crossing's width is their median
 
 
@@ -129,6 +130,13 @@ class SupervisorConfig:
         2.5, "The rover's centre never drives further than this [m] past the row end before "
         "it turns: keep it below the headland's depth minus the rover's half length.",
         minimum=0.3, maximum=20.0)
+    row_end_reach: float = setting(
+        0.8, "At a lost view the row ends at most the last row width plus this [m] ahead, "
+        "whatever a fit resting on the headland's hedge or fence said: shorter pivots before "
+        "the last plants of a row lost early (a curve), longer drives deeper into the headland "
+        "when the hedge was read as more row; re-measure with `vineyard-nav eval --lockstep "
+        "--seeds 3 --no-baseline --scenarios turn_left_2m curved_block`.",
+        minimum=0.0, maximum=10.0)
     headland_turn_radius: float = setting(
         0.6, "The footprint's pivot circle [m] (half its diagonal: Jackal 0.33, Husky 0.6): "
         "the pivot starts this plus headland_margin past the row end.",
@@ -167,6 +175,10 @@ class SupervisorConfig:
     search_wait_frames: int = setting(
         8, "Frames without the expected lane (at rest) before the next search step.",
         minimum=1, maximum=100)
+    headland_blocked_timeout: float = setting(
+        10.0, "A headland move the collision guard holds at a standstill this long [s] (an "
+        "obstacle in the crossing or the lane's entrance) stops the turn and reports it; "
+        "shorter gives up on a person walking past.", minimum=1.0, maximum=300.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the first field outside its setting."""
@@ -223,6 +235,7 @@ class SupervisorContext:
     turn_started: float | None = None
     row_widths: list[float] = field(default_factory=list)  # this row's two-sided fits [m]
     turn_reports: list[TurnReport] = field(default_factory=list)
+    headland_held_since: float | None = None  # when the guard began holding a turn's move
 
     def __post_init__(self) -> None:
         self.headland = self.config.headland_turn()
@@ -268,12 +281,40 @@ class SupervisorContext:
         if self.headland is not None:
             self.headland.advance(motion)
 
+    def note_forwarded(self, wanted: tuple[float, float], sent: tuple[float, float],
+                       now: float) -> None:
+        """What the turn asked for and what the guard let through: a move held at a
+        standstill for headland_blocked_timeout fails the turn, so it never waits forever."""
+        turn = self.headland
+        moving = abs(wanted[0]) > HELD_SPEED or abs(wanted[1]) > HELD_SPEED
+        held = (abs(sent[0]) < HELD_SPEED and abs(sent[1]) < HELD_SPEED)
+        if not (turn.active and self.started and self.decision.source is Source.HEADLAND
+                and moving and held):
+            self.headland_held_since = None
+            return
+        if self.headland_held_since is None:
+            self.headland_held_since = now
+        if now - self.headland_held_since >= self.config.headland_blocked_timeout:
+            turn.fail(f"{turn.phase.value} move held by the collision guard for "
+                      f"{self.config.headland_blocked_timeout:g} s (an obstacle in the way): "
+                      "stopped")
+            self.headland_held_since = None
+
     def row_end_ahead(self) -> float:
         """Where the row ends ahead of the rover [m] by the last trusted fit and the travel
         since; 0 (here) when no fit saw it."""
         if self.row_seen_until is None:
             return 0.0
         return self.row_seen_until - (self.travelled - self.row_seen_travelled)
+
+    def row_end_left(self, coasted: float) -> float:
+        """How far ahead the row still ends [m], `coasted` metres after the view was lost:
+        where the last trusted fit saw it end, but never more than row_end_reach past a row
+        width from the lost view. The row's last plants leave the view within about a row
+        width of its end; a fit that also rests on the headland's hedge or fence reads the
+        row as going on up to it, and must not send the rover across the headland."""
+        bound = self.lane_width() + self.config.row_end_reach - coasted
+        return min(self.row_end_ahead(), bound) if self.row_seen_until is not None else bound
 
     def rows_remaining(self) -> bool:
         return self.rows_done + 1 < self.config.rows_to_traverse
@@ -285,13 +326,12 @@ class SupervisorContext:
 
     def begin_turn(self, coasted: float = 0.0) -> None:
         """The row is done and more remain: start the headland turn, `coasted` metres after
-        the view was lost. The row end is where the last fit saw it, but never further than
-        the blind coast still had to go: a fit that mistakes the headland's boundary for more
-        row must not send the rover across the headland."""
+        the view was lost. The row end is row_end_left's, and never further than the blind
+        coast still had to go."""
         self.rows_done += 1
         self.coast_start = None
         self.turn_started = self.now
-        ahead = min(self.row_end_ahead(), self.exit_distance() - coasted)
+        ahead = min(self.row_end_left(coasted), self.exit_distance() - coasted)
         self.headland.begin(self.turn_side(), self.lane_width(), ahead,
                             self.config.row_skip + 1)
 
@@ -335,13 +375,15 @@ class SupervisorContext:
                 "mission_failed": self.mission_failed}
 
     def facing_row(self) -> bool:
-        """Whether the rover still faces along the row (see headland_heading_travel)."""
+        """Whether the rover still faces along the row (see headland_heading_travel). The
+        coast out of the row drives straight: a fit that vouched for the heading when it
+        began still does, however far the coast has gone."""
         if self.fallback_aligned:
             return True
         config = self.config
+        since = self.coast_start if self.coast_start is not None else self.travelled
         return (self.trusted_heading is not None
-                and self.travelled - self.trusted_heading_travelled
-                <= config.headland_heading_travel
+                and since - self.trusted_heading_travelled <= config.headland_heading_travel
                 and abs(self.trusted_heading) <= math.radians(config.recovery_heading_deg))
 
     def awaiting_heading_check(self) -> bool:
@@ -381,8 +423,21 @@ class SupervisorContext:
     def row_is_stale(self) -> bool:
         return self.now - self.row_status_time > self.config.input_timeout
 
+    def resumable(self) -> bool:
+        """A multi-row mission stopped (or e-stopped) past its first row end, neither
+        complete nor failed: a start carries on with it rather than take the headland or
+        the new lane for the first row."""
+        return (self.config.rows_to_traverse > 1 and not self.mission_complete
+                and not self.mission_failed
+                and (self.rows_done > 0 or self.headland_phase() is not HeadlandPhase.IN_ROW))
+
     def start(self) -> None:
-        """An explicit start clears the latched emergency stop and a completed mission."""
+        """An explicit start clears the latched emergency stop; it resumes an unfinished
+        multi-row mission where it stopped (the turn's pose kept up by odometry meanwhile),
+        and otherwise begins a new mission (after a completed or failed one)."""
+        if self.resumable():
+            self._resume()
+            return
         self.started = True
         self.emergency_stop = False
         self.mission_complete = False
@@ -398,7 +453,22 @@ class SupervisorContext:
         self.row_seen_until = None
         self.turn_times, self.turn_started = [], None
         self.row_widths, self.turn_reports = [], []
+        self.headland_held_since = None
         self.headland.cancel()
+
+    def _resume(self) -> None:
+        """travelled restarts at 0 with the forwarder: every mark taken on it moves along."""
+        shift = self.travelled
+        self.started, self.emergency_stop = True, False
+        self.travelled = 0.0
+        self.row_start_travelled -= shift
+        self.row_seen_travelled -= shift
+        self.trusted_heading_travelled -= shift
+        if self.coast_start is not None:
+            self.coast_start -= shift
+        self.recovering = False
+        self.heading_checked = True  # mid-mission: the start check is the first row's
+        self.headland_held_since = None
 
     def stop(self) -> None:
         self.started = False

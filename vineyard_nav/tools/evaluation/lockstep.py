@@ -76,6 +76,9 @@ class LockstepOptions:
     max_linear_speed: float = 0.4  # v_max of the NMPC and the supervisor's clamp [m/s]
     supervisor: dict[str, Any] = field(default_factory=dict)  # SupervisorConfig overrides
     output: Any = None  # a directory for the multi-row plot and trace, or None
+    # (phase, seconds): an operator's stop the first time the headland turn is in that
+    # phase, and the start that many seconds later (the node's start service).
+    pause_in_phase: tuple[str, float] | None = None
 
 
 @dataclass
@@ -232,6 +235,7 @@ class _Stack:
             if command is not None:
                 wanted = (command.linear, command.angular)
         sent = self.forwarder.forward(*wanted, now, driving=decision.source is not Source.NONE)
+        self.context.note_forwarded(wanted, (sent.linear, sent.angular), now)
         self.context.travelled = self.forwarder.travelled
         if self.last_command_time is not None:
             self.context.note_motion(self.forwarder.odometer.motion(self.last_command_time, now))
@@ -267,7 +271,9 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
     if stack.lidar:
         frame_period = 1.0 / scenario.lidar.rate
     now = stopped_since = 0.0
+    paused_at: float | None = None
     while now < time_limit:
+        paused_at = _pause(stack, options.pause_in_phase, paused_at, now)
         if now >= next_frame - 1e-9:
             next_frame += frame_period
             faults = _faults_at(options.faults, now, moving_since)
@@ -336,6 +342,21 @@ def run_lockstep(options: LockstepOptions) -> LockstepResult:
             plot_multirow(options.output, world, trace, stack.context,
                           f"{scenario.name} seed {scenario.seed}: {outcome}")
     return LockstepResult(scenario, outcome, metrics, stack.fallbacks, log, world)
+
+
+def _pause(stack: _Stack, pause: tuple[str, float] | None, paused_at: float | None,
+           now: float) -> float | None:
+    """Stop in the given phase, start again after its seconds; when the stop came."""
+    if pause is None:
+        return None
+    context = stack.context
+    if paused_at is None and context.started and context.headland_phase().value == pause[0]:
+        context.stop()
+        return now
+    if paused_at is not None and not context.started and now - paused_at >= pause[1]:
+        context.start()
+        stack.forwarder.restart()
+    return paused_at
 
 
 def _faults_at(faults, now: float, moving_since: float | None) -> SensorFaults:

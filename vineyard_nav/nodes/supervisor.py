@@ -13,7 +13,9 @@ A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end
 ending there: the supervisor generates the turn's pivots and straight drives itself (source
 headland, like the coast out of the row) and sends them through the same clamp and guard;
 supervisor/progress (std_msgs/String, JSON) carries the row index, the rows done, the turn's
-phase and side, and why a mission stopped short.
+phase and side, and why a mission stopped short (the next lane not found after the bounded
+search, or a turn the collision guard held for headland_blocked_timeout). A start after a
+stop or an e-stop resumes an unfinished mission in its row or turn.
 
 Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
 capture stamp (what the rover lives with: the sensor's own processing, transport and us), and

@@ -118,6 +118,8 @@ def test_a_missing_lane_stops_the_mission_with_the_reason():
     assert decision.behaviour == "mission failed" and decision.source is Source.NONE
     assert "not found" in rover.context.mission_failed
     assert rover.context.progress()["mission_failed"]
+    assert [report.reason for report in rover.context.turn_reports] == [
+        rover.context.mission_failed]  # the failed turn is in the record, once
 
 
 def test_emergency_stop_and_stop_hold_the_turn_and_start_resumes_it():

@@ -118,6 +118,8 @@ class TurnInHeadland(py_trees.behaviour.Behaviour):
         if turn is None:
             return Status.FAILURE
         if turn.phase is HeadlandPhase.FAILED:
+            if not context.mission_failed and turn.report is not None:
+                context.turn_reports.append(turn.report)  # what the failed turn did, too
             context.mission_failed = turn.report.reason if turn.report else "turn failed"
             context.decision = Decision("mission failed", Source.NONE, context.mission_failed)
             return Status.SUCCESS

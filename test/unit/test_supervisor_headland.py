@@ -230,3 +230,18 @@ def test_a_turn_the_guard_holds_at_a_standstill_stops_with_the_reason():
     decision = rover.tick(RowStatus.NEAR_PERPENDICULAR)
     assert decision.behaviour == "mission failed" and decision.source is Source.NONE
     assert "collision guard" in context.mission_failed
+
+
+def test_a_turn_held_by_a_blind_sensor_stops_with_the_reason():
+    """Nothing in view but a wall of foliage (or nothing at all): the sensor-blind hold
+    would wait for ever in the headland; after headland_blocked_timeout the turn stops."""
+    rover = Rover(rows_to_traverse=2, headland_blocked_timeout=2.0)
+    rover.to_row_end()
+    context = rover.context
+    for _ in range(int(2.5 / DT)):
+        decision = rover.tick(RowStatus.BLIND)
+        assert decision.source is Source.NONE
+        context.note_forwarded((0.0, 0.0), (0.0, 0.0), rover.now)
+    decision = rover.tick(RowStatus.BLIND)
+    assert decision.behaviour == "mission failed", decision
+    assert "sensor blind" in context.mission_failed

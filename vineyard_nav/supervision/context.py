@@ -176,9 +176,9 @@ class SupervisorConfig:
         8, "Frames without the expected lane (at rest) before the next search step.",
         minimum=1, maximum=100)
     headland_blocked_timeout: float = setting(
-        10.0, "A headland move the collision guard holds at a standstill this long [s] (an "
-        "obstacle in the crossing or the lane's entrance) stops the turn and reports it; "
-        "shorter gives up on a person walking past.", minimum=1.0, maximum=300.0)
+        10.0, "A headland turn held at a standstill this long [s], by the collision guard (an "
+        "obstacle in the crossing or the lane's entrance) or a blind sensor, stops and "
+        "reports it; shorter gives up on a person walking past.", minimum=1.0, maximum=300.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the first field outside its setting."""
@@ -283,22 +283,30 @@ class SupervisorContext:
 
     def note_forwarded(self, wanted: tuple[float, float], sent: tuple[float, float],
                        now: float) -> None:
-        """What the turn asked for and what the guard let through: a move held at a
-        standstill for headland_blocked_timeout fails the turn, so it never waits forever."""
+        """What the turn asked for and what the guard let through: a turn held at a
+        standstill for headland_blocked_timeout, its move zeroed by the collision guard or
+        the sensor blind (a wall of foliage or nothing in view), fails with the reason, so
+        it never waits for ever in the headland."""
         turn = self.headland
         moving = abs(wanted[0]) > HELD_SPEED or abs(wanted[1]) > HELD_SPEED
-        held = (abs(sent[0]) < HELD_SPEED and abs(sent[1]) < HELD_SPEED)
-        if not (turn.active and self.started and self.decision.source is Source.HEADLAND
-                and moving and held):
+        guarded = (self.decision.source is Source.HEADLAND and moving
+                   and abs(sent[0]) < HELD_SPEED and abs(sent[1]) < HELD_SPEED)
+        blind = self.row_status is RowStatus.BLIND
+        if not (turn.active and self.started and not self.emergency_stop
+                and (guarded or blind)):
             self.headland_held_since = None
             return
         if self.headland_held_since is None:
             self.headland_held_since = now
         if now - self.headland_held_since >= self.config.headland_blocked_timeout:
-            turn.fail(f"{turn.phase.value} move held by the collision guard for "
-                      f"{self.config.headland_blocked_timeout:g} s (an obstacle in the way): "
-                      "stopped")
+            cause = "the sensor blind" if blind else "the collision guard (an obstacle)"
+            turn.fail(f"{turn.phase.value} held by {cause} for "
+                      f"{self.config.headland_blocked_timeout:g} s: stopped")
             self.headland_held_since = None
+            # Failed here, not in the turn's branch: a blind hold ranks above it in the tree.
+            if turn.report is not None:
+                self.turn_reports.append(turn.report)
+                self.mission_failed = turn.report.reason
 
     def row_end_ahead(self) -> float:
         """Where the row ends ahead of the rover [m] by the last trusted fit and the travel

@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--scenario", default="straight_1p5")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--output", type=Path, default=Path("output/demo"))
-    demo.add_argument("--timeout", type=float, default=150.0, help="wall-clock limit [s]")
+    demo.add_argument("--timeout", type=float, default=None,
+                      help="wall-clock limit [s]; default 150 for each row of the mission")
     demo.add_argument("--lockstep", action="store_true",
                       help="the same core in simulated time, without DDS (multi-row "
                            "missions on a loaded machine)")
@@ -152,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--families", nargs="*", default=None,
                           help="families for --randomised (default: all)")
     evaluate.add_argument("--max-row-length", type=float, default=None, metavar="M",
-                          help="cut drawn rows to this length [m] (quick runs)")
+                          help="cut rows, drawn or the scenarios', to this length [m]")
     evaluate.add_argument("--speed", type=float, nargs="+", default=None, metavar="V_MAX",
                           help="v_max [m/s] with the horizon, guard range and row-end coast "
                                "it implies (config/jackal_fast.yaml at 1.0); several (--speed "

@@ -13,7 +13,9 @@ A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end
 ending there: the supervisor generates the turn's pivots and straight drives itself (source
 headland, like the coast out of the row) and sends them through the same clamp and guard;
 supervisor/progress (std_msgs/String, JSON) carries the row index, the rows done, the turn's
-phase and side, and why a mission stopped short.
+phase and side, and why a mission stopped short (the next lane not found after the bounded
+search, or a turn the collision guard held for headland_blocked_timeout). A start after a
+stop or an e-stop resumes an unfinished mission in its row or turn.
 
 Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
 capture stamp (what the rover lives with: the sensor's own processing, transport and us), and
@@ -432,6 +434,8 @@ class SupervisorNode(GraphNode):
         driving = running and self.state.decision.source is not Source.NONE
         sent_at = self._ros_now()
         forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
+        self.state.note_forwarded((linear, angular), (forwarded.linear, forwarded.angular),
+                                  self._now())
         self.state.travelled = self.forwarder.travelled
         if self.last_motion_time is not None and sent_at > self.last_motion_time:
             self.state.note_motion(self.forwarder.odometer.motion(self.last_motion_time,

@@ -6,12 +6,13 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.closed_loop import ClosedLoopOptions, run_closed_loop
 from vineyard_nav.tools.evaluation.comparison import compare_all, summary
@@ -92,12 +93,24 @@ def speed_label(name: str, speed: float | None, speeds: tuple[float | None, ...]
     return f"{name} @ {speed:g} m/s" if speed is not None else f"{name} @ config"
 
 
+def shortened(name: str, max_row_length: float | None) -> str | Scenario:
+    """The named scenario, its rows cut to max_row_length [m] when they are longer."""
+    if max_row_length is None:
+        return name
+    scenario = Scenario.from_yaml(scenario_file(name))
+    if scenario.row.length <= max_row_length:
+        return name
+    return replace(scenario, row=replace(scenario.row, length=max_row_length))
+
+
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
               baseline: bool = True, speed: float | None = None,
-              speeds: tuple[float | None, ...] | None = None) -> SuiteRuns:
+              speeds: tuple[float | None, ...] | None = None,
+              max_row_length: float | None = None) -> SuiteRuns:
     """Each scenario over seeds through the live node graph, or in simulated lock-step; with
     baseline, the naive baseline right after ours on the same world and seed; speed: a
-    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4.
+    v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4;
+    max_row_length: rows cut to this length [m] for a quick run.
 
     speeds: several v_max in one run, each scenario's row named with its speed; the speeds
     of one world and seed run one after the other, so they share the machine's load.
@@ -112,8 +125,8 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
             label = speed_label(name, v_max, speeds)
             bar.set_postfix_str(f"{label} seed {seed} {controller}")
             directory = output if len(speeds) < 2 else output / f"speed_{v_max}"
-            outcome, metrics = run_controller(name, seed, controller, directory, lockstep,
-                                              v_max)
+            outcome, metrics = run_controller(shortened(name, max_row_length), seed,
+                                              controller, directory, lockstep, v_max)
             rows = suite.baseline if controller == "baseline" else suite.ours
             rows.setdefault(label, []).append(metrics)
             if "turn_times" in metrics:  # a multi-row mission: per lane and turn
@@ -170,7 +183,7 @@ def main(arguments: argparse.Namespace) -> int:
     baseline = getattr(arguments, "baseline", True)
     speeds = _speeds(getattr(arguments, "speed", None))
     suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline,
-                      speeds=speeds)
+                      speeds=speeds, max_row_length=getattr(arguments, "max_row_length", None))
     if speeds != (None,):
         given = ", ".join(f"{v:g}" for v in speeds if v is not None)
         print(f"v_max {given} m/s with the settings each implies (core.speed_settings)")

@@ -261,8 +261,10 @@ def test_the_forwarder_clamps_guards_counts_and_reports_blocked():
         sent = forwarder.forward(0.4, 0.0, now=0.2 + 0.1 * step)
         assert sent.linear == 0.0
     assert sent.blocked and sent.guard.state is GuardState.STOPPED
-    guard.view = dataclasses.replace(_view(np.zeros((0, 2))), stamp=1.5)
-    sent = forwarder.forward(0.4, 0.0, now=1.5)
+    # The crate has gone: the rover waits resume_delay (core.obstacle_hold), then drives.
+    for now in (1.5, 2.0, 2.6):
+        guard.view = dataclasses.replace(_view(np.zeros((0, 2))), stamp=now)
+        sent = forwarder.forward(0.4, 0.0, now=now)
     assert sent.linear == 0.4 and not sent.blocked
 
 

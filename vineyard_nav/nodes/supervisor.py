@@ -101,6 +101,10 @@ NODE = (
     ParameterSpec("blocked_after", 1.0,
                   "Standing still this long [s] in front of an obstacle, with a controller "
                   "in charge, is reported as blocked.", 0.1, 60.0),
+    ParameterSpec("resume_delay", 1.0,
+                  "After the guard stops the rover for an obstacle, every command is held "
+                  "at zero until the way straight ahead has been free beyond the stop zone "
+                  "at top speed this long [s] (core.obstacle_hold).", 0.0, 30.0),
 )
 GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
@@ -156,7 +160,8 @@ class SupervisorNode(GraphNode):
         self.guard = collision_guard(values)
         self.extrinsics = SensorExtrinsics(self, values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
-                                          blocked_after=values["blocked_after"])
+                                          blocked_after=values["blocked_after"],
+                                          resume_delay=values["resume_delay"])
         self.last_guard_state: str | None = None
         self.last_view_stamp: float | None = None
         self.zeros_left = 0

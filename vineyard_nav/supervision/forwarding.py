@@ -12,9 +12,10 @@ out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from vineyard_nav.core.collision_guard import CollisionGuard, GuardDecision, GuardState
+from vineyard_nav.core.obstacle_hold import ObstacleHold
 from vineyard_nav.core.odometry import Odometer
 
 # A forwarding gap longer than this [s] is not counted as travel (the node was not sending).
@@ -53,9 +54,15 @@ class CommandForwarder:
 
     def __init__(self, limits: CommandLimits, guard: CollisionGuard | None,
                  odometer: Odometer | None = None, blocked_after: float = 1.0,
-                 blocked_distance: float = 1.0) -> None:
+                 blocked_distance: float = 1.0, resume_delay: float = 1.0) -> None:
         self.limits = limits
         self.guard = guard
+        # After an obstacle stop the rover waits for the way rather than steering around
+        # what stopped it (core.obstacle_hold); it may drive off once the stop zone at its
+        # top speed is free straight ahead.
+        self.hold = None if guard is None else ObstacleHold(
+            guard.config.stopping_distance(limits.linear_max) + guard.config.stop_margin,
+            resume_delay)
         self.odometer = odometer or Odometer()
         self.blocked_after = blocked_after
         self.blocked_distance = blocked_distance
@@ -71,6 +78,8 @@ class CommandForwarder:
         self.last_time = None
         self._stopped_since = None
         self.blocked = False
+        if self.hold is not None:
+            self.hold.reset()
 
     def forward(self, linear: float, angular: float, now: float,
                 driving: bool = True) -> Forwarded:
@@ -79,6 +88,10 @@ class CommandForwarder:
         standing still then is not being blocked)."""
         linear, angular = self.limits.clamp(linear, angular) if driving else (0.0, 0.0)
         decision = self._guarded(linear, angular, now)
+        if self.hold is not None and driving and self.hold.update(linear, decision, now):
+            decision = replace(decision, linear=0.0, angular=0.0, state=GuardState.STOPPED,
+                               reason=decision.reason if decision.state is GuardState.STOPPED
+                               else "waiting for the way ahead to clear")
         self._count_travel(now)
         self.odometer.add_command(now, decision.linear, decision.angular)
         self._note_blocked(linear, decision, now, driving)

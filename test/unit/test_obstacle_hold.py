@@ -15,11 +15,12 @@ from vineyard_nav.core.collision_guard import (
     GuardState,
     GuardView,
 )
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.obstacle_hold import ObstacleHold
 from vineyard_nav.core.visibility import ViewCheck
-from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits
+from vineyard_nav.supervision.forwarding import CommandForwarder
 
-LIMITS = CommandLimits(0.0, 1.0, 0.5)
+LIMITS = VelocityLimits(0.0, 1.0, 0.5)
 WORKER = np.array([[0.28, -0.05], [0.28, 0.05], [0.30, 0.0]])  # within the stop margin
 STANDING = WORKER + [0.17, 0.0]  # a step back: 0.2 m before the bumper, still in the lane
 
@@ -80,8 +81,10 @@ def test_a_blind_view_is_no_free_way_and_a_new_mission_starts_unheld():
     assert hold.update(0.4, blind, 1.0)  # a sensor that cannot see never ends it
     hold.reset()
     assert not hold.update(0.4, GuardDecision(0.4, 0.0, GuardState.CLEAR), 2.0)
-    # Zero commands the guard holds are not obstacle stops: nothing to wait for.
-    assert not hold.update(0.0, stopped, 3.0)
+    # Standing with the way free is no hold; standing before something is one (the
+    # planner braked for it), even though the guard never stopped a command.
+    assert not hold.update(0.0, GuardDecision(0.0, 0.0, GuardState.CLEAR), 3.0)
+    assert hold.update(0.0, GuardDecision(0.0, 0.0, GuardState.CLEAR, ahead=0.3), 4.0)
 
 
 @pytest.mark.parametrize("release, delay", [(float("nan"), 1.0), (-0.1, 1.0), (0.5, -1.0),

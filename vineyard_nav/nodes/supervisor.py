@@ -41,6 +41,7 @@ from std_srvs.srv import Trigger
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -77,7 +78,7 @@ from vineyard_nav.ros.node_tools import (
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
-from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits, Forwarded
+from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
 
 NODE = (
@@ -128,8 +129,8 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
 
-def command_limits(values: dict[str, Any]) -> CommandLimits:
-    return CommandLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+def command_limits(values: dict[str, Any]) -> VelocityLimits:
+    return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
                          float(values["max_angular_speed"]))
 
 

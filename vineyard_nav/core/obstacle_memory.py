@@ -4,7 +4,8 @@ A D455 measures nothing nearer than about 0.4 m, and a rover parked at the safet
 from a box has the box inside that range: without memory the obstacle vanishes from
 row/obstacles and the NMPC drives on into it. The memory moves remembered points with the
 rover's own commands (no localisation) and drops them once the camera should see them again,
-once they are behind the rover, or once the dead-reckoned travel makes them a guess.
+once they are behind the rover, once the dead-reckoned travel makes them a guess, or once
+the rover has stood before them, unable to check, for max_standing seconds.
 """
 
 from __future__ import annotations
@@ -51,6 +52,15 @@ class ObstacleMemoryConfig:
         3.0, "A remembered point is dropped after the rover has moved this far [m] since it "
         "was last seen: the motion is integrated from commands and drifts.",
         minimum=0.1, maximum=20.0)
+    max_standing: float = setting(
+        3.0, "A remembered point is dropped after the rover has stood still this long [s] "
+        "since it was last seen: the memory exists to pass an obstacle, and a rover that "
+        "stands before an unseen one cannot tell a crate from a worker who has walked away "
+        "(the collision guard, with its own memory checked by its rays, stays the safety "
+        "net).", minimum=0.1, maximum=600.0)
+    standing_speed: float = setting(
+        0.05, "Below this speed [m/s] between two frames the rover counts as standing for "
+        "max_standing.", minimum=0.0, maximum=1.0)
     command_timeout: float = setting(
         1.0, "Without a command for this long [s] the rover's motion is unknown and the "
         "memory is cleared rather than guessed.", minimum=0.05, maximum=10.0)
@@ -87,10 +97,14 @@ class ObstacleMemory:
         self._tan_v = math.tan(math.radians(0.5 * self.config.vertical_fov_deg - 2.0))
         self.points = np.zeros((0, 3))
         self._travel = np.zeros(0)
+        self._standing = np.zeros(0)  # [s] stood still since each point was last seen
+        self._stamp: float | None = None
 
     def reset(self) -> None:
         self.points = np.zeros((0, 3))
         self._travel = np.zeros(0)
+        self._standing = np.zeros(0)
+        self._stamp = None
 
     def visible(self, points: np.ndarray) -> np.ndarray:
         """Which (K, 3) rover-frame points lie well inside the camera's view (2 deg and 5 cm
@@ -104,7 +118,8 @@ class ObstacleMemory:
         return (depth >= self.config.min_range + 0.05) & inside
 
     def update(self, observed: np.ndarray, motion: tuple[float, float, float] | None,
-               remember: bool = True, frame_optical: np.ndarray | None = None) -> np.ndarray:
+               remember: bool = True, frame_optical: np.ndarray | None = None,
+               stamp: float | None = None) -> np.ndarray:
         """The frame's obstacle points plus the remembered ones it cannot see.
 
         motion: the rover's pose now in its frame at the previous update (x, y, yaw), or
@@ -112,35 +127,45 @@ class ObstacleMemory:
         adding this frame's points (a frame without a row, whose voxels are not obstacles).
         frame_optical: the frame's valid points in the camera's optical frame; a remembered
         object the rays now see past (a worker who stepped out of the lane) is dropped, so
-        a cleared lane is driven on again.
+        a cleared lane is driven on again. stamp: the frame's time [s], from which the time
+        stood still is counted (None: not counted).
         """
         observed = np.asarray(observed, float).reshape(-1, 3)
         if not self.config.enabled or motion is None:
             self.reset()
+            self._stamp = stamp
             return observed
         config = self.config
         moved = to_frame(self.points, motion)
-        travel = self._travel + math.hypot(motion[0], motion[1])
+        step = math.hypot(motion[0], motion[1])
+        travel = self._travel + step
+        elapsed = (stamp - self._stamp if stamp is not None and self._stamp is not None
+                   else 0.0)
+        self._stamp = stamp
+        standing = self._standing + (
+            elapsed if elapsed > 0.0 and step <= config.standing_speed * elapsed else 0.0)
         keep = ((moved[:, 0] >= -config.forget_behind)
                 & (np.abs(moved[:, 1]) <= config.lateral_reach)
-                & (travel <= config.max_travel) & ~self.visible(moved))
+                & (travel <= config.max_travel) & (standing <= config.max_standing)
+                & ~self.visible(moved))
         if frame_optical is not None and len(frame_optical) and np.any(keep):
             keep &= ~self._seen_past(moved, frame_optical)
-        kept, travel = moved[keep], travel[keep]
+        kept, travel, standing = moved[keep], travel[keep], standing[keep]
         fresh = observed[observed[:, 0] <= config.remember_within] if remember else observed[:0]
         points = np.concatenate([fresh, kept])
         travels = np.concatenate([np.zeros(len(fresh)), travel])
+        standings = np.concatenate([np.zeros(len(fresh)), standing])
         # One point per 1 cm cell, the freshest: a rover standing before a box otherwise adds
         # the same voxels every frame until MAX_POINTS, and the NMPC pays for each. A moving
         # rover shifts its old copies by more than that per frame, so they all stay.
         cells = np.floor(points / self.DEDUPLICATION_CELL).astype(np.int64)
         key = (cells[:, 0] << 42) ^ ((cells[:, 1] & 0x1FFFFF) << 21) ^ (cells[:, 2] & 0x1FFFFF)
         first = np.sort(np.unique(key, return_index=True)[1])
-        points, travels = points[first], travels[first]
+        points, travels, standings = points[first], travels[first], standings[first]
         if len(points) > self.MAX_POINTS:  # nearest first: those matter to the next plan
             order = np.argsort(np.hypot(points[:, 0], points[:, 1]))[: self.MAX_POINTS]
-            points, travels = points[order], travels[order]
-        self.points, self._travel = points, travels
+            points, travels, standings = points[order], travels[order], standings[order]
+        self.points, self._travel, self._standing = points, travels, standings
         return np.concatenate([observed, kept])
 
     def _seen_past(self, points: np.ndarray, frame_optical: np.ndarray) -> np.ndarray:
@@ -160,7 +185,8 @@ class ObstacleMemory:
         return objects_seen_through(points, through, testable)
 
     def remembered(self, result: RowFitResult, motion: tuple[float, float, float] | None,
-                   frame_optical: np.ndarray | None = None) -> RowFitResult:
+                   frame_optical: np.ndarray | None = None,
+                   stamp: float | None = None) -> RowFitResult:
         """A frame's result with the remembered points it cannot see added to its obstacles.
 
         A frame without a lane only moves the memory (its voxels are not obstacles) and is
@@ -169,7 +195,7 @@ class ObstacleMemory:
         has_lane = result.status.has_lane
         obstacles = self.update(
             result.obstacle_points if has_lane else np.zeros((0, 3)), motion, has_lane,
-            frame_optical)
+            frame_optical, stamp)
         if not has_lane:
             return result
         counts = {**result.stage_counts,

@@ -298,7 +298,7 @@ class RowDetector(GraphNode):
             motion = self.odometer.motion(self.memory_stamp, stamp)
         self.memory_stamp = stamp
         return self.memory.remembered(self.evidence.confirmed(result, motion), motion,
-                                      frame_optical)
+                                      frame_optical, stamp)
 
     def _publish(self, result: RowFitResult | None, source_header, status: RowStatus) -> None:
         header = make_header(self.parameters.values["base_frame"], source_header.stamp)

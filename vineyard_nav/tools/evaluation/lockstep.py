@@ -223,7 +223,7 @@ class _Stack(_Pilot):
                   if self.memory_stamp is not None else None)
         self.memory_stamp = stamp
         return self.memory.remembered(self.evidence.confirmed(result, motion), motion,
-                                      None if self.lidar else points)
+                                      None if self.lidar else points, stamp)
 
     def on_frame(self, result: RowFitResult, stamp: float, now: float) -> None:
         """What the row detector, NMPC and fallback nodes do with one fitted frame."""

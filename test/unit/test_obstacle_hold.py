@@ -22,7 +22,7 @@ from vineyard_nav.supervision.forwarding import CommandForwarder
 
 LIMITS = VelocityLimits(0.0, 1.0, 0.5)
 WORKER = np.array([[0.28, -0.05], [0.28, 0.05], [0.30, 0.0]])  # within the stop margin
-STANDING = WORKER + np.array([0.17, 0.0])  # a step back: 0.2 m before the bumper, still in the lane
+STANDING = WORKER + np.array([0.17, 0.0])  # a step back: 0.2 m before the bumper
 
 
 def view(points_xy: np.ndarray, stamp: float) -> GuardView:

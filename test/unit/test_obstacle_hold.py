@@ -81,10 +81,15 @@ def test_a_blind_view_is_no_free_way_and_a_new_mission_starts_unheld():
     assert hold.update(0.4, blind, 1.0)  # a sensor that cannot see never ends it
     hold.reset()
     assert not hold.update(0.4, GuardDecision(0.4, 0.0, GuardState.CLEAR), 2.0)
-    # Standing with the way free is no hold; standing before something is one (the
-    # planner braked for it), even though the guard never stopped a command.
-    assert not hold.update(0.0, GuardDecision(0.0, 0.0, GuardState.CLEAR), 3.0)
-    assert hold.update(0.0, GuardDecision(0.0, 0.0, GuardState.CLEAR, ahead=0.3), 4.0)
+    # Standing facing something it never drove at (a start across the row) is no hold:
+    # the rover may turn away.
+    hold.reset()
+    facing = GuardDecision(0.0, 0.4, GuardState.CLEAR, ahead=0.3)
+    assert not any(hold.update(0.0, facing, 3.0 + 0.1 * k) for k in range(5))
+    # Coming to a stop before something is one (the planner braked for it), though the
+    # guard never stopped a command.
+    assert not hold.update(0.3, GuardDecision(0.3, 0.0, GuardState.CLEAR, ahead=0.6), 4.0)
+    assert hold.update(0.0, GuardDecision(0.0, 0.0, GuardState.CLEAR, ahead=0.3), 4.1)
 
 
 @pytest.mark.parametrize("release, delay", [(float("nan"), 1.0), (-0.1, 1.0), (0.5, -1.0),

@@ -43,6 +43,7 @@ from std_srvs.srv import Trigger
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -79,7 +80,7 @@ from vineyard_nav.ros.node_tools import (
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
-from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits, Forwarded
+from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
 
 NODE = (
@@ -103,6 +104,10 @@ NODE = (
     ParameterSpec("blocked_after", 1.0,
                   "Standing still this long [s] in front of an obstacle, with a controller "
                   "in charge, is reported as blocked.", 0.1, 60.0),
+    ParameterSpec("resume_delay", 1.0,
+                  "After the guard stops the rover for an obstacle, every command is held "
+                  "at zero until the way straight ahead has been free beyond the stop zone "
+                  "at top speed this long [s] (core.obstacle_hold).", 0.0, 30.0),
 )
 GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
@@ -126,8 +131,8 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
 
-def command_limits(values: dict[str, Any]) -> CommandLimits:
-    return CommandLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+def command_limits(values: dict[str, Any]) -> VelocityLimits:
+    return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
                          float(values["max_angular_speed"]))
 
 
@@ -158,7 +163,8 @@ class SupervisorNode(GraphNode):
         self.guard = collision_guard(values)
         self.extrinsics = SensorExtrinsics(self, values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
-                                          blocked_after=values["blocked_after"])
+                                          blocked_after=values["blocked_after"],
+                                          resume_delay=values["resume_delay"])
         self.last_guard_state: str | None = None
         self.last_view_stamp: float | None = None
         self.zeros_left = 0

@@ -13,7 +13,9 @@ A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end
 ending there: the supervisor generates the turn's pivots and straight drives itself (source
 headland, like the coast out of the row) and sends them through the same clamp and guard;
 supervisor/progress (std_msgs/String, JSON) carries the row index, the rows done, the turn's
-phase and side, and why a mission stopped short.
+phase and side, and why a mission stopped short (the next lane not found after the bounded
+search, or a turn the collision guard held for headland_blocked_timeout). A start after a
+stop or an e-stop resumes an unfinished mission in its row or turn.
 
 Two latencies for each forwarded command, up to its hand-off to DDS: from the camera frame's
 capture stamp (what the rover lives with: the sensor's own processing, transport and us), and
@@ -40,6 +42,8 @@ from std_srvs.srv import Trigger
 
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
+from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -76,7 +80,7 @@ from vineyard_nav.ros.node_tools import (
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
-from vineyard_nav.supervision.forwarding import CommandForwarder, CommandLimits, Forwarded
+from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
 
 NODE = (
@@ -100,6 +104,10 @@ NODE = (
     ParameterSpec("blocked_after", 1.0,
                   "Standing still this long [s] in front of an obstacle, with a controller "
                   "in charge, is reported as blocked.", 0.1, 60.0),
+    ParameterSpec("resume_delay", 1.0,
+                  "After the guard stops the rover for an obstacle, every command is held "
+                  "at zero until the way straight ahead has been free beyond the stop zone "
+                  "at top speed this long [s] (core.obstacle_hold).", 0.0, 30.0),
 )
 GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
@@ -123,8 +131,8 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
 
-def command_limits(values: dict[str, Any]) -> CommandLimits:
-    return CommandLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
+def command_limits(values: dict[str, Any]) -> VelocityLimits:
+    return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
                          float(values["max_angular_speed"]))
 
 
@@ -155,7 +163,8 @@ class SupervisorNode(GraphNode):
         self.guard = collision_guard(values)
         self.extrinsics = SensorExtrinsics(self, values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
-                                          blocked_after=values["blocked_after"])
+                                          blocked_after=values["blocked_after"],
+                                          resume_delay=values["resume_delay"])
         self.last_guard_state: str | None = None
         self.last_view_stamp: float | None = None
         self.zeros_left = 0
@@ -200,9 +209,15 @@ class SupervisorNode(GraphNode):
             if topic:
                 self.create_subscription(Bool, topic, self._on_emergency_stop, 10,
                                          event_callbacks=external_subscription_events())
-        # The guard reads the raw sensor itself: it must not depend on the row detector.
+        # The guard reads the raw sensor itself: it must not depend on the row detector. It
+        # thins every frame to guard_max_points anyway, so a large one is decoded at the
+        # pixel stride that leaves that many (3 at 848x480), not whole; and while nothing is
+        # near it observes a camera faster than 15 Hz at 15 Hz (core.guard_frame_rate).
+        self.guard_frame_rate = GuardFrameRate()
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
-                                  colour=values[GUARD_PREFIX + "traversable_vegetation"])
+                                  colour=values[GUARD_PREFIX + "traversable_vegetation"],
+                                  budget=self.guard.config.max_points,
+                                  admit=self._admit_sensor_frame)
         subscribe_odometry(self, values["odom_topic"], self.odometer)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
@@ -291,6 +306,11 @@ class SupervisorNode(GraphNode):
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _admit_sensor_frame(self, header) -> bool:
+        nothing_near = at_ease(self.forwarder.last_decision, self.guard.config,
+                               self.forwarder.limits.linear_max)
+        return self.guard_frame_rate.admit(stamp_seconds(header.stamp), nothing_near)
 
     def _on_sensor_frame(self, frame: SensorFrame) -> None:
         """The guard's own view of the raw sensor (whatever the row detector makes of it)."""
@@ -420,6 +440,8 @@ class SupervisorNode(GraphNode):
         driving = running and self.state.decision.source is not Source.NONE
         sent_at = self._ros_now()
         forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
+        self.state.note_forwarded((linear, angular), (forwarded.linear, forwarded.angular),
+                                  self._now())
         self.state.travelled = self.forwarder.travelled
         if self.last_motion_time is not None and sent_at > self.last_motion_time:
             self.state.note_motion(self.forwarder.odometer.motion(self.last_motion_time,
@@ -498,6 +520,7 @@ class SupervisorNode(GraphNode):
             "motion_source": ("odometry" if self.odometer.odometry_fresh(now)
                               else "commands"),
             "odometry_rejected": self.odometer.rejected,
+            "guard_frames_skipped": self.guard_frame_rate.skipped,
         }
 
 

@@ -24,6 +24,8 @@ from typing import Any
 
 from tqdm import tqdm
 
+from vineyard_nav.tools.benchmarks.frame_costs import bench_frame_costs, format_frame_costs
+
 STAMP_OFFSET = 4  # after the CDR encapsulation header: Header.stamp (int32 sec, uint32 nsec)
 
 
@@ -38,15 +40,17 @@ class GraphCase:
     rate: float
     frames_per_second_target: float | None = None
     p95_target_ms: float | None = None
-    depth_stride: int = 1  # the nodes' depth_stride: every n-th pixel of each row and column
+    # The nodes' depth_stride: every n-th pixel of each row and column; 0, their default,
+    # derives it from the resolution (2 for the row detector, 3 for the guard at 848x480).
+    depth_stride: int = 0
 
 
 CASES = (
     GraphCase("cloud 424x240 15 Hz (baseline)", "cloud", 424, 240, 15.0),
     GraphCase("cloud 848x480 30 Hz", "cloud", 848, 480, 30.0, 25.0, 50.0),
     GraphCase("depth 848x480 30 Hz", "depth", 848, 480, 30.0, 29.0, 33.0),
-    # The same default stream read at every second pixel: 424x240 density, no driver change.
-    GraphCase("depth 848x480 30 Hz stride 2", "depth", 848, 480, 30.0, 29.0, 33.0, 2),
+    # The same stream decoded whole by both nodes: what the derived stride saves.
+    GraphCase("depth 848x480 30 Hz stride 1", "depth", 848, 480, 30.0, None, None, 1),
 )
 # The nodes that publish diagnostics (the others are only looked for in the graph).
 DIAGNOSED_NODES = ("row_detector", "nmpc_controller", "supervisor")
@@ -332,9 +336,11 @@ def bench_graph(quick: bool = False, cases: tuple[GraphCase, ...] = CASES,
                 loaded, types = load_frames(recorded[key])
                 bar.set_postfix_str(f"playing {case.name}")
                 rows.append(run_case(case, loaded, types, duration, directory))
+        load_after = list(os.getloadavg())
+        costs = bench_frame_costs(cases, directory, recorded)
     return {"duration_s": duration, "recorded_frames": frames, "cpu_count": psutil.cpu_count(),
-            "load_average_before": list(load), "load_average_after": list(os.getloadavg()),
-            "rows": rows}
+            "load_average_before": list(load), "load_average_after": load_after,
+            "rows": rows, "frame_costs": costs}
 
 
 def format_graph(result: dict[str, Any]) -> str:
@@ -362,4 +368,7 @@ def format_graph(result: dict[str, Any]) -> str:
         f"[ms], queueing included; skip: ticks the publisher missed; drop: published, neither "
         f"fitted nor refused (lost from the depth-2 queue); targets: depth >= 29 fps and p95 "
         f"<= 33 ms, cloud >= 25 fps and p95 <= 50 ms at 848x480 30 Hz")
+    if result.get("frame_costs"):
+        lines += ["", "Where a frame's CPU goes (the same frames, no DDS):",
+                  format_frame_costs(result["frame_costs"])]
     return "\n".join(lines)

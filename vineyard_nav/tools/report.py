@@ -113,8 +113,8 @@ SECTIONS: tuple[Section, ...] = (
             ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--no-baseline",
              "--scenarios", "turn_left_2m", "turn_right_husky", "headland_skip",
              "curved_block", "serpentine_4", "--output", OUTPUT)),
-    Section("eval_fast", "Scenario suite at 1.0 m/s, lock-step",
-            ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--speed", "1.0",
+    Section("eval_fast", "Scenario suite at 1.0 m/s beside 0.4 m/s in the same run, lock-step",
+            ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--speed", "1.0", "0.4",
              "--no-baseline", "--output", OUTPUT), extract=SUITE_TABLE),
     Section("bench_graph", "Node graph CPU and latency", ("vineyard-nav", "bench", "graph")),
 )

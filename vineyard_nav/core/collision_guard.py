@@ -165,6 +165,16 @@ class CollisionGuardConfig:
         speed = abs(speed)
         return speed * self.reaction_time + speed * speed / (2.0 * self.deceleration)
 
+    def stop_zone(self, speed: float) -> float:
+        """Length [m] beyond the footprint inside which a command at `speed` is cut: the
+        braking distance plus stop_margin."""
+        return self.stopping_distance(speed) + self.stop_margin
+
+    def slowdown_zone(self, speed: float) -> float:
+        """Length [m] beyond the footprint inside which a command at `speed` is slowed: the
+        stop zone plus slowdown_time of travel and slowdown_margin."""
+        return self.stop_zone(speed) + self.slowdown_time * abs(speed) + self.slowdown_margin
+
     def stopping_speed(self, distance: float) -> float:
         """The highest speed [m/s] that still stops within `distance`."""
         if distance <= 0.0:
@@ -429,8 +439,8 @@ class CollisionGuard:
         speed drops to what still stops short of the point (zero at the margin). Slow-down
         zone: slowdown_time of travel beyond it; inside it the speed is scaled down."""
         config = self.config
-        stop_zone = config.stopping_distance(linear) + config.stop_margin
-        slow_zone = stop_zone + config.slowdown_time * abs(linear) + config.slowdown_margin
+        stop_zone = config.stop_zone(linear)
+        slow_zone = config.slowdown_zone(linear)
         free = first_contact(points, linear, angular, slow_zone, config)
         reason = f"obstacle {free:.2f} m along the path"
         if free <= stop_zone:

@@ -2,10 +2,11 @@
 
 The guard's stop and slow-down zones, its reaction time and its safety tests are set for a
 view refreshed at GUARD_FRAME_RATE (the 15 Hz the package is tuned and tested at); a D455 at
-its default 30 Hz doubles the guard's work (a frame costs it about 7 ms here) for a view
-33 ms fresher. While the last decision was clear and nothing stands within the zones at full
-speed, every frame closer than the guard's period to the last one observed is skipped; the
-moment anything is near (or the view is blind, or missing), every frame is observed again.
+its default 30 Hz doubles the guard's work (its per-frame cost: `vineyard-nav bench graph`)
+for a view 33 ms fresher. While the last decision was clear and nothing stands within the
+zones at full speed, every frame closer than the guard's period to the last one observed is
+skipped; the moment anything is near (or the view is blind, or missing), every frame is
+observed again.
 At 1.0 m/s a skipped frame is 3 cm of travel, inside the 0.2 s reaction time the stop zone
 already counts.
 """
@@ -31,9 +32,7 @@ def at_ease(decision: GuardDecision | None, config: CollisionGuardConfig,
     and straight ahead, lies beyond the stop and slow-down zones at full speed."""
     if decision is None or decision.state is not GuardState.CLEAR:
         return False
-    speed = abs(max_linear_speed)
-    zone = (config.stopping_distance(speed) + config.stop_margin
-            + config.slowdown_time * speed + config.slowdown_margin)
+    zone = config.slowdown_zone(max_linear_speed)
     return (decision.free_distance > zone and decision.ahead > zone
             and not math.isnan(decision.ahead))
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.collision_guard import GuardDecision, GuardState
 
-MOVING = 0.02  # [m/s] a forward command below this is not one the guard stopped
+MOVING = 0.02  # [m/s] below this the rover counts as standing still
 
 
 @dataclass

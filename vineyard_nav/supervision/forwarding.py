@@ -15,12 +15,11 @@ from dataclasses import dataclass, replace
 
 from vineyard_nav.core.collision_guard import CollisionGuard, GuardDecision, GuardState
 from vineyard_nav.core.nmpc_config import VelocityLimits
-from vineyard_nav.core.obstacle_hold import ObstacleHold
+from vineyard_nav.core.obstacle_hold import MOVING, ObstacleHold
 from vineyard_nav.core.odometry import Odometer
 
 # A forwarding gap longer than this [s] is not counted as travel (the node was not sending).
 MAX_TRAVEL_INTERVAL = 0.2
-MOVING = 0.02  # [m/s] below this the rover counts as standing still
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,7 +44,7 @@ class CommandForwarder:
         # what stopped it (core.obstacle_hold); it may drive off once the stop zone at its
         # top speed is free straight ahead.
         self.hold = None if guard is None else ObstacleHold(
-            guard.config.stopping_distance(limits.linear_max) + guard.config.stop_margin,
+            guard.config.stop_zone(limits.linear_max),
             resume_delay)
         self.odometer = odometer or Odometer()
         self.blocked_after = blocked_after

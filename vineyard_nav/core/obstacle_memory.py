@@ -96,14 +96,13 @@ class ObstacleMemory:
         self._tan_h = math.tan(math.radians(0.5 * self.config.horizontal_fov_deg - 2.0))
         self._tan_v = math.tan(math.radians(0.5 * self.config.vertical_fov_deg - 2.0))
         self.points = np.zeros((0, 3))
-        self._travel = np.zeros(0)
-        self._standing = np.zeros(0)  # [s] stood still since each point was last seen
+        # Per point since it was last seen: metres travelled and seconds stood still.
+        self._ages = np.zeros((0, 2))
         self._stamp: float | None = None
 
     def reset(self) -> None:
         self.points = np.zeros((0, 3))
-        self._travel = np.zeros(0)
-        self._standing = np.zeros(0)
+        self._ages = np.zeros((0, 2))
         self._stamp = None
 
     def visible(self, points: np.ndarray) -> np.ndarray:
@@ -138,34 +137,32 @@ class ObstacleMemory:
         config = self.config
         moved = to_frame(self.points, motion)
         step = math.hypot(motion[0], motion[1])
-        travel = self._travel + step
         elapsed = (stamp - self._stamp if stamp is not None and self._stamp is not None
                    else 0.0)
         self._stamp = stamp
-        standing = self._standing + (
-            elapsed if elapsed > 0.0 and step <= config.standing_speed * elapsed else 0.0)
+        stood = elapsed if elapsed > 0.0 and step <= config.standing_speed * elapsed else 0.0
+        ages = self._ages + np.array([step, stood])
         keep = ((moved[:, 0] >= -config.forget_behind)
                 & (np.abs(moved[:, 1]) <= config.lateral_reach)
-                & (travel <= config.max_travel) & (standing <= config.max_standing)
+                & (ages[:, 0] <= config.max_travel) & (ages[:, 1] <= config.max_standing)
                 & ~self.visible(moved))
         if frame_optical is not None and len(frame_optical) and np.any(keep):
             keep &= ~self._seen_past(moved, frame_optical)
-        kept, travel, standing = moved[keep], travel[keep], standing[keep]
+        kept, ages = moved[keep], ages[keep]
         fresh = observed[observed[:, 0] <= config.remember_within] if remember else observed[:0]
         points = np.concatenate([fresh, kept])
-        travels = np.concatenate([np.zeros(len(fresh)), travel])
-        standings = np.concatenate([np.zeros(len(fresh)), standing])
+        ages = np.concatenate([np.zeros((len(fresh), 2)), ages])
         # One point per 1 cm cell, the freshest: a rover standing before a box otherwise adds
         # the same voxels every frame until MAX_POINTS, and the NMPC pays for each. A moving
         # rover shifts its old copies by more than that per frame, so they all stay.
         cells = np.floor(points / self.DEDUPLICATION_CELL).astype(np.int64)
         key = (cells[:, 0] << 42) ^ ((cells[:, 1] & 0x1FFFFF) << 21) ^ (cells[:, 2] & 0x1FFFFF)
         first = np.sort(np.unique(key, return_index=True)[1])
-        points, travels, standings = points[first], travels[first], standings[first]
+        points, ages = points[first], ages[first]
         if len(points) > self.MAX_POINTS:  # nearest first: those matter to the next plan
             order = np.argsort(np.hypot(points[:, 0], points[:, 1]))[: self.MAX_POINTS]
-            points, travels, standings = points[order], travels[order], standings[order]
-        self.points, self._travel, self._standing = points, travels, standings
+            points, ages = points[order], ages[order]
+        self.points, self._ages = points, ages
         return np.concatenate([observed, kept])
 
     def _seen_past(self, points: np.ndarray, frame_optical: np.ndarray) -> np.ndarray:

@@ -1,114 +1,39 @@
-"""The one parameter schema: every setting's default, description and range, written once.
+"""The parameter groups several nodes declare: the robot's limits, its motion source, its camera.
 
-A core config dataclass declares each field with `setting(default, description, minimum=...,
-maximum=...)`; a node adds its own ParameterSpecs. From that one declaration come the ROS
-parameter descriptors (ranges that `ros2 param describe` shows), the start-up and run-time
-validation (`check_settings`, called by every config's validate()), and the README's
-parameter table (`vineyard-nav params --markdown`). Pure Python so the CLI, the simulator
-and the tests read the same defaults the ROS nodes declare; the ROS side lives in
-vineyard_nav.ros.parameters.
+Each group is a tuple of ParameterSpecs written once; the helpers below turn a node's
+parameter values into the core objects they describe. The schema's machinery (setting(),
+ParameterSpec, validation, dataclass_specs) lives in vineyard_nav.core.settings and is
+handed on from here, so a node imports its parameters from one place.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, fields, replace
-from enum import Enum
+from collections.abc import Mapping
 from typing import Any
 
-ParameterValue = bool | int | float | str | list
+from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.odometry import Odometer, OdometryConfig
+from vineyard_nav.core.settings import (
+    ParameterSpec,
+    ParameterValue,
+    build_config,
+    check_all,
+    check_settings,
+    dataclass_specs,
+    defaults,
+    field_spec,
+    setting,
+    spec_names,
+    undescribed_fields,
+)
+from vineyard_nav.core.transforms import CameraMount
 
-
-@dataclass(frozen=True, slots=True)
-class ParameterSpec:
-    """One declared parameter. A range or choices make bad values fail with a reason."""
-
-    name: str
-    default: ParameterValue
-    description: str
-    minimum: float | None = None
-    maximum: float | None = None
-    choices: tuple[str, ...] = field(default=())
-    read_only: bool = False
-
-    def check(self, value: Any) -> str | None:
-        """The reason a value is unacceptable, or None when it is fine."""
-        expected = type(self.default)
-        if expected is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
-            return f"{self.name} must be a {expected.__name__}, got {type(value).__name__}"
-        if isinstance(value, float) and not math.isfinite(value):
-            return f"{self.name} must be finite, got {value}"
-        if self.minimum is not None and value < self.minimum:
-            return f"{self.name} must be >= {self.minimum}, got {value}"
-        if self.maximum is not None and value > self.maximum:
-            return f"{self.name} must be <= {self.maximum}, got {value}"
-        if self.choices and value not in self.choices:
-            return f"{self.name} must be one of {', '.join(self.choices)}, got '{value}'"
-        return None
-
-
-def setting(default: Any, description: str, *, minimum: float | None = None,
-            maximum: float | None = None, choices: Iterable[str] = ()) -> Any:
-    """A config dataclass field with its documentation and range: the one place the ROS
-    descriptor, the validation and the README table read it from. Enum defaults take their
-    choices from the enum."""
-    return field(default=default, metadata={
-        "description": description, "minimum": minimum, "maximum": maximum,
-        "choices": tuple(choices)})
-
-
-def field_spec(item: Any, default: Any, prefix: str = "") -> ParameterSpec | None:
-    """The ParameterSpec of one dataclass field declared with setting(), or None."""
-    if "description" not in item.metadata:
-        return None
-    choices = tuple(item.metadata.get("choices", ()))
-    if isinstance(default, Enum):
-        choices = choices or tuple(str(member.value) for member in type(default))
-        default = str(default.value)
-    return ParameterSpec(prefix + item.name, default, item.metadata["description"],
-                         item.metadata.get("minimum"), item.metadata.get("maximum"), choices)
-
-
-def check_settings(config: Any) -> None:
-    """Raise ValueError naming the first field of a config dataclass outside its setting():
-    wrong type, not finite, out of range or not one of its choices."""
-    for item in fields(config):
-        value = getattr(config, item.name)
-        spec = field_spec(item, item.default)
-        if spec is None:
-            continue
-        if isinstance(value, Enum):
-            value = str(value.value)
-        reason = spec.check(value)
-        if reason is not None:
-            raise ValueError(reason)
-
-
-def undescribed_fields(config_type: type) -> list[str]:
-    """Names of the declarable fields of a config dataclass without a setting() description
-    (there should be none: dataclass_specs refuses them)."""
-    instance = config_type()
-    return [item.name for item in fields(config_type)
-            if not item.name.startswith("_") and "description" not in item.metadata
-            and _scalar_default(getattr(instance, item.name)) is not None]
-
-
-def defaults(specs: Iterable[ParameterSpec]) -> dict[str, ParameterValue]:
-    return {spec.name: spec.default for spec in specs}
-
-
-def check_all(specs: Iterable[ParameterSpec], values: Mapping[str, Any]) -> list[str]:
-    """Every reason the given values are unacceptable (unknown names are ignored)."""
-    by_name = {spec.name: spec for spec in specs}
-    reasons = []
-    for name, value in values.items():
-        spec = by_name.get(name)
-        if spec is not None and (reason := spec.check(value)) is not None:
-            reasons.append(reason)
-    return reasons
+__all__ = [
+    "CAMERA", "FOOTPRINT", "MOTION", "ROBOT", "ParameterSpec", "ParameterValue",
+    "build_config", "camera_mount", "check_all", "check_settings", "dataclass_specs",
+    "defaults", "field_spec", "footprint_specs", "odometer", "planner_config", "setting",
+    "spec_names", "undescribed_fields", "velocity_limits",
+]
 
 
 # Shared by several nodes: the robot's limits and the paper's safety margin.
@@ -157,25 +82,19 @@ CAMERA = (
 )
 
 
-def odometer(values: Mapping[str, Any]):
+def odometer(values: Mapping[str, Any]) -> Odometer:
     """The Odometer the MOTION parameters describe."""
-    from vineyard_nav.core.odometry import Odometer, OdometryConfig
-
     return Odometer(OdometryConfig(timeout=float(values["odometry_timeout"])))
 
 
-def camera_mount(values: Mapping[str, Any]):
+def camera_mount(values: Mapping[str, Any]) -> CameraMount:
     """The CAMERA parameters as a CameraMount (metres, radians)."""
-    from vineyard_nav.core.transforms import CameraMount
-
     return CameraMount(*(float(values[f"camera_{axis}"])
                          for axis in ("x", "y", "z", "roll", "pitch", "yaw")))
 
 
-def velocity_limits(values: Mapping[str, Any]):
+def velocity_limits(values: Mapping[str, Any]) -> VelocityLimits:
     """The ROBOT speed limits as the NMPC's VelocityLimits."""
-    from vineyard_nav.core.nmpc_config import VelocityLimits
-
     return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
                           float(values["max_angular_speed"]))
 
@@ -188,79 +107,11 @@ FOOTPRINT = ("footprint_circles", "footprint_length", "obstacle_clearance")
 def footprint_specs() -> tuple[ParameterSpec, ...]:
     """The FOOTPRINT parameters as the nmpc_controller declares them: names, defaults,
     descriptions and ranges from NmpcConfig."""
-    from vineyard_nav.core.nmpc_config import NmpcConfig
-
     return tuple(spec for spec in dataclass_specs(NmpcConfig) if spec.name in FOOTPRINT)
 
 
-def planner_config(values: Mapping[str, Any]):
+def planner_config(values: Mapping[str, Any]) -> NmpcConfig:
     """An NmpcConfig from the ROBOT and FOOTPRINT parameters, everything else at the row
     NMPC's defaults: a planner with the robot's limits, R and body. Validated."""
-    from vineyard_nav.core.nmpc_config import NmpcConfig
-
     return build_config(NmpcConfig, {name: values[name] for name in FOOTPRINT}, overrides={
         "limits": velocity_limits(values), "safety_margin": float(values["safety_margin"])})
-
-
-def spec_names(specs: Iterable[ParameterSpec]) -> set[str]:
-    return {spec.name for spec in specs}
-
-
-def _scalar_default(value: Any) -> tuple[ParameterValue, tuple[str, ...]] | None:
-    """A ROS-declarable form of a config default, with its choices for enums."""
-    if isinstance(value, Enum):
-        return str(value.value), tuple(str(member.value) for member in type(value))
-    if isinstance(value, bool | int | float | str):
-        return value, ()
-    return None
-
-
-def dataclass_specs(config_type: type, prefix: str = "", skip: Iterable[str] = ()
-                    ) -> tuple[ParameterSpec, ...]:
-    """Parameters mirroring a core config dataclass, so the schema never drifts from it.
-
-    Every declarable field (bool, int, float, str or enum) must be declared with setting():
-    its description and range are the parameter's. A declarable field without one is a
-    TypeError, so an undocumented setting cannot reach a node.
-    """
-    instance = config_type()
-    skipped = set(skip)
-    specs = []
-    for item in fields(config_type):
-        if item.name in skipped or item.name.startswith("_"):
-            continue
-        default = getattr(instance, item.name)
-        if _scalar_default(default) is None:
-            continue
-        spec = field_spec(item, default, prefix)
-        if spec is None:
-            raise TypeError(f"{config_type.__name__}.{item.name} is a declarable setting "
-                            "without a description: declare it with setting()")
-        specs.append(spec)
-    return tuple(specs)
-
-
-def build_config(config_type: type, values: Mapping[str, Any], prefix: str = "",
-                 overrides: Mapping[str, Any] | None = None) -> Any:
-    """The config dataclass from parameter values (enums and floats restored), validated."""
-    instance = config_type()
-    changes: dict[str, Any] = {}
-    for item in fields(config_type):
-        key = prefix + item.name
-        if overrides and item.name in overrides:
-            changes[item.name] = overrides[item.name]
-            continue
-        if key not in values:
-            continue
-        current = getattr(instance, item.name)
-        value = values[key]
-        if isinstance(current, Enum):
-            value = type(current)(value)
-        elif isinstance(current, float) and not isinstance(value, bool):
-            value = float(value)
-        changes[item.name] = value
-    config = replace(instance, **changes)
-    validate = getattr(config, "validate", None)
-    if validate is not None:
-        validate()
-    return config

@@ -15,7 +15,7 @@ import numpy as np
 
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.nmpc_config import VelocityLimits
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 class ApproachState(StrEnum):

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.row_fitting import RowFitterConfig
+from vineyard_nav.core.settings import check_settings, setting
 from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.core.voxel_filter import GroundPlane, estimate_ground, ground_candidates
-from vineyard_nav.parameters import check_settings, setting
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from vineyard_nav.core.free_space import objects_seen_through, seen_through
 from vineyard_nav.core.porosity import PorousColumns, porous_vegetation
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.sensor_model import SensorModel
+from vineyard_nav.core.settings import check_settings, setting
 from vineyard_nav.core.vegetation import excess_green, traversable
 from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (
@@ -38,7 +39,6 @@ from vineyard_nav.core.voxel_filter import (
     estimate_ground,
     ground_candidates,
 )
-from vineyard_nav.parameters import check_settings, setting
 
 Pose = tuple[float, float, float]
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import Line
 from vineyard_nav.core.pose import clamp, wrap_angle
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)

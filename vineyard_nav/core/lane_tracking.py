@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.pose import ORIGIN_POSE, Pose, compose, integrate_pose, point_to_frame
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 def line_in_frame(line: Line, pose: Pose) -> Line:

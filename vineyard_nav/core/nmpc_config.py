@@ -15,7 +15,7 @@ from enum import StrEnum
 import numpy as np
 
 from vineyard_nav.core.pose import clamp
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 # A raw IPOPT failure keeps its own status string; these name the problems we detect first.
 INVALID_LANE = "invalid_lane"

@@ -24,7 +24,7 @@ import numpy as np
 
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.row_fitting import RowFitResult
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 # Lateral cell index range packed into one integer key; 2^20 cells is far beyond any view.
 _KEY_SPAN = 1 << 20

@@ -18,7 +18,7 @@ import numpy as np
 from vineyard_nav.core.free_space import objects_seen_through, seen_through
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.row_fitting import RowFitResult
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 
 from vineyard_nav.core.lane_tracking import MotionHistory
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 Pose = tuple[float, float, float]
 

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import LaneMode
 from vineyard_nav.core.row_curvature import CurveFitSettings, bend_penalty
+from vineyard_nav.core.settings import check_settings, setting
 from vineyard_nav.core.voxel_filter import CropBox, GroundSearch
-from vineyard_nav.parameters import check_settings, setting
 
 # The grid and lattice are allocated per frame; beyond this many 2D cells the region of
 # interest or resolution is a configuration mistake rather than a vineyard.

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from vineyard_nav.core.depth import Intrinsics
+from vineyard_nav.core.settings import check_settings, setting
 from vineyard_nav.core.target_clusters import (
     ClusterShape,
     Group,
@@ -33,7 +34,6 @@ from vineyard_nav.core.target_clusters import (
     size_ratio,
 )
 from vineyard_nav.core.transforms import transform_points
-from vineyard_nav.parameters import check_settings, setting
 
 # Ground points under a box edge must not count as "non-box" colour inside its bounding box.
 _PURITY_GROUND_CLEARANCE = 0.05

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.sensor_model import SensorModel
-from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.core.settings import check_settings, setting
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,7 @@ import pytest
 
 from vineyard_nav.core.approach_config import TargetApproachConfig
 from vineyard_nav.core.baseline import BaselineConfig
-from vineyard_nav.core.collision_guard import CollisionGuardConfig
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig

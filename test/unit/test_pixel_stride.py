@@ -6,7 +6,7 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
 from vineyard_nav.core.cloud_codec import FLOAT32, decode_cloud
-from vineyard_nav.core.collision_guard import CollisionGuardConfig
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.pixel_stride import (
     FITTER_PIXELS,
     pixel_stride,

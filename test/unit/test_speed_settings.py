@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from conftest import REPOSITORY
-from vineyard_nav.core.collision_guard import CollisionGuardConfig
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig
 from vineyard_nav.core.row_fitting import RowFitterConfig
 from vineyard_nav.core.speed_settings import (

@@ -8,12 +8,10 @@ asks this for the distance it may still drive before the stop margin.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # only for annotations: collision_guard imports this module
-    from vineyard_nav.core.collision_guard import CollisionGuardConfig
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 
 
 def arc_poses(linear: float, angular: float, distance: float, step: float) -> np.ndarray:

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import yaml
 
+from vineyard_nav.paths import dds_profile_environment, share_directory
+
 ROBOTS = ("jackal", "husky", "sim")
 LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
 NAVIGATION_NODES = (
@@ -45,8 +47,6 @@ MODULES = {
 # for theirs (`vineyard-nav eval --scenarios target_box`, column cloud-to-cmd p95).
 NICENESS = {"target_detector": 5}
 CLEARPATH_ROBOT_YAML = Path("/etc/clearpath/robot.yaml")
-FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
-FASTDDS_PROFILE = "fastdds_large_clouds.xml"
 NO_NAMESPACE = "/"
 # The exit code of a node that refused its start-up parameters: it would only fail again, so
 # a bring-up never restarts it and stops the whole graph instead of leaving half of it up.
@@ -175,22 +175,12 @@ class BringupPlan:
     environment: Mapping[str, str] = field(default_factory=dict)
 
 
-def dds_profile_environment(share: Path, environment: Mapping[str, str]) -> dict[str, str]:
-    """Shared memory large enough for camera clouds, unless a profile was chosen already."""
-    profile = share / "config" / FASTDDS_PROFILE
-    if environment.get(FASTDDS_PROFILE_VARIABLE) or not profile.is_file():
-        return {}
-    return {FASTDDS_PROFILE_VARIABLE: str(profile)}
-
-
 def plan(arguments: BringupArguments, share: Path | None = None,
          environment: Mapping[str, str] | None = None,
          robot_yaml: Path = CLEARPATH_ROBOT_YAML) -> BringupPlan:
     """Every node of the bring-up with its parameters files, overrides, niceness and
     respawn. Raises FileNotFoundError for a missing robot config or parameters file."""
     if share is None:
-        from vineyard_nav.paths import share_directory
-
         share = share_directory()
     robot_config = share / "config" / f"{arguments.robot}.yaml"
     params_files = (robot_config, *arguments.params_files)

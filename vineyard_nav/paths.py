@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
-from vineyard_nav.bringup_plan import FASTDDS_PROFILE_VARIABLE, dds_profile_environment
-
-__all__ = ["FASTDDS_PROFILE_VARIABLE", "config_file", "dds_environment", "scenario_file",
-           "share_directory"]
+__all__ = ["FASTDDS_PROFILE", "FASTDDS_PROFILE_VARIABLE", "config_file", "dds_environment",
+           "dds_profile_environment", "scenario_file", "share_directory"]
 
 _SOURCE_ROOT = Path(__file__).resolve().parent.parent
+FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+FASTDDS_PROFILE = "fastdds_large_clouds.xml"
 
 
 def share_directory() -> Path:
@@ -31,6 +32,14 @@ def config_file(name: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"no config file {path}")
     return path
+
+
+def dds_profile_environment(share: Path, environment: Mapping[str, str]) -> dict[str, str]:
+    """Shared memory large enough for camera clouds, unless a profile was chosen already."""
+    profile = share / "config" / FASTDDS_PROFILE
+    if environment.get(FASTDDS_PROFILE_VARIABLE) or not profile.is_file():
+        return {}
+    return {FASTDDS_PROFILE_VARIABLE: str(profile)}
 
 
 def dds_environment(environment: dict[str, str] | None = None) -> dict[str, str]:

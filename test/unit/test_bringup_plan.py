@@ -11,7 +11,6 @@ import pytest
 
 from conftest import REPOSITORY
 from vineyard_nav.bringup_plan import (
-    FASTDDS_PROFILE_VARIABLE,
     NAVIGATION_NODES,
     BringupArguments,
     clearpath_namespace,
@@ -21,6 +20,7 @@ from vineyard_nav.bringup_plan import (
     split_files,
 )
 from vineyard_nav.cli import build_parser
+from vineyard_nav.paths import FASTDDS_PROFILE_VARIABLE
 
 NO_ROBOT_YAML = Path("/nonexistent/robot.yaml")
 

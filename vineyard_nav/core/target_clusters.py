@@ -7,12 +7,8 @@ that turns the few points the colour test keeps into box-sized objects.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:  # only for annotations: targets.py imports this module
-    from vineyard_nav.core.targets import TargetDetection
 
 # Offsets of half of the 26-neighbourhood: each voxel pair is then linked exactly once.
 _HALF_NEIGHBOURHOOD = np.array(
@@ -130,10 +126,6 @@ def _footprint_extents(points: np.ndarray) -> tuple[float, float]:
     low, high = np.percentile(projected, _EXTENT_PERCENTILES, axis=0)
     extents = np.sort(high - low)[::-1]
     return float(extents[0]), float(extents[1])
-
-
-def by_confidence(detections: list[TargetDetection]) -> list[TargetDetection]:
-    return sorted(detections, key=lambda detection: -detection.confidence)
 
 
 def clusters(points: np.ndarray, voxel_size: float, minimum_points: int) -> list[np.ndarray]:

@@ -25,7 +25,6 @@ from vineyard_nav.core.settings import check_settings, setting
 from vineyard_nav.core.target_clusters import (
     ClusterShape,
     Group,
-    by_confidence,
     clusters,
     indices_within,
     measure,
@@ -66,6 +65,11 @@ class TargetDetection:
     def is_finite(self) -> bool:
         values = (*self.position, *self.size, self.confidence)
         return all(math.isfinite(value) for value in values)
+
+
+def by_confidence(detections: list[TargetDetection]) -> list[TargetDetection]:
+    """The detections, most confident first."""
+    return sorted(detections, key=lambda detection: -detection.confidence)
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,8 +27,8 @@ from vineyard_nav.sim.scenario import (
     ObstacleSettings,
     PlantSettings,
     TargetSettings,
-    parse_colour,
 )
+from vineyard_nav.sim.scenario_sections import parse_colour
 from vineyard_nav.sim.terrain import Terrain
 
 BOX = box_template()

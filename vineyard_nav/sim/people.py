@@ -26,8 +26,7 @@ from vineyard_nav.sim.meshes import (
     rotation_z,
     vary_colour,
 )
-from vineyard_nav.sim.scenario import parse_colour
-from vineyard_nav.sim.scenario_sections import PersonSettings
+from vineyard_nav.sim.scenario_sections import PersonSettings, parse_colour
 from vineyard_nav.sim.terrain import Terrain
 
 BOX = box_template()

@@ -30,6 +30,7 @@ from vineyard_nav.sim.scenario_sections import (
     LidarSettings,
     OdometrySettings,
     PersonSettings,
+    parse_colour,
 )
 from vineyard_nav.sim.variety import (
     GRASS_COLOURINGS,
@@ -43,33 +44,11 @@ ROW_SHAPES = ("straight", "arc", "s_curve")
 OBSTACLE_KINDS = ("box", "post")
 ROVER_TYPES = ("jackal", "husky")
 SIDES = ("left", "right")
-NAMED_COLOURS: dict[str, tuple[int, int, int]] = {
-    "red": (200, 30, 25),
-    "orange": (235, 120, 20),
-    "yellow": (230, 200, 30),
-    "blue": (30, 70, 200),
-    "green": (40, 160, 60),
-    "white": (235, 235, 235),
-    "black": (25, 25, 25),
-}
 
 
 def _require(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
-
-
-def parse_colour(colour: str) -> tuple[int, int, int]:
-    """A colour name from NAMED_COLOURS or '#rrggbb', so scenarios stay readable."""
-    text = colour.strip().lower()
-    if text in NAMED_COLOURS:
-        return NAMED_COLOURS[text]
-    if len(text) == 7 and text.startswith("#"):
-        try:
-            return (int(text[1:3], 16), int(text[3:5], 16), int(text[5:7], 16))
-        except ValueError:
-            pass
-    raise ValueError(f"unknown colour {colour!r}: use {sorted(NAMED_COLOURS)} or '#rrggbb'")
 
 
 @dataclass(frozen=True)

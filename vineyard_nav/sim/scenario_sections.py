@@ -16,6 +16,30 @@ def _require(condition: bool, message: str) -> None:
         raise ValueError(message)
 
 
+NAMED_COLOURS: dict[str, tuple[int, int, int]] = {
+    "red": (200, 30, 25),
+    "orange": (235, 120, 20),
+    "yellow": (230, 200, 30),
+    "blue": (30, 70, 200),
+    "green": (40, 160, 60),
+    "white": (235, 235, 235),
+    "black": (25, 25, 25),
+}
+
+
+def parse_colour(colour: str) -> tuple[int, int, int]:
+    """A colour name from NAMED_COLOURS or '#rrggbb', so scenarios stay readable."""
+    text = colour.strip().lower()
+    if text in NAMED_COLOURS:
+        return NAMED_COLOURS[text]
+    if len(text) == 7 and text.startswith("#"):
+        try:
+            return (int(text[1:3], 16), int(text[3:5], 16), int(text[5:7], 16))
+        except ValueError:
+            pass
+    raise ValueError(f"unknown colour {colour!r}: use {sorted(NAMED_COLOURS)} or '#rrggbb'")
+
+
 @dataclass(frozen=True)
 class OdometrySettings:
     """Wheel odometry as a Clearpath base reports it on platform/odom/filtered.
@@ -87,8 +111,6 @@ class PersonSettings:
     trousers_colour: str = "#2e2e3a"
 
     def __post_init__(self) -> None:
-        from vineyard_nav.sim.scenario import parse_colour  # scenario.py imports this module
-
         _require(bool(self.id), "people[].id must be a non-empty string")
         _require(len(self.path) >= 1, "people[].path needs at least one waypoint")
         _require(self.trigger_along is None or self.trigger_time is None,

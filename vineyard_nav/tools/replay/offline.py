@@ -6,7 +6,6 @@ from __future__ import annotations
 import sys
 import time
 from contextlib import ExitStack
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +15,6 @@ from vineyard_nav.core.row_fitting import RowFitResult
 from vineyard_nav.core.transforms import is_optical_frame, transform_points
 from vineyard_nav.tools.bags.bag_io import (
     BadFrame,
-    CameraSource,
     Frame,
     FrameReader,
     InputError,
@@ -31,28 +29,9 @@ from vineyard_nav.tools.replay.extrinsics import Extrinsics, mount_parameters
 from vineyard_nav.tools.replay.frame_processor import FrameProcessor
 from vineyard_nav.tools.replay.outputs import write_outputs
 from vineyard_nav.tools.replay.prefetch import Prefetcher
+from vineyard_nav.tools.replay.run import OfflineRun, Snapshot
 from vineyard_nav.tools.replay.settings import Settings
 from vineyard_nav.tools.replay.summary import summarise
-
-
-@dataclass
-class Snapshot:
-    """One frame kept whole for the top-view plot."""
-
-    index: int
-    stamp: float
-    points: np.ndarray  # (N, 3) in the fitter's levelled rover frame
-    result: RowFitResult
-    trajectory: np.ndarray | None
-
-
-@dataclass
-class OfflineRun:
-    source: CameraSource
-    records: list[dict[str, Any]]
-    summary: dict[str, Any]
-    snapshot: Snapshot | None
-    files: list[Path] = field(default_factory=list)
 
 
 def run_offline(bag: Path, topic: str | None = None, params: Path | None = None,

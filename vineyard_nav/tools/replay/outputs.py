@@ -6,14 +6,11 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import yaml
 
+from vineyard_nav.tools.replay.run import OfflineRun
 from vineyard_nav.tools.replay.settings import Settings
-
-if TYPE_CHECKING:
-    from vineyard_nav.tools.replay.offline import OfflineRun
 
 
 def write_outputs(run: OfflineRun, output: Path, plots: bool, settings: Settings) -> list[Path]:

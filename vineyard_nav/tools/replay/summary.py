@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from vineyard_nav.tools.bags.bag_io import BadFrame, CameraSource
-
-if TYPE_CHECKING:
-    from vineyard_nav.tools.replay.offline import OfflineRun
+from vineyard_nav.tools.replay.run import OfflineRun
 
 
 def statistics(values: list[float]) -> dict[str, float]:

@@ -39,7 +39,7 @@ demo: system-deps $(STAMP)
 bench: system-deps $(STAMP)
 	$(VENV)/bin/vineyard-nav bench all
 
-# Re-runs every benchmark and evaluation (about 40 minutes on 2 cores, alone on the
+# Re-runs every benchmark and evaluation (about three hours on 2 cores, alone on the
 # machine) and rewrites docs/results.md; `vineyard-nav report --only NAME` re-runs one.
 results: system-deps $(STAMP)
 	$(VENV)/bin/vineyard-nav report

@@ -110,12 +110,15 @@ SECTIONS: tuple[Section, ...] = (
     Section("eval_randomised", "Randomised worlds against the naive baseline, lock-step",
             ("vineyard-nav", "eval", "--lockstep", "--randomised", "2", "--output", OUTPUT)),
     Section("eval_multi_row", "Multi-row missions with headland turns, lock-step",
-            ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--no-baseline",
+            ("vineyard-nav", "eval", "--lockstep", "--seeds", "3", "--no-baseline",
              "--scenarios", "turn_left_2m", "turn_right_husky", "headland_skip",
              "curved_block", "serpentine_4", "--output", OUTPUT)),
     Section("eval_fast", "Scenario suite at 1.0 m/s beside 0.4 m/s in the same run, lock-step",
             ("vineyard-nav", "eval", "--lockstep", "--seeds", "1", "--speed", "1.0", "0.4",
              "--no-baseline", "--output", OUTPUT), extract=SUITE_TABLE),
+    Section("eval_dds_fast", "Scenario suite at 1.0 m/s beside 0.4 m/s over DDS, three seeds",
+            ("vineyard-nav", "eval", "--seeds", "3", "--speed", "1.0", "0.4", "--no-baseline",
+             "--output", OUTPUT), extract=SUITE_TABLE),
     Section("bench_graph", "Node graph CPU and latency", ("vineyard-nav", "bench", "graph")),
 )
 

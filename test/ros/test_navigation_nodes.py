@@ -2,6 +2,7 @@
 
 import array
 import math
+import time
 
 import numpy as np
 import pytest
@@ -142,9 +143,11 @@ def _publish_row(peer, publishers, lane: Lane | None, borders: Lane | None, obst
     return header
 
 
-def test_nmpc_node_bounded_command_from_lane_and_zero_when_stale(executor, ros_context):
+def test_nmpc_node_bounded_command_at_its_control_rate_and_zero_when_stale(executor,
+                                                                          ros_context):
     controller = NmpcControllerNode(context=ros_context, parameter_overrides=[
-        Parameter("max_linear_speed", value=0.4), Parameter("lane_timeout", value=0.4)])
+        Parameter("max_linear_speed", value=0.4), Parameter("lane_timeout", value=0.4),
+        Parameter("control_rate", value=10.0)])
     executor.add_node(controller)
     peer = Peer(executor, ros_context)
     peer.listen(TwistStamped, "nmpc/cmd_vel")
@@ -154,13 +157,20 @@ def test_nmpc_node_bounded_command_from_lane_and_zero_when_stale(executor, ros_c
     borders = Lane(Line(0.0, 0.9), Line(0.0, -0.9))
     lane = Lane(Line(0.0, 0.6), Line(0.0, -0.6))
     commands = peer.received["nmpc/cmd_vel"]
+    # A 30 Hz camera into a 10 Hz control rate: a command for about every third frame,
+    # each stamped with the frame it answers, in order (solving every frame gave 30).
     stamps = []
-    for _ in range(15):
+    started = time.monotonic()
+    for _ in range(30):
         stamps.append(_publish_row(peer, publishers, lane, borders,
                                    np.zeros((0, 3), np.float32)).stamp)
-        spin_until(executor, lambda: False, timeout=1 / 15)
+        spin_until(executor, lambda: False, timeout=1 / 30)
+    spin_until(executor, lambda: False, timeout=0.1)
+    elapsed = time.monotonic() - started
     answered = [c for c in commands if c.header.stamp in stamps]
-    assert len(answered) >= 10
+    assert 5 <= len(answered) <= 10.0 * elapsed + 2
+    order = [stamps.index(c.header.stamp) for c in answered]
+    assert order == sorted(set(order))
     assert all(0.0 <= c.twist.linear.x <= 0.4 and abs(c.twist.angular.z) <= 0.5
                for c in answered)
     assert answered[-1].twist.linear.x > 0.2  # a clear lane: drive on

@@ -4,7 +4,8 @@ Subscribes row/lane, row/borders, row/obstacles (joined by stamp) and supervisor
 (what was really applied, for the input-rate term); publishes nmpc/cmd_vel
 (TwistStamped, stamped with the camera frame it answers), nmpc/path (nav_msgs/Path of the
 predicted trajectory) and diagnostics with solve-time statistics. No row, an unusable
-row frame or a row estimate older than lane_timeout gives a zero command.
+row frame or a row estimate older than lane_timeout gives a zero command. A camera faster
+than control_rate has frames skipped, not queued (core.control_pacing).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 
+from vineyard_nav.core.control_pacing import ControlPacing
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
@@ -43,6 +45,11 @@ from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 NODE = (
     ParameterSpec("lane_timeout", 0.5,
                   "A row estimate older than this [s] gives a zero command.", 0.05, 5.0),
+    ParameterSpec("control_rate", 20.0,
+                  "Most NMPC solves per second [Hz]; a row frame arriving sooner after the "
+                  "last solve is skipped, and the next answers the newer frame. The 15 Hz "
+                  "camera of the suite is solved frame by frame; 30 Hz is two of three.",
+                  1.0, 100.0),
     ParameterSpec("compensate_delay", True,
                   "Move each lane from its camera frame's time to now with the applied "
                   "commands, so the plan starts where the rover is, not where it was."),
@@ -94,7 +101,8 @@ class NmpcControllerNode(GraphNode):
         self.stale_reported = False
         self.solve_times = RollingTimes()
         self.frame_delays = RollingTimes()
-        self.counts = {"steps": 0, "failures": 0, "fallbacks": 0, "zero_no_row": 0}
+        self.counts = {"steps": 0, "failures": 0, "fallbacks": 0, "zero_no_row": 0,
+                       "frames_skipped": 0}
         self.last_result: NmpcResult | None = None
         self._configure(self.parameters.values)
         self.create_timer(0.1, self._watchdog)
@@ -109,6 +117,7 @@ class NmpcControllerNode(GraphNode):
         self.follower = RowFollower(nmpc_config(values), tracker_config(values),
                                     compensate_delay=values["compensate_delay"])
         self.controller = self.follower.controller
+        self.pacing = ControlPacing(values["control_rate"])
 
     def _on_applied(self, message: TwistStamped) -> None:
         applied = applied_command(self, message)
@@ -127,12 +136,17 @@ class NmpcControllerNode(GraphNode):
                                           throttle_duration_sec=2.0)
             self.counts["zero_no_row"] += 1
             self.follower.reset(keep_tracks=True)
+            self.pacing.reset()
             self._publish_command(0.0, 0.0, frame.stamp)
+            return
+        now = self._ros_now()
+        if not self.pacing.admit(now):
+            self.counts["frames_skipped"] += 1
             return
         stamp = frame.stamp[0] + frame.stamp[1] * 1e-9
         result = self.follower.step(
             RowFrameInput(frame.lane, frame.borders, frame.obstacles, stamp, frame.seen_length),
-            self._ros_now())
+            now)
         self.last_result = result
         self.counts["steps"] += 1
         self.solve_times.add(result.solve_time * 1e3)
@@ -174,6 +188,7 @@ class NmpcControllerNode(GraphNode):
             self.get_logger().warning(f"row estimate stale ({age:.2f} s): zero command")
             self.stale_reported = True
         self.follower.reset()
+        self.pacing.reset()
         now = self.get_clock().now().to_msg()
         self._publish_command(0.0, 0.0, (now.sec, now.nanosec))
 

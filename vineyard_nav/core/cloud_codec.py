@@ -185,6 +185,8 @@ def decode_cloud(message: Any, with_colour: bool = False,
         xyz = xyz.reshape(-1, 3)
     # One test over the flat array; the per-row mask only when a point is not finite
     # (np.all along a 3-wide axis alone cost 1.7 ms of a 2 ms decode at 424x240).
+    if not xyz.flags.writeable:  # x, y, z alone in a read-only buffer: the view itself
+        xyz = xyz.copy()
     finite_values = np.isfinite(xyz)
     all_finite = bool(finite_values.all())
     if not all_finite:

@@ -36,6 +36,7 @@ from vineyard_nav.ros.node_tools import (
     sensor_qos,
 )
 from vineyard_nav.ros.parameters import ParameterSet
+from vineyard_nav.ros.sensor_input import cloud_message
 
 NODE = (
     ParameterSpec("cloud_topic", "/camera/camera/depth/color/points",
@@ -89,10 +90,12 @@ class TargetDetectorNode(GraphNode):
         active = self._active(self.mission)
         if active and self.cloud_subscription is None:
             values = self.parameters.values
+            # Raw: a frame skipped by process_every costs a copy of its bytes, not a
+            # deserialisation (ros.sensor_input.cloud_message).
             self.cloud_subscription = self.create_subscription(
                 PointCloud2, values["cloud_topic"], self._on_cloud,
                 sensor_qos(values["qos_reliability"], values["qos_depth"]),
-                event_callbacks=external_subscription_events())
+                event_callbacks=external_subscription_events(), raw=True)
         elif not active and self.cloud_subscription is not None:
             self.destroy_subscription(self.cloud_subscription)
             self.cloud_subscription = None
@@ -122,15 +125,16 @@ class TargetDetectorNode(GraphNode):
     def _active(self, mission: str) -> bool:
         return self.parameters.values["always_detect"] or mission == "traverse_and_approach"
 
-    def _on_cloud(self, message: PointCloud2) -> None:
+    def _on_cloud(self, raw: bytes | PointCloud2) -> None:
         if not self._active(self.mission):
             return
         self.frames += 1
         if self.frames % self.parameters.values["process_every"]:
             return
         try:
+            message = cloud_message(raw)
             cloud = decode_cloud(message, with_colour=True)
-        except ValueError as error:
+        except Exception as error:  # ValueError, or rclpy's deserialiser on bad bytes
             self.get_logger().warning(f"malformed cloud: {error}", throttle_duration_sec=5.0)
             return
         if cloud.rgb is None:

@@ -5,16 +5,24 @@ The row detector and the supervisor's collision guard both read the raw sensor, 
 own subscription (so neither depends on the other being alive), and both need the same
 decoding, the same refusal of bad frames and the same counts for the blind-view check. A
 frame that cannot be decoded is handed to `on_reject` with the reason, never raised.
+
+A PointCloud2 arrives as its serialised CDR bytes (raw subscription) and is read in place
+(`cloud_message`): rclpy's own deserialisation copies a 7 MB 848x480 cloud twice and builds
+a Python array of it in every subscriber, about 10 ms a frame, for the few points each
+consumer reads at its stride.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
+from std_msgs.msg import Header
 
 from vineyard_nav.core.cloud_codec import decode_cloud
 from vineyard_nav.core.compressed_depth import decode_compressed_depth
@@ -33,6 +41,7 @@ from vineyard_nav.core.pixel_stride import (
 )
 from vineyard_nav.parameters import ParameterSpec
 from vineyard_nav.ros.node_tools import external_subscription_events, sensor_qos
+from vineyard_nav.tools.bags.cloud_cdr import parse_pointcloud2
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +82,21 @@ SENSOR_INPUT = (
 )
 
 
+def cloud_message(raw: bytes | PointCloud2) -> Any:
+    """A PointCloud2 from its CDR bytes, its data a zero-copy view into them and its header
+    a std_msgs/Header; a layout the fixed-offset reader does not take (big-endian CDR, a
+    truncated message) goes through rclpy's deserialisation, which names what is wrong. A
+    message already deserialised is returned as it is."""
+    if not isinstance(raw, (bytes, bytearray, memoryview)):
+        return raw
+    cloud = parse_pointcloud2(raw)
+    if cloud is None:
+        return deserialize_message(bytes(raw), PointCloud2)
+    stamp = cloud.header.stamp
+    return replace(cloud, header=Header(
+        stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id=cloud.header.frame_id))
+
+
 class SensorInput:
     """One subscription (two for depth: the image and its CameraInfo) on a node.
 
@@ -111,14 +135,19 @@ class SensorInput:
         self.topic = values[topic_parameter]
         node.create_subscription(message_type, self.topic, callback, qos,
                                  event_callbacks=external_subscription_events(),
-                                 callback_group=callback_group)
+                                 callback_group=callback_group, raw=self.kind == "cloud")
         if self.kind != "cloud":
             node.create_subscription(CameraInfo, values["camera_info_topic"],
                                      self._on_camera_info, qos,
                                      event_callbacks=external_subscription_events(),
                                      callback_group=callback_group)
 
-    def _on_cloud(self, message: PointCloud2, info: dict) -> None:
+    def _on_cloud(self, raw: bytes | PointCloud2, info: dict) -> None:
+        try:
+            message = cloud_message(raw)
+        except Exception as error:  # rclpy's deserialiser on bytes it cannot read
+            self.on_reject(Header(), f"malformed cloud: {error}")
+            return
         if self.admit is not None and not self.admit(message.header):
             return
         try:

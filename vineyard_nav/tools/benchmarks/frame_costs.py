@@ -2,7 +2,8 @@
 
 `vineyard-nav bench graph` measures the live graph, whose figures on a shared machine are
 mostly queueing behind other processes. This measures the work itself: each stream's
-recorded frames are deserialised as rclpy does for every subscriber, then handed to the
+recorded frames are taken as rclpy takes them for every subscriber (a cloud as its CDR
+bytes, which SensorInput reads in place; an image deserialised), then handed to the
 nodes' real SensorInput (the row detector's and the collision guard's, each with its own
 pixel stride) and on to the guard's observe and the fitter, on this thread's CPU clock, so
 another process's load lengthens the wall time but not the figure. The NMPC's solve and
@@ -72,6 +73,7 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
     from vineyard_nav.core.pixel_stride import FITTER_PIXELS
     from vineyard_nav.nodes import row_detector, supervisor
     from vineyard_nav.parameters import camera_mount
+    from vineyard_nav.tools.bags.cloud_cdr import POINTCLOUD2
     from vineyard_nav.tools.replay.publish import _message_class
 
     classes = {topic: _message_class(msgtype) for topic, msgtype in types.items()}
@@ -98,9 +100,10 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
                 messages = {}
                 deserialise = 0.0
                 for topic, raw in frame.messages:
-                    elapsed, messages[topic] = _cpu_ms(
-                        lambda raw=raw, topic=topic: deserialize_message(bytes(raw),
+                    take = (bytes if types[topic] == POINTCLOUD2 else
+                            lambda raw, topic=topic: deserialize_message(bytes(raw),
                                                                          classes[topic]))
+                    elapsed, messages[topic] = _cpu_ms(lambda raw=raw, take=take: take(raw))
                     deserialise += elapsed
                 stamp = 0.1 * (repeat * len(frames) + index)
                 guard_decode, view = guard_reader.read(messages)
@@ -152,8 +155,9 @@ def format_frame_costs(rows: list[dict[str, Any]]) -> str:
             f"{row['guard_ms']:>6.2f} {row['detector_ms']:>6.2f} "
             f"{row['guard_core_percent']:>5.0f} {row['detector_core_percent']:>5.0f}")
     lines.append("CPU ms per frame on this thread's clock (medians): deser: one subscriber's "
-                 "deserialisation; g.: the collision guard's decode, observe and points; d.: "
-                 "the row detector's decode, fit (fit_camera) and points; guard / det.: each "
+                 "take (a cloud's CDR bytes copied, an image deserialised); g.: the collision "
+                 "guard's decode, observe and points; d.: the row detector's decode, fit "
+                 "(fit_camera) and points; guard / det.: each "
                  "node's sum; %: of one core at the stream's rate (every frame observed; the "
                  "guard's 15 Hz while nothing is near halves its share at 30 Hz)")
     return "\n".join(lines)

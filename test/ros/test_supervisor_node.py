@@ -207,3 +207,45 @@ def test_multi_row_progress_is_published_as_json(executor, ros_context):
     assert latest["rows_to_traverse"] == 3 and latest["row_index"] == 0
     assert latest["phase"] == "in_row" and latest["turn_side"] == "right"
     assert latest["rows_done"] == 0 and not latest["mission_failed"]
+
+
+def test_commands_are_forwarded_while_the_guard_observes_a_frame(ros_context):
+    """The guard's decode and observe run in their own callback group on the second thread
+    of the supervisor's executor: a frame being observed does not hold up cmd_vel (with one
+    group, nothing was sent until the observe returned)."""
+    import threading
+
+    from rclpy.executors import MultiThreadedExecutor
+
+    executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    rig = Rig(executor, ros_context, autostart=True)
+    try:
+        assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
+        rig.drive(0.5)
+        assert rig.commands and rig.commands[-1].linear.x > 0
+        observe, entered, release = rig.supervisor.observer.observe, threading.Event(), \
+            threading.Event()
+
+        def held_observe(*arguments, **options):
+            entered.set()
+            release.wait(timeout=5.0)
+            return observe(*arguments, **options)
+
+        rig.supervisor.observer.observe = held_observe
+        rig.drive(0.1)  # a camera frame: the guard's thread now holds it
+        assert entered.wait(timeout=5.0)
+        sent = len(rig.commands)
+        rig.drive(0.4, camera=False)
+        forwarded_while_observing = len(rig.commands) - sent
+        release.set()
+        assert forwarded_while_observing >= 3
+        # The held frame is then observed and the rover goes on.
+        rig.supervisor.observer.observe = observe
+        rig.drive(0.4)
+        assert rig.commands[-1].linear.x > 0
+    finally:
+        release.set()
+        for node in list(executor.get_nodes()):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from collections import OrderedDict
 from typing import Any
@@ -35,6 +36,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Twist, TwistStamped
 from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
@@ -68,6 +70,7 @@ from vineyard_nav.ros.messages import (
 from vineyard_nav.ros.node_tools import (
     QOS,
     GraphNode,
+    SharedOdometer,
     command_qos,
     external_publisher_events,
     external_subscription_events,
@@ -159,8 +162,15 @@ class SupervisorNode(GraphNode):
         self.state = SupervisorContext(config=supervisor_config(values),
                                          mission=Mission(values["mission"]))
         self.supervisor = Supervisor(self.state)
-        self.odometer = odometer(values)
+        # Locked: the guard's thread reads it while the forwarder and odometry write it.
+        self.odometer = SharedOdometer(odometer(values))
+        # Two guards of one configuration: `observer` builds each frame's view on the
+        # guard's thread, `guard` limits the commands with the newest one, swapped in under
+        # view_lock, so a command is never limited with one view and moved by the motion
+        # since another's stamp.
         self.guard = collision_guard(values)
+        self.observer = collision_guard(values)
+        self.view_lock = threading.Lock()
         self.extrinsics = SensorExtrinsics(self, values)
         self.forwarder = CommandForwarder(command_limits(values), self.guard, self.odometer,
                                           blocked_after=values["blocked_after"],
@@ -213,9 +223,13 @@ class SupervisorNode(GraphNode):
         # thins every frame to guard_max_points anyway, so a large one is decoded at the
         # pixel stride that leaves that many (3 at 848x480), not whole; and while nothing is
         # near it observes a camera faster than 15 Hz at 15 Hz (core.guard_frame_rate).
+        # Its decode and observe (10-20 ms a frame) run in their own callback group, on the
+        # second thread of main()'s executor, so a controller's command is forwarded while
+        # a frame is observed instead of waiting behind it.
         self.guard_frame_rate = GuardFrameRate()
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
                                   colour=values[GUARD_PREFIX + "traversable_vegetation"],
+                                  callback_group=MutuallyExclusiveCallbackGroup(),
                                   budget=self.guard.config.max_points,
                                   admit=self._admit_sensor_frame)
         subscribe_odometry(self, values["odom_topic"], self.odometer)
@@ -331,8 +345,10 @@ class SupervisorNode(GraphNode):
             motion = self.odometer.motion(self.last_view_stamp, stamp)
         self.last_view_stamp = stamp
         try:
-            self.guard.observe(frame.points, matrix, stamp,
-                               frame.colours, frame.pixels, motion)
+            view = self.observer.observe(frame.points, matrix, stamp,
+                                         frame.colours, frame.pixels, motion)
+            with self.view_lock:
+                self.guard.view = view
         except Exception as error:  # a bug costs one frame: the view goes stale, we stop
             self.get_logger().error(f"collision guard failed on a frame "
                                     f"({type(error).__name__}: {error})",
@@ -439,7 +455,8 @@ class SupervisorNode(GraphNode):
             self.zeros_left -= 1
         driving = running and self.state.decision.source is not Source.NONE
         sent_at = self._ros_now()
-        forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
+        with self.view_lock:
+            forwarded = self.forwarder.forward(linear, angular, sent_at, driving=driving)
         self.state.note_forwarded((linear, angular), (forwarded.linear, forwarded.angular),
                                   self._now())
         self.state.travelled = self.forwarder.travelled
@@ -525,7 +542,7 @@ class SupervisorNode(GraphNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(SupervisorNode, args)
+    run_node(SupervisorNode, args, threads=2)  # the guard's callback group and the rest
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -11,7 +12,7 @@ import rclpy
 import rclpy.logging
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -130,18 +131,72 @@ def subscribe_odometry(node: Node, topic: str, odometer) -> None:
                              event_callbacks=external_subscription_events())
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+class SharedOdometer:
+    """An Odometer whose every call holds one lock: the supervisor's collision guard reads
+    the motion history on its own executor thread while the forwarder and the odometry
+    subscription write it on the other."""
+
+    def __init__(self, odometer) -> None:
+        self._odometer = odometer
+        self._lock = threading.Lock()
+
+    def add_odometry(self, time: float, linear: float, angular: float) -> str | None:
+        with self._lock:
+            return self._odometer.add_odometry(time, linear, angular)
+
+    def add_command(self, time: float, linear: float, angular: float) -> None:
+        with self._lock:
+            self._odometer.add_command(time, linear, angular)
+
+    def motion(self, start: float, end: float):
+        with self._lock:
+            return self._odometer.motion(start, end)
+
+    def distance(self, start: float, end: float) -> float:
+        with self._lock:
+            return self._odometer.distance(start, end)
+
+    def source(self, start: float, end: float) -> str:
+        with self._lock:
+            return self._odometer.source(start, end)
+
+    def odometry_fresh(self, now: float) -> bool:
+        with self._lock:
+            return self._odometer.odometry_fresh(now)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._odometer.clear()
+
+    @property
+    def rejected(self) -> int:
+        return self._odometer.rejected
+
+    @property
+    def config(self):
+        return self._odometer.config
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             threads: int = 1) -> None:
     """The ros2/examples main: spin until Ctrl-C or shutdown, then clean up in order.
 
-    A node refusing its start-up parameters logs why and exits with code 2 (a bad value must
-    stop the rover's bring-up, not start a node on a setting nobody asked for).
+    threads > 1 spins a MultiThreadedExecutor, for a node whose callback groups must not
+    wait on each other (the supervisor's guard and its forwarder). A node refusing its
+    start-up parameters logs why and exits with code 2 (a bad value must stop the rover's
+    bring-up, not start a node on a setting nobody asked for).
     """
     rclpy.init(args=args)
     node = None
     refused: ParameterError | None = None
+    executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else None
     try:
         node = factory()
-        rclpy.spin(node)
+        if executor is None:
+            rclpy.spin(node)
+        else:
+            executor.add_node(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as error:
@@ -151,6 +206,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         if rclpy.ok():
             raise  # a real failure; during shutdown a late timer publish is expected
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -27,4 +27,9 @@ def test_the_quick_graph_bench_reports_every_field(ros_domain):
             "target_approach", "supervisor"} <= set(row["cpu_percent"])
     assert row["meets_targets"] is None  # the baseline has no targets of its own
     assert "cloud 424x240 15 Hz" in format_graph(result)
+    # Where a frame's CPU goes, the NMPC's solve included: a 15 Hz camera is solved frame by
+    # frame under the 20 Hz control rate.
+    (costs,) = result["frame_costs"]
+    assert costs["fit"] > 0.0 and costs["nmpc"] > 0.0
+    assert costs["nmpc_solves_per_second"] == 15.0
     assert set(REPOSITORY.iterdir()) == before  # the bags stay in a temporary directory

@@ -5,9 +5,10 @@ mostly queueing behind other processes. This measures the work itself: each stre
 recorded frames are taken as rclpy takes them for every subscriber (a cloud as its CDR
 bytes, which SensorInput reads in place; an image deserialised), then handed to the
 nodes' real SensorInput (the row detector's and the collision guard's, each with its own
-pixel stride) and on to the guard's observe and the fitter, on this thread's CPU clock, so
-another process's load lengthens the wall time but not the figure. The NMPC's solve and
-the executors' queueing stay the live bench's to report.
+pixel stride) and on to the guard's observe and the fitter, and the fitted row to the
+NMPC's RowFollower (one solve per frame, as the node solves a frame it admits), on this
+thread's CPU clock, so another process's load lengthens the wall time but not the figure.
+The transport and the executors' queueing stay the live bench's to report.
 """
 
 from __future__ import annotations
@@ -70,8 +71,11 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
     from rclpy.context import Context
     from rclpy.serialization import deserialize_message
 
+    from vineyard_nav.core.control_pacing import ControlPacing
+    from vineyard_nav.core.geometry import Lane
     from vineyard_nav.core.pixel_stride import FITTER_PIXELS
-    from vineyard_nav.nodes import row_detector, supervisor
+    from vineyard_nav.core.row_following import RowFollower, RowFrameInput
+    from vineyard_nav.nodes import nmpc_controller, row_detector, supervisor
     from vineyard_nav.parameters import camera_mount
     from vineyard_nav.tools.bags.cloud_cdr import POINTCLOUD2
     from vineyard_nav.tools.replay.publish import _message_class
@@ -81,6 +85,12 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
     detector_values = _node_values("row_detector", row_detector.SPECS, case.stream)
     for values in (guard_values, detector_values):
         values["depth_stride"] = case.depth_stride
+    nmpc_values = _node_values("nmpc_controller", nmpc_controller.SPECS, case.stream)
+    follower = RowFollower(nmpc_controller.nmpc_config(nmpc_values),
+                           nmpc_controller.tracker_config(nmpc_values))
+    # The solves a second the node makes of this stream: its control rate caps the camera's.
+    pacing = ControlPacing(nmpc_values["control_rate"])
+    solves = sum(pacing.admit(index / case.rate) for index in range(int(10 * case.rate))) / 10
     context = Context()
     rclpy.init(context=context)
     times: dict[str, list[float]] = {}
@@ -110,8 +120,15 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
                 observe, _ = _cpu_ms(lambda view=view, stamp=stamp: guard.observe(
                     view.points, matrix, stamp, view.colours, view.pixels, None))
                 detector_decode, seen = detector_reader.read(messages)
-                fit, _ = _cpu_ms(lambda seen=seen: fitter.fit_camera(
+                fit, row = _cpu_ms(lambda seen=seen: fitter.fit_camera(
                     seen.points, matrix, seen.colours, seen.pixels))
+                if row.lane is not None and row.left_border and row.right_border:
+                    frame = RowFrameInput(row.lane, Lane(row.left_border, row.right_border),
+                                          row.obstacle_points[:, :2], stamp)
+                    solve, result = _cpu_ms(lambda frame=frame, stamp=stamp: follower.step(
+                        frame, stamp))
+                    follower.note_applied(stamp, *result.command)  # as if the rover drove it
+                    times.setdefault("nmpc", []).append(solve)
                 for name, value in (("deserialise", deserialise),
                                     ("guard_decode", guard_decode), ("guard_observe", observe),
                                     ("detector_decode", detector_decode), ("fit", fit),
@@ -121,7 +138,10 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-    return {name: statistics.median(values) for name, values in times.items()}
+    costs = {name: statistics.median(values) for name, values in times.items()}
+    costs.setdefault("nmpc", float("nan"))
+    costs["nmpc_solves_per_second"] = solves
+    return costs
 
 
 def bench_frame_costs(cases, directory: Path, recorded: dict) -> list[dict[str, Any]]:
@@ -138,26 +158,29 @@ def bench_frame_costs(cases, directory: Path, recorded: dict) -> list[dict[str, 
         detector = costs["deserialise"] + costs["detector_decode"] + costs["fit"]
         rows.append({"case": case.name, **costs, "guard_ms": guard, "detector_ms": detector,
                      "guard_core_percent": 0.1 * guard * case.rate,
-                     "detector_core_percent": 0.1 * detector * case.rate})
+                     "detector_core_percent": 0.1 * detector * case.rate,
+                     "nmpc_core_percent": 0.1 * costs["nmpc"] * costs["nmpc_solves_per_second"]})
     return rows
 
 
 def format_frame_costs(rows: list[dict[str, Any]]) -> str:
     header = (f"{'case':<29} {'deser':>6} {'g.dec':>6} {'g.obs':>6} {'g.pts':>6} "
               f"{'d.dec':>6} {'fit':>6} {'d.pts':>6} {'guard':>6} {'det.':>6} "
-              f"{'g.%':>5} {'d.%':>5}")
+              f"{'nmpc':>6} {'g.%':>5} {'d.%':>5} {'n.%':>5}")
     lines = [header, "-" * len(header)]
     for row in rows:
         lines.append(
             f"{row['case']:<29} {row['deserialise']:>6.2f} {row['guard_decode']:>6.2f} "
             f"{row['guard_observe']:>6.2f} {row['guard_points']:>6.0f} "
             f"{row['detector_decode']:>6.2f} {row['fit']:>6.2f} {row['detector_points']:>6.0f} "
-            f"{row['guard_ms']:>6.2f} {row['detector_ms']:>6.2f} "
-            f"{row['guard_core_percent']:>5.0f} {row['detector_core_percent']:>5.0f}")
+            f"{row['guard_ms']:>6.2f} {row['detector_ms']:>6.2f} {row['nmpc']:>6.2f} "
+            f"{row['guard_core_percent']:>5.0f} {row['detector_core_percent']:>5.0f} "
+            f"{row['nmpc_core_percent']:>5.0f}")
     lines.append("CPU ms per frame on this thread's clock (medians): deser: one subscriber's "
                  "take (a cloud's CDR bytes copied, an image deserialised); g.: the collision "
                  "guard's decode, observe and points; d.: the row detector's decode, fit "
-                 "(fit_camera) and points; guard / det.: each "
-                 "node's sum; %: of one core at the stream's rate (every frame observed; the "
-                 "guard's 15 Hz while nothing is near halves its share at 30 Hz)")
+                 "(fit_camera) and points; guard / det.: each node's sum; nmpc: one "
+                 "RowFollower step on the frame's fit; %: of one core at the stream's rate "
+                 "(every frame observed; the guard's 15 Hz while nothing is near halves its "
+                 "share at 30 Hz), the NMPC's at the solves its control_rate admits")
     return "\n".join(lines)

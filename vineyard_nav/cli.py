@@ -154,6 +154,13 @@ def build_parser() -> argparse.ArgumentParser:
                           help="families for --randomised (default: all)")
     evaluate.add_argument("--max-row-length", type=float, default=None, metavar="M",
                           help="cut rows, drawn or the scenarios', to this length [m]")
+    evaluate.add_argument("--render-at-idle", action=argparse.BooleanOptionalAction,
+                          default=True,
+                          help="render the live loop's camera at SCHED_IDLE, on CPU no node "
+                               "wants, as a real camera costs the host nothing (default); "
+                               "--no-render-at-idle renders at the simulator's niceness 10, "
+                               "for a machine whose niced batch jobs starve an idle renderer "
+                               "(each run's metrics.json has the camera_rate it got)")
     evaluate.add_argument("--speed", type=float, nargs="+", default=None, metavar="V_MAX",
                           help="v_max [m/s] with the horizon, guard range and row-end coast "
                                "it implies (config/jackal_fast.yaml at 1.0); several (--speed "

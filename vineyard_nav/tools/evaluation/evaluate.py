@@ -44,10 +44,11 @@ def lockstep_faults(name: str) -> list:
 
 
 def run_controller(scenario: str | Scenario, seed: int, controller: str, output: Path,
-                   lockstep: bool = False, speed: float | None = None
-                   ) -> tuple[str, dict[str, Any]]:
+                   lockstep: bool = False, speed: float | None = None,
+                   render_at_idle: bool = True) -> tuple[str, dict[str, Any]]:
     """One run of one controller ("nmpc" or "baseline"): (outcome, metrics). speed: a v_max
-    [m/s] with the settings it implies (core.speed_settings), else the config's 0.4."""
+    [m/s] with the settings it implies (core.speed_settings), else the config's 0.4;
+    render_at_idle: the live loop's camera renders at SCHED_IDLE (ClosedLoopOptions)."""
     from vineyard_nav.core.speed_settings import (
         lockstep_overrides,
         node_parameters,
@@ -72,7 +73,7 @@ def run_controller(scenario: str | Scenario, seed: int, controller: str, output:
         result = run_closed_loop(ClosedLoopOptions(
             scenario=scenario, seed=seed, output=output / f"{name}_{seed}{suffix}",
             controller=controller, still_limit=5.0 if controller == "baseline" else 0.0,
-            faults=closed_loop_faults(name),
+            faults=closed_loop_faults(name), render_at_idle_priority=render_at_idle,
             node_parameters=node_parameters(settings) if settings else {}))
     return result.outcome, result.metrics
 
@@ -106,7 +107,7 @@ def shortened(name: str, max_row_length: float | None) -> str | Scenario:
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
               baseline: bool = True, speed: float | None = None,
               speeds: tuple[float | None, ...] | None = None,
-              max_row_length: float | None = None) -> SuiteRuns:
+              max_row_length: float | None = None, render_at_idle: bool = True) -> SuiteRuns:
     """Each scenario over seeds through the live node graph, or in simulated lock-step; with
     baseline, the naive baseline right after ours on the same world and seed; speed: a
     v_max [m/s] with the settings it implies (core.speed_settings), else the config's 0.4;
@@ -126,7 +127,8 @@ def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,
             bar.set_postfix_str(f"{label} seed {seed} {controller}")
             directory = output if len(speeds) < 2 else output / f"speed_{v_max}"
             outcome, metrics = run_controller(shortened(name, max_row_length), seed,
-                                              controller, directory, lockstep, v_max)
+                                              controller, directory, lockstep, v_max,
+                                              render_at_idle)
             rows = suite.baseline if controller == "baseline" else suite.ours
             rows.setdefault(label, []).append(metrics)
             if "turn_times" in metrics:  # a multi-row mission: per lane and turn
@@ -183,7 +185,8 @@ def main(arguments: argparse.Namespace) -> int:
     baseline = getattr(arguments, "baseline", True)
     speeds = _speeds(getattr(arguments, "speed", None))
     suite = run_suite(scenarios, arguments.seeds, output, lockstep=lockstep, baseline=baseline,
-                      speeds=speeds, max_row_length=getattr(arguments, "max_row_length", None))
+                      speeds=speeds, max_row_length=getattr(arguments, "max_row_length", None),
+                      render_at_idle=getattr(arguments, "render_at_idle", True))
     if speeds != (None,):
         given = ", ".join(f"{v:g}" for v in speeds if v is not None)
         print(f"v_max {given} m/s with the settings each implies (core.speed_settings)")

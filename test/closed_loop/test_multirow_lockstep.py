@@ -69,10 +69,12 @@ def _bounded_stop(result, row_end: float, reason: str) -> None:
 
 
 def test_a_next_lane_that_is_not_there_is_searched_for_then_the_mission_stops():
-    """row_skip 3 aims four pitches over, past the block's last row: open ground."""
+    """row_skip 3 aims four pitches over, past the block's last row: open ground (the
+    headland runs round the block), so the turn searches and reports the lane not found
+    rather than being held by a sensor that sees past the end of the world."""
     result = run_lockstep(LockstepOptions(scenario=short("turn_left_2m", 6.0), time_limit=60.0,
                                           supervisor={"row_skip": 3}))
-    _bounded_stop(result, 6.0, "")
+    _bounded_stop(result, 6.0, "next lane not found after 0.9 m of search")
     assert result.metrics["turn_depths"][0] <= 2.5 + 0.1
 
 

@@ -133,6 +133,18 @@ def test_ground_covers_the_block_and_its_headlands(block):
     assert set(tags.material) == {Material.GROUND}
 
 
+def test_the_headland_runs_round_the_block_so_a_lane_past_the_last_row_is_on_ground(block):
+    """A turn that looks for a lane past the outer rows (at y -3 and +5 m here) sees ground
+    there for the headland's depth, as it does past the row ends."""
+    xs, ys = np.meshgrid(np.linspace(0.0, 16.0, 9), np.r_[np.linspace(-9.4, -5.0, 4),
+                                                           np.linspace(7.0, 11.4, 4)])
+    rays = np.zeros((xs.size, 6), np.float32)
+    rays[:, 0], rays[:, 1], rays[:, 2], rays[:, 5] = xs.ravel(), ys.ravel(), 6.0, -1.0
+    hits = block.cast(rays)
+    assert hits.hit.all()
+    assert set(block.tags(hits, np.arange(xs.size)).material) == {Material.GROUND}
+
+
 def test_a_hedge_is_a_dense_wall_past_the_furthest_row_end(block):
     far = 17.0 + 5.0  # the longest row ends at 17 m
     (hedge_far,) = [b for b in block.boundaries if b.object_id == "hedge_far"]

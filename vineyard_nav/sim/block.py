@@ -92,6 +92,18 @@ def row_end_offsets(scenario: Scenario, rows: list[int], rng: np.random.Generato
     return offsets
 
 
+def side_ground(scenario: Scenario, margin: float) -> float:
+    """Open ground [m] beside the outer rows: `margin` beside a single row. A block of lanes
+    gets the headland's depth on top: the headland runs round the block, and a turn that
+    looks for a lane past the last row (a missing lane, a row_skip off the block) must see
+    ground there, not the end of the world, so it is judged on its search, not on a blind
+    sensor."""
+    block = scenario.block
+    if block.lanes_left == 0 and block.lanes_right == 0:
+        return margin
+    return margin + scenario.headland.depth
+
+
 def block_layout(scenario: Scenario, centre: Polyline, rng: np.random.Generator) -> BlockLayout:
     settings, block = scenario.row, scenario.block
     right, left = block.rows_on_sides(settings.rows_per_side)

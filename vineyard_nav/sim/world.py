@@ -14,7 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from vineyard_nav.core.geometry import LaneMode
-from vineyard_nav.sim.block import BlockLane, BlockLayout, block_layout, row_lateral
+from vineyard_nav.sim.block import (
+    BlockLane,
+    BlockLayout,
+    block_layout,
+    row_lateral,
+    side_ground,
+)
 from vineyard_nav.sim.centerline import Polyline, centre_line
 from vineyard_nav.sim.collision import CollisionShapes, Shape
 from vineyard_nav.sim.dynamic import DynamicScene
@@ -100,7 +106,7 @@ class VineyardWorld:
         builders = {name: MeshBuilder() for name in
                     ("ground", "grass", "plants", "posts", "pergola", "objects", "headland")}
         bounds = _ground_bounds(centre, rows, layout.far_end, scenario.start.along,
-                                scenario.headland)
+                                scenario.headland, side_ground(scenario, SIDE_MARGIN))
         add_ground(builders["ground"], names, terrain, bounds, scenario.terrain.resolution,
                    scenario.grass.density > 0, streams["ground"])
         add_grass(builders["grass"], names, terrain, bounds, scenario.grass, streams["grass"])
@@ -321,9 +327,10 @@ def _add_boundaries(builder: MeshBuilder, names: list[str], layout: BlockLayout,
 
 def _ground_bounds(
     centre: Polyline, rows: dict[int, Polyline], far_end: float, start_along: float,
-    headland: HeadlandSettings,
+    headland: HeadlandSettings, side_margin: float = SIDE_MARGIN,
 ) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Axis-aligned ground extent covering every row plus headlands and the start pose."""
+    """Axis-aligned ground extent covering every row plus headlands, the start pose and
+    side_margin beside the outer rows."""
     near = min(-headland.depth, start_along - 3.0)
     far = far_end + headland.depth
     if headland.boundary != "none":
@@ -335,6 +342,6 @@ def _ground_bounds(
     for row in rows.values():
         points.append(row.point_at(along))
     stacked = np.concatenate(points)
-    low = stacked.min(axis=0) - SIDE_MARGIN
-    high = stacked.max(axis=0) + SIDE_MARGIN
+    low = stacked.min(axis=0) - side_margin
+    high = stacked.max(axis=0) + side_margin
     return (float(low[0]), float(high[0])), (float(low[1]), float(high[1]))

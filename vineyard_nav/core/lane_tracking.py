@@ -17,6 +17,14 @@ from dataclasses import dataclass
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.pose import ORIGIN_POSE, Pose, compose, integrate_pose, point_to_frame
+from vineyard_nav.core.row_consistency import (
+    FULL_EVIDENCE,
+    HEADING_WOBBLE_DEG,
+    ROW_MAX_CURVATURE,
+    ConsistencyLimits,
+    RowConsistencyGate,
+    Verdict,
+)
 from vineyard_nav.parameters import check_settings, setting
 
 
@@ -117,14 +125,27 @@ class LaneTrackerConfig:
         1.0, "The estimate is forgotten when no fit has come for this long [s].",
         minimum=0.05, maximum=10.0)
     full_evidence_length: float = setting(
-        3.0, "A fit resting on this much row [m] gets the full gain, a shorter one less, with "
-        "the cube of the length: a least-squares slope's variance grows as 1 / L^3, so at "
-        "the end of a row the last plants barely move the lines.",
+        FULL_EVIDENCE, "A fit resting on this much row [m] gets the full gain, a shorter one "
+        "less, with the cube of the length: a least-squares slope's variance grows as "
+        "1 / L^3, so at the end of a row the last plants barely move the lines.",
         minimum=0.1, maximum=20.0)
     restart_evidence_fraction: float = setting(
         0.5, "An outlier fit counts toward restarting the estimate only on this share of "
         "full_evidence_length: short fits at a row end must not overturn it.",
         minimum=0.0, maximum=1.0)
+    consistency_heading_deg: float = setting(
+        HEADING_WOBBLE_DEG, "Heading [deg] a single fit wobbles by on a straight row; a fit "
+        "on less than full_evidence_length of row whose row turns further from the "
+        "odometry-moved track than this plus the row's largest bend (the row fitter's "
+        "max_curvature) over the metres driven and seen is refused (core.row_consistency): "
+        "lower refuses real bends seen on short stretches, higher lets a ragged row end's "
+        "fit yaw the rover; re-measure with `vineyard-nav eval --lockstep --seeds 3 "
+        "--no-baseline --scenarios serpentine_4 curved_block`.", minimum=0.5, maximum=90.0)
+    consistency_hold_distance: float = setting(
+        2.0, "Metres of dead reckoning on the track while short fits are refused; past it "
+        "the lane is lost and the rover stops until a fit on enough row: about the blind "
+        "coast out of a row, over which the odometry's heading holds.",
+        minimum=0.0, maximum=20.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the first field outside its setting."""
@@ -141,8 +162,14 @@ class LaneTracker:
 
     def reset(self) -> None:
         self.estimate: Lane | None = None
+        self.lost = False  # short fits refused past the hold: no lane until a long fit
         self._outliers = 0
         self._age = 0.0
+        config = self.config
+        self.gate = RowConsistencyGate(ConsistencyLimits(
+            ROW_MAX_CURVATURE, math.radians(config.consistency_heading_deg),
+            config.outlier_distance, config.full_evidence_length,
+            config.consistency_hold_distance))
 
     def predict(self, motion: Pose, elapsed: float) -> None:
         """The rover moved by `motion` (in the old frame) over `elapsed` seconds."""
@@ -153,9 +180,11 @@ class LaneTracker:
             self.reset()
             return
         self.estimate = lane_in_frame(self.estimate, motion)
+        self.gate.moved(math.hypot(motion[0], motion[1]))
 
-    def update(self, measured: Lane, seen_length: float | None = None) -> Lane:
-        """Blend a new fit (already in the current frame) and return the estimate.
+    def update(self, measured: Lane, seen_length: float | None = None) -> Lane | None:
+        """Blend a new fit (already in the current frame) and return the estimate, or None
+        while the lane is lost (see core.row_consistency).
 
         seen_length: the stretch of row the fit rests on [m]; None means a full view.
         """
@@ -163,6 +192,17 @@ class LaneTracker:
             self.estimate = measured if measured.is_finite() else self.estimate
             self._outliers, self._age = 0, 0.0
             return self.estimate
+        verdict = self.gate.judge(self.estimate, measured, seen_length)
+        if verdict is Verdict.ACCEPTED and self.lost:
+            # Lost, a fit the gate accepts (on enough row, or in line with the track again)
+            # restarts the track.
+            self.estimate, self.lost = measured, False
+            self._outliers, self._age = 0, 0.0
+            return self.estimate
+        if verdict is not Verdict.ACCEPTED or self.lost:
+            self.lost = self.lost or verdict is Verdict.LOST
+            self._age = 0.0
+            return None if self.lost else self.estimate
         fraction = 1.0 if seen_length is None else min(
             max(seen_length / self.config.full_evidence_length, 0.0), 1.0)
         distance = max(abs(measured.left.intercept - self.estimate.left.intercept),

@@ -19,7 +19,7 @@ from vineyard_nav.core.lane_tracking import (
     LaneTrackerConfig,
     lane_in_frame,
 )
-from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
+from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, NmpcResult
 from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.odometry import Odometer
 from vineyard_nav.core.pose import to_frame
@@ -81,15 +81,19 @@ class RowFollower:
             self.tracked_time = None
 
     def step(self, frame: RowFrameInput, now: float) -> NmpcResult:
-        """Plan from `frame` at time `now` (same clock as the stamps)."""
+        """Plan from `frame` at time `now` (same clock as the stamps); a stop while the
+        tracker has lost the lane (fits inconsistent with the row for too long)."""
         elapsed = None if self.last_step is None else min(max(now - self.last_step, 0.0), 0.5)
         self.last_step = now
         lane, borders, obstacles = self._current_row(frame, now)
+        if lane is None:
+            self.controller.reset()
+            return lane_lost_stop(self.config.horizon)
         return self.controller.step(lane, borders, obstacles,
                                     previous_command=self.applied, elapsed=elapsed)
 
     def _current_row(self, frame: RowFrameInput, now: float
-                     ) -> tuple[Lane, Lane | None, np.ndarray]:
+                     ) -> tuple[Lane | None, Lane | None, np.ndarray]:
         lane, borders = frame.lane, frame.borders
         obstacles = np.asarray(frame.obstacles, dtype=float)
         obstacles = obstacles[:, :2] if obstacles.ndim == 2 else np.zeros((0, 2))
@@ -106,7 +110,14 @@ class RowFollower:
             self.lane_tracker.predict(moved, elapsed)
             self.border_tracker.predict(moved, elapsed)
         self.tracked_time = now
-        lane = self.lane_tracker.update(lane, frame.seen_length)
+        tracked = self.lane_tracker.update(lane, frame.seen_length)
         if borders is not None:
             borders = self.border_tracker.update(borders, frame.seen_length)
-        return lane, borders, obstacles
+        return tracked, borders, obstacles
+
+
+def lane_lost_stop(horizon: int) -> NmpcResult:
+    """The answer while the lane is lost: stand still, as for a frame without a row."""
+    return NmpcResult(command=(0.0, 0.0), trajectory=np.zeros((horizon + 1, 3)),
+                      status="lane lost: fits inconsistent with the tracked row",
+                      success=False, iterations=0, solve_time=0.0, fallback=FallbackKind.STOP)

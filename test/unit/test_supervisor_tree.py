@@ -300,3 +300,31 @@ def test_a_blind_sensor_holds_instead_of_coasting_and_resumes_when_it_sees(clock
     assert not clock.supervisor.context.mission_complete
     assert clock.frame().source is Source.NMPC
     assert clock.frame(RowStatus.EMPTY_VIEW).source is Source.COAST
+
+
+def test_a_ragged_row_ends_short_wrong_fit_does_not_turn_the_headland_into_a_recovery(clock):
+    """The last plants of a ragged row end fit, on 1.7 m, a row 47 deg to the left: a row
+    cannot turn so within a metre, so the rover still faces along the row it followed and
+    the end posts across the view are the headland: it coasts out, no fallback pivot."""
+    context = clock.supervisor.context
+    context.travelled = 10.0
+    sources = (Source.NMPC, Source.FALLBACK)
+    clock.frame(RowStatus.OK, sources, heading=0.0, evidence=5.0)
+    context.travelled += 0.1
+    clock.frame(RowStatus.ONE_SIDE_MISSING, sources, heading=math.radians(47.0), evidence=1.7)
+    assert context.facing_row()
+    for _ in range(4):
+        decision = clock.frame(RowStatus.NEAR_PERPENDICULAR, sources, heading=None,
+                               evidence=0.0)
+    assert decision.source is Source.COAST
+
+
+def test_a_short_fit_along_the_row_after_the_rover_turned_is_trusted(clock):
+    """The rover turned 30 deg left since the last trusted fit (odometry): the row now lies
+    30 deg to its right, and a short fit showing that is the row, not a jump."""
+    context = clock.supervisor.context
+    context.travelled = 10.0
+    clock.frame(RowStatus.OK, heading=0.0, evidence=5.0)
+    context.note_motion((0.0, 0.0, math.radians(30.0)))
+    clock.frame(RowStatus.OK, heading=math.radians(-30.0), evidence=1.7)
+    assert context.trusted_heading == pytest.approx(math.radians(-30.0))

@@ -21,6 +21,7 @@ from vineyard_nav.core.headland import (
     TurnSide,
 )
 from vineyard_nav.core.pose import Pose
+from vineyard_nav.core.row_consistency import DEFAULT_LIMITS, heading_consistent
 from vineyard_nav.parameters import check_settings, setting
 
 
@@ -215,6 +216,8 @@ class SupervisorContext:
     # The row's angle in the last fit on recovery_row_evidence of row, and travelled then.
     trusted_heading: float | None = None
     trusted_heading_travelled: float = float("-inf")
+    turned: float = 0.0  # [rad] the rover's heading change by odometry, for the above
+    trusted_heading_turned: float = 0.0  # turned at that fit
     travelled: float = 0.0  # metres of forwarded forward motion since start
     row_width: float | None = None  # between the inner borders of the last two-sided fit [m]
     coast_start: float | None = None  # travelled when the current coast began
@@ -251,6 +254,14 @@ class SupervisorContext:
         config = self.config
         trusted = (angle is not None and math.isfinite(angle)
                    and evidence >= config.recovery_row_evidence)
+        if trusted and self.trusted_heading is not None:
+            # A short fit that turns the row further than it can bend since the last trusted
+            # one (the last plants of a ragged row end) vouches for nothing: the rover still
+            # faces along the row it has been following (core.row_consistency).
+            predicted = self.trusted_heading - (self.turned - self.trusted_heading_turned)
+            trusted = heading_consistent(DEFAULT_LIMITS, predicted, angle,
+                                         self.travelled - self.trusted_heading_travelled,
+                                         evidence)
         threshold = math.radians(config.recovery_heading_deg)
         misaligned = (trusted and threshold > 0.0 and abs(angle) > threshold
                       and self.travelled < config.recovery_heading_travel)
@@ -260,6 +271,7 @@ class SupervisorContext:
         if trusted and self.row_status is not None and self.row_status.has_lane:
             # Not a near-perpendicular frame's one border across the view.
             self.trusted_heading, self.trusted_heading_travelled = angle, self.travelled
+            self.trusted_heading_turned = self.turned
 
     def note_row_extent(self, extent: tuple[float, float] | None) -> None:
         """The stretch of row the last trusted fit rested on: where the row ends, ahead."""
@@ -277,7 +289,10 @@ class SupervisorContext:
                                               offset if ok else 0.0))
 
     def note_motion(self, motion: Pose) -> None:
-        """The rover's motion since the last forwarded command, for the turn's pose."""
+        """The rover's motion since the last forwarded command, for the turn's pose and the
+        trusted row heading's prediction."""
+        if math.isfinite(motion[2]):
+            self.turned += motion[2]
         if self.headland is not None:
             self.headland.advance(motion)
 

@@ -171,6 +171,24 @@ def test_a_fit_far_off_the_expected_lane_is_not_taken_for_it():
     assert machine._moves  # the first search step
 
 
+def test_the_neighbouring_lane_is_not_taken_for_the_expected_one():
+    """Rows 1.35 m wide between canopies of 0.45 m: a 1.8 m pitch. The crossing came up
+    0.7 m short, so the lane the rover left is 1.1 m aside, nearer than the 1.2 m capture
+    offset but past half a pitch: it is the neighbour, not stepped into."""
+    machine = turn()
+    machine.begin(TurnSide.LEFT, 1.35, 0.0)
+    run_until(machine, HeadlandPhase.ENTERING)
+    crossed = machine.pose[1]
+    left_lane = crossed - 1.1  # the lane left behind, seen 1.1 m to the rover's left
+    for _ in range(400):
+        if machine._moves:
+            step(machine)
+        else:
+            machine.observe(lane_seen_from(machine, left_lane))
+        assert machine.pose[1] > crossed - 0.3, "stepped toward the neighbouring lane"
+    assert machine.phase in (HeadlandPhase.ENTERING, HeadlandPhase.FAILED)
+
+
 def test_cancel_ends_any_phase_and_the_settings_are_validated():
     machine = turn()
     machine.begin(TurnSide.RIGHT, 1.5, 0.0)

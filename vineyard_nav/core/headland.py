@@ -141,6 +141,7 @@ class HeadlandTurn:
     _missing: int = 0
     _sweeps: list[float] = field(default_factory=list)
     _swept_here: bool = False
+    _capture_offset: float = 0.0  # this turn's capture offset (see begin)
 
     @property
     def active(self) -> bool:
@@ -156,7 +157,12 @@ class HeadlandTurn:
         self._side = side
         past = min(geometry.turn_radius + geometry.margin, geometry.depth_limit)
         self._exit_x = max(0.0, row_end_ahead + past)
-        cross = lanes * (row_width + geometry.canopy_width)
+        pitch = row_width + geometry.canopy_width
+        cross = lanes * pitch
+        # A lane centre half a pitch aside is as near the neighbouring lane as the one
+        # expected: past that, the fit is the neighbour's, and squaring up to it would
+        # enter the wrong lane (its offset is within any capture wider than a half pitch).
+        self._capture_offset = min(self.entry.capture_offset, 0.5 * pitch)
         self.report = TurnReport(side, row_end_ahead, cross)
         lateral = side.sign * cross
         self._moves = [_Drive(self._exit_x, 0.0, 0.0), _Pivot(side.sign * math.pi / 2),
@@ -196,7 +202,7 @@ class HeadlandTurn:
             return
         entry = self.entry
         found = (observation.trusted and abs(observation.heading) <= entry.capture_heading
-                 and abs(observation.offset) <= entry.capture_offset)
+                 and abs(observation.offset) <= self._capture_offset)
         if not found:
             self._aligned = 0
             self._missing += 1

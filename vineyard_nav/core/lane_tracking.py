@@ -134,13 +134,14 @@ class LaneTrackerConfig:
         "full_evidence_length: short fits at a row end must not overturn it.",
         minimum=0.0, maximum=1.0)
     consistency_heading_deg: float = setting(
-        HEADING_WOBBLE_DEG, "Heading [deg] a single fit wobbles by on a straight row; a fit "
-        "on less than full_evidence_length of row whose row turns further from the "
-        "odometry-moved track than this plus the row's largest bend (the row fitter's "
-        "max_curvature) over the metres driven and seen is refused (core.row_consistency): "
-        "lower refuses real bends seen on short stretches, higher lets a ragged row end's "
-        "fit yaw the rover; re-measure with `vineyard-nav eval --lockstep --seeds 3 "
-        "--no-baseline --scenarios serpentine_4 curved_block`.", minimum=0.5, maximum=90.0)
+        HEADING_WOBBLE_DEG, "A fit on less than full_evidence_length of row whose row turns "
+        "further from the odometry-moved track than this [deg] plus the row's largest bend "
+        "(the row fitter's max_curvature) over the metres driven and seen is refused "
+        "(core.row_consistency). On serpentine_4's straight rows such fits wobble by up to 14 "
+        "deg (p95 10), inside the limit (19 deg on 1.5 m); a ragged row end's wrong fit "
+        "turns 40-55 deg. Lower refuses real bends, higher lets that fit yaw the rover; "
+        "re-measure with `vineyard-nav eval --lockstep --seeds 3 --no-baseline --scenarios "
+        "serpentine_4 curved_block`.", minimum=0.5, maximum=90.0)
     consistency_hold_distance: float = setting(
         2.0, "Metres of dead reckoning on the track while short fits are refused; past it "
         "the lane is lost and the rover stops until a fit on enough row: about the blind "

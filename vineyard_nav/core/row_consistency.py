@@ -26,7 +26,7 @@ from vineyard_nav.core.row_fitter_config import RowFitterConfig
 
 # The row fitter refuses bends tighter than this, so no row turns faster between two fits.
 ROW_MAX_CURVATURE: float = RowFitterConfig.__dataclass_fields__["max_curvature"].default
-HEADING_WOBBLE_DEG = 8.0  # a single fit's heading jitter on a straight row (the default)
+HEADING_WOBBLE_DEG = 8.0  # [deg] allowed on top of the bend (LaneTrackerConfig's default)
 FULL_EVIDENCE = 3.0  # [m] of row under which a fit is gated (the default)
 
 

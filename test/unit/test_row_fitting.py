@@ -230,8 +230,7 @@ def test_a_stream_reuses_the_last_ground_only_while_it_still_fits():
 def test_without_levelling_the_same_tilt_breaks_the_fit(roll, pitch):
     """Guards the scene above: it must really need the levelling (the paper has none)."""
     scene = Vineyard(roll_deg=roll, pitch_deg=pitch, grass_height=0.08)
-    # Borders on every voxel above z_min, as the paper's: the lifted grass reaches them.
-    result = fit(scene, RowFitterConfig(ground_levelling=False, border_min_height=0.15))
+    result = fit(scene, RowFitterConfig(ground_levelling=False))
     left, right = true_borders(scene)
     errors = [abs(found.intercept - truth.intercept) + abs(found.angle - truth.angle)
               for found, truth in ((result.left_border, left), (result.right_border, right))
@@ -749,37 +748,3 @@ def test_points_at_the_crop_bounds_never_index_past_the_lattice():
         assert columns[0].min() >= 0 and columns[0].max() < nx
         assert columns[1].min() >= 0 and columns[1].max() < ny
         assert keys.max() < lattice.cells
-
-
-# A sown cover crop along both borders: low clutter 0.3 m high, just inside the canopy.
-COVER_CROP = tuple(Box(x, y, (0.3, 0.3, 0.3)) for x in np.arange(1.0, 5.6, 0.3)
-                   for y in (0.7, -0.7))
-
-
-def test_low_clutter_beside_the_borders_does_not_become_the_border():
-    """The borders rest on what stands above border_min_height; the crop below it stays in
-    the obstacle points (for the vegetation tests to judge), and is not the lane's edge."""
-    scene = Vineyard(obstacles=COVER_CROP)
-    result = fit(scene)
-    assert_borders(result, scene)
-    assert len(result.obstacle_points) > 0
-    paper = fit(scene, RowFitterConfig(border_min_height=0.15))
-    assert paper.left_border.intercept < 0.7  # the crop's inner face, 0.3 m into the lane
-
-
-def test_the_next_row_through_a_gap_is_not_taken_for_the_border():
-    """With the left row's plants missing over the whole view, its innermost cells are the
-    next row's, a spacing farther: the remembered width drops that side, which is then
-    synthesised beside the right border."""
-    full, gap = Vineyard(), Vineyard(missing_left=tuple(range(8)))
-    fitter = RowFitter()
-    assert fitter.fit(cloud(full)).status is RowStatus.OK
-    result = fitter.fit(cloud(gap))
-    assert result.status is RowStatus.ONE_SIDE_MISSING
-    assert result.synthesised_side == "left"
-    left, right = true_borders(gap)
-    assert_line_near(result.left_border, left, "synthesised left border")
-    assert_line_near(result.right_border, right, "right border")
-    unchecked = RowFitter(RowFitterConfig(max_row_width_ratio=10.0))
-    unchecked.fit(cloud(full))
-    assert unchecked.fit(cloud(gap)).left_border.intercept > 2.0

@@ -149,9 +149,9 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
           remembered_width: float | None) -> RowFitResult:
     origin = (config.x_min, -config.lateral_half_range)
     occupied = frame.occupied
-    if occupied is None:  # the borders rest on what stands above a cover crop
-        border = frame.centres[:, frame.centres[2] >= config.border_min_height]
-        occupied = project_to_grid(border, origin, config.grid_resolution, config.grid_shape)
+    if occupied is None:
+        occupied = project_to_grid(frame.centres, origin, config.grid_resolution,
+                                   config.grid_shape)
     grid = OccupancyGrid(occupied, np.zeros_like(occupied), origin, config.grid_resolution)
     cells = grid.occupied_cells()
     frame.counts["occupied_cells"] = len(cells)
@@ -171,8 +171,7 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
                               config.direction_step_deg, bin_width)
     timer.lap("grid")
     width = remembered_width or config.nominal_row_width
-    sides = _gather_and_fit(occupied, origin, config, direction, width,
-                            remembered_width is not None)
+    sides = _gather_and_fit(occupied, origin, config, direction, width)
     timer.lap("borders")
     frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
@@ -185,13 +184,10 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
 
 
 def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
-                    config: RowFitterConfig, direction: float, width: float,
-                    width_known: bool = False) -> _Sides:
+                    config: RowFitterConfig, direction: float, width: float) -> _Sides:
     """Two passes: from a centre line through the rover along the row direction, then from
     the middle of what the first pass fitted (skipped when it would find the same cells);
-    with curved borders, a third from the middle of the curves the straight fits seed.
-    width_known: width is a remembered two-sided fit's, against which a far side is
-    checked (_within_width)."""
+    with curved borders, a third from the middle of the curves the straight fits seed."""
     sides = _fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0))
     centre = _centre_from(sides, width)
     if centre is not None and not sides.gathered.same_for(centre):
@@ -199,8 +195,6 @@ def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
         if second.fitted >= sides.fitted:
             sides = second
     sides = _consistent(sides, config)
-    if width_known:
-        sides = _within_width(sides, width, config)
     if config.curved_borders and sides.fitted:
         return _curved(occupied, origin, config, sides, width)
     return sides
@@ -232,8 +226,8 @@ def _curved(occupied: np.ndarray, origin: tuple[float, float], config: RowFitter
         return sides  # crossed curves: keep the straight verdict
     if sagitta(curves) < config.min_row_sagitta:
         return sides  # no measurable bend: the straight fits, unbiased by a shared shape
-    return _Sides(_tangent_fit(curves.left, curves.left_cells, config.tangent_distance),
-                  _tangent_fit(curves.right, curves.right_cells, config.tangent_distance),
+    return _Sides(_tangent_fit(curves.left, curves.left_cells, config),
+                  _tangent_fit(curves.right, curves.right_cells, config),
                   gathered, sides.candidates, curves)
 
 
@@ -257,8 +251,9 @@ def _curve_centre(curves: ParallelBorders, width: float) -> Parabola:
     return curves.right.shifted(0.5 * width)
 
 
-def _tangent_fit(curve: Parabola | None, cells: np.ndarray, at: float) -> BorderFit | None:
-    return None if curve is None else BorderFit(curve.tangent(at), cells)
+def _tangent_fit(curve: Parabola | None, cells: np.ndarray,
+                 config: RowFitterConfig) -> BorderFit | None:
+    return None if curve is None else BorderFit(curve.tangent(config.tangent_distance), cells)
 
 
 def _fit_sides(occupied: np.ndarray, origin: tuple[float, float], config: RowFitterConfig,
@@ -294,23 +289,6 @@ def _consistent(sides: _Sides, config: RowFitterConfig) -> _Sides:
     if len(sides.left.cells) >= len(sides.right.cells):
         return _Sides(sides.left, None, sides.gathered, sides.candidates)
     return _Sides(None, sides.right, sides.gathered, sides.candidates)
-
-
-def _within_width(sides: _Sides, width: float, config: RowFitterConfig) -> _Sides:
-    """Drop the side farther from the rover when the two lines lie much wider apart than
-    the remembered row width: where plants are missing on one side, its innermost cells
-    belong to the next row out, a whole row spacing farther, and the lane's middle would
-    jump half a spacing toward the gap. Rows of a block are planted parallel at one
-    spacing, so a width of max_row_width_ratio times the remembered one is not a lane."""
-    if sides.left is None or sides.right is None:
-        return sides
-    x = 0.5 * (config.x_min + config.x_max)
-    left, right = sides.left.line, sides.right.line
-    if _perpendicular_width(left, right, x) <= config.max_row_width_ratio * width:
-        return sides
-    if abs(left.y_at(x)) > abs(right.y_at(x)):
-        return _Sides(None, sides.right, sides.gathered, sides.candidates)
-    return _Sides(sides.left, None, sides.gathered, sides.candidates)
 
 
 def _classify(frame: _Survivors, sides: _Sides, direction: float, width: float,

@@ -28,13 +28,6 @@ class RowFitterConfig:
         0.15, "z_th,min [m], lower height threshold (paper 0.15): removes ground and short "
         "grass. Measured from the fitted ground when ground_levelling is on, else base_link.",
         minimum=-1.0, maximum=3.0)
-    border_min_height: float = setting(
-        0.4, "Height above the ground [m] from which a voxel marks the grid for the row "
-        "borders (lower voxels still count as obstacles): a sown cover crop or tall grass "
-        "(0.15-0.35 m) fills the lane between z_min and this, and its innermost blades "
-        "otherwise become the border; canopy, trunks and posts all reach above it. The "
-        "randomised suite re-measures it: `vineyard-nav eval --lockstep --randomised 2`.",
-        minimum=-1.0, maximum=3.0)
     z_max: float = setting(
         2.0, "z_th,max [m], upper height threshold (paper 2.0): removes sky noise and the "
         "overhead canopy of pergola vineyards, which would otherwise close the row.",
@@ -153,11 +146,6 @@ class RowFitterConfig:
         1.5, "Inner-border to inner-border width [m] used to synthesise a missing side before "
         "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).",
         minimum=0.5, maximum=10.0)
-    max_row_width_ratio: float = setting(
-        1.5, "With a remembered row width, two borders wider apart than this times it are "
-        "the next row seen through a gap on one side: the side farther from the rover is "
-        "dropped and synthesised. The next row lies a whole spacing out (a ratio of 2 or "
-        "more), a fit's width jitters by a tenth.", minimum=1.05, maximum=10.0)
     remember_row_width: bool = setting(
         True, "Synthesise a missing side from the width of the last two-sided fit (state "
         "kept by RowFitter, cleared by reset()) instead of the nominal width.")

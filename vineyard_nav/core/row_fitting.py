@@ -133,8 +133,7 @@ class RowFitter:
         occupied = None
         if self.config.grid_resolution == self.config.voxel_size:  # same lattice: exact
             occupied = np.zeros(self.config.grid_shape, dtype=bool)
-            border = centres[2] >= self.config.border_min_height
-            occupied[self._lattice.columns(kept[border])] = True
+            occupied[self._lattice.columns(kept)] = True
         counts = {"input": len(points), "valid": cropped.valid,
                   "cropped": len(cropped.keys), "voxels": len(voxels.keys),
                   "filtered": centres.shape[1]}

@@ -37,6 +37,9 @@ from vineyard_nav.tools.evaluation.multirow import mission_settings
 CONTROLLERS = ("nmpc", "baseline")
 BASELINE_NODES = ("baseline_controller",)
 
+# The nodes that read the raw sensor (each has its own cloud_topic).
+SENSOR_READERS = ("row_detector", "supervisor", "target_detector", "baseline_controller")
+
 # A fault schedule entry: at this many seconds after the rover first moves, set these
 # simulator parameters (e.g. {"fault_blackout": True}).
 FaultStep = tuple[float, dict[str, Any]]
@@ -136,13 +139,16 @@ def _lidar_parameters(scenario: Scenario, parameters: dict[str, dict[str, Any]]
     shared.update({
         "camera_x": float(mount.x), "camera_y": float(mount.y), "camera_z": float(mount.z),
         "camera_roll": float(mount.roll), "camera_pitch": float(mount.pitch),
-        "camera_yaw": float(mount.yaw), "camera_frame": "velodyne",
-        "cloud_topic": "/velodyne_points", "input": "cloud",
+        "camera_yaw": float(mount.yaw), "camera_frame": "velodyne", "input": "cloud",
         "sensor_horizontal_fov_deg": 360.0,
         "sensor_vertical_fov_deg": float(lidar.max_elevation_deg - lidar.min_elevation_deg),
         "sensor_min_range": float(lidar.min_range),
         "sensor_max_range": float(min(lidar.max_range, 200.0)),
     })
+    # Node by node: config/sim.yaml names each reader's camera topic in its own section,
+    # which beats a /** entry whatever the file order.
+    for node in SENSOR_READERS:
+        parameters.setdefault(f"/**/{node}", {})["cloud_topic"] = "/velodyne_points"
     # The camera frustum of the blind-zone memory does not describe a spinning lidar.
     parameters.setdefault("/**/row_detector", {})["obstacle_memory_enabled"] = False
     # A lidar's rings are sparse: two returns make a cell an obstacle.

@@ -223,9 +223,8 @@ class SupervisorNode(GraphNode):
         # thins every frame to guard_max_points anyway, so a large one is decoded at the
         # pixel stride that leaves that many (3 at 848x480), not whole; and while nothing is
         # near it observes a camera faster than 15 Hz at 15 Hz (core.guard_frame_rate).
-        # Its decode and observe (10-20 ms a frame) run in their own callback group, on the
-        # second thread of main()'s executor, so a controller's command is forwarded while
-        # a frame is observed instead of waiting behind it.
+        # Its decode and observe (10-20 ms a frame) have their own callback group: under a
+        # multi-threaded executor a command is forwarded while a frame is observed.
         self.guard_frame_rate = GuardFrameRate()
         self.sensor = SensorInput(self, values, self._on_sensor_frame, self._on_sensor_reject,
                                   colour=values[GUARD_PREFIX + "traversable_vegetation"],
@@ -542,7 +541,10 @@ class SupervisorNode(GraphNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(SupervisorNode, args, threads=2)  # the guard's callback group and the rest
+    # One thread: rclpy's two-thread executor measured slower end to end (bench graph, depth
+    # 848x480 30 Hz: 27 fps, p95 148 ms against 30 fps, 70 ms) than the queueing it saves;
+    # the guard's own callback group and the locks let threads=2 be tried again.
+    run_node(SupervisorNode, args, threads=1)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.families import draw_scenario
+from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.comparison import compare, compare_all, summary
 from vineyard_nav.tools.evaluation.randomised import (
     WorldRun,
@@ -93,3 +95,13 @@ def test_a_cut_row_keeps_an_s_curves_curvature_and_leaves_short_rows_alone():
     cut = shortened(s_curve, 10.0)
     assert cut.row.length == 10.0 and cut.row.s_curve_amplitude == 0.5  # A / L^2 kept
     assert WorldRun(cut).scenario is cut
+
+
+def test_a_named_scenario_is_cut_as_a_drawn_world_is():
+    from vineyard_nav.tools.evaluation.evaluate import shortened as shortened_scenario
+
+    assert shortened_scenario("curved_block", None) == "curved_block"
+    full = Scenario.from_yaml(scenario_file("curved_block"))
+    cut = shortened_scenario("curved_block", full.row.length / 2)
+    assert cut.row.length == full.row.length / 2
+    assert math.isclose(cut.row.s_curve_amplitude, full.row.s_curve_amplitude / 4)

@@ -6,7 +6,7 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -95,13 +95,16 @@ def speed_label(name: str, speed: float | None, speeds: tuple[float | None, ...]
 
 
 def shortened(name: str, max_row_length: float | None) -> str | Scenario:
-    """The named scenario, its rows cut to max_row_length [m] when they are longer."""
+    """The named scenario, its rows cut to max_row_length [m] when they are longer, an S
+    curve's amplitude scaled with the cut so its bend stays as tight as drawn (the
+    randomised worlds are cut the same way)."""
+    from vineyard_nav.tools.evaluation.randomised import shortened as cut_row
+
     if max_row_length is None:
         return name
     scenario = Scenario.from_yaml(scenario_file(name))
-    if scenario.row.length <= max_row_length:
-        return name
-    return replace(scenario, row=replace(scenario.row, length=max_row_length))
+    cut = cut_row(scenario, max_row_length)
+    return name if cut is scenario else cut
 
 
 def run_suite(scenarios, seeds: int, output: Path, lockstep: bool = False,

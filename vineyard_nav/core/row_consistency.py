@@ -111,8 +111,9 @@ class RowConsistencyGate:
         if seen_length is None or seen_length >= limits.short_evidence:
             self.reset()
             return Verdict.ACCEPTED
-        heading, offset = lane_jump(predicted, measured)
-        if (heading <= heading_limit(limits, self.travelled, seen_length)
+        _, offset = lane_jump(predicted, measured)
+        if (heading_consistent(limits, predicted.middle.angle, measured.middle.angle,
+                               self.travelled, seen_length)
                 and offset <= offset_limit(limits, self.travelled, seen_length)):
             self.reset()
             return Verdict.ACCEPTED

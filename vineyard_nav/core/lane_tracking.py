@@ -137,11 +137,10 @@ class LaneTrackerConfig:
         HEADING_WOBBLE_DEG, "A fit on less than full_evidence_length of row whose row turns "
         "further from the odometry-moved track than this [deg] plus the row's largest bend "
         "(the row fitter's max_curvature) over the metres driven and seen is refused "
-        "(core.row_consistency). On serpentine_4's straight rows such fits wobble by up to 14 "
-        "deg (p95 10), inside the limit (19 deg on 1.5 m); a ragged row end's wrong fit "
-        "turns 40-55 deg. Lower refuses real bends, higher lets that fit yaw the rover; "
-        "re-measure with `vineyard-nav eval --lockstep --seeds 3 --no-baseline --scenarios "
-        "serpentine_4 curved_block`.", minimum=0.5, maximum=90.0)
+        "(core.row_consistency). Lower refuses a short fit's ordinary wobble on a straight "
+        "row, higher lets a ragged row end's wrong fit yaw the rover; re-measure with "
+        "`vineyard-nav eval --lockstep --seeds 3 --no-baseline --scenarios serpentine_4 "
+        "curved_block`.", minimum=0.5, maximum=90.0)
     consistency_hold_distance: float = setting(
         2.0, "Metres of dead reckoning on the track while short fits are refused; past it "
         "the lane is lost and the rover stops until a fit on enough row: about the blind "

@@ -294,3 +294,52 @@ def test_the_row_detectors_memory_forgets_an_obstacle_the_rays_now_see_past():
     cleared = step(simulation(), 5.5, (0.0, 0.0, 0.0))
     ahead = cleared.obstacle_points
     assert not np.any((ahead[:, 0] < 0.8) & (np.abs(ahead[:, 1]) < 0.3))
+
+
+def _first_limit_before_a_walking_worker(moving: bool, age: float = 0.2,
+                                         speed: float = 1.0) -> tuple[float, float]:
+    """Drive person_steps_out open loop at `speed` and ask the guard, with views `age`
+    seconds old as over DDS here, whether `speed` may go on. Returns the gap [m] from the
+    bumper (where it will be when the command acts) to the worker's near side, and the
+    worker's distance from the centre line, at the first limited command."""
+    from vineyard_nav.core.cloud_codec import pack_rgb
+    from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
+    from vineyard_nav.paths import scenario_file
+
+    scenario = Scenario.from_yaml(scenario_file("person_steps_out"))
+    scenario = dataclasses.replace(scenario, start=dataclasses.replace(scenario.start,
+                                                                       along=6.5))
+    sim = Simulation.from_scenario(scenario)
+    guard = CollisionGuard(dataclasses.replace(JACKAL, traversable_vegetation=True),
+                           sensor_of(sim), moving=MovingObstacleConfig(enabled=moving))
+    worker = sim.world.people.person("worker")
+    now, step, next_frame, last = 0.0, 0.02, 0.0, None
+    while now < 4.0:
+        now += step
+        state = sim.step(speed, 0.0, step, now)
+        if now + 1e-9 < next_frame:
+            continue
+        next_frame += 1.0 / 15.0
+        frame = sim.capture()
+        motion = None if last is None else (state.x - last, 0.0, 0.0)  # a straight row
+        last = state.x
+        guard.observe(frame.points, sim.camera.camera_to_base, now, pack_rgb(frame.rgb),
+                      motion=motion)
+        decision = guard.limit(speed, 0.0, now + age, motion=(state.v * age, 0.0, 0.0))
+        if decision.linear < speed - 1e-6:
+            bumper = state.x + state.v * age + JACKAL.footprint_front
+            return worker.x - 0.15 - bumper, abs(worker.y)
+    raise AssertionError("the guard never limited the command")
+
+
+def test_a_worker_walking_into_the_lane_is_braked_for_before_they_reach_it():
+    """person_steps_out at 1.0 m/s: the worker walks in from the next lane at 0.93 m/s and
+    stands 0.35 m beyond the bumper. Braking from 1.0 m/s after the 0.2 s reaction takes
+    0.83 m at the guard's 0.8 m/s^2. The guard that checks the worker where the view saw
+    them slows only once they are in the path, with too little room left; following their
+    walk, it slows while they are still beside the lane."""
+    static_gap, static_lateral = _first_limit_before_a_walking_worker(moving=False)
+    gap, lateral = _first_limit_before_a_walking_worker(moving=True)
+    assert static_gap < JACKAL.stopping_distance(1.0)  # too late: the reason for the sweep
+    assert gap > JACKAL.stopping_distance(1.0) + 0.2, (gap, lateral)
+    assert lateral > 0.9 > static_lateral

@@ -9,6 +9,9 @@ commanded speed plus a margin) where the command becomes a stop, and a slow-down
 of it, scaled with speed, where the command is slowed. A sensor that cannot see (blind), or
 a view older than max_frame_age, stops the rover. The guard only ever lowers a command.
 
+Compact clusters that keep moving between views (a worker walking into the lane) are also
+checked where they will be over the time the rover needs to stop (core.moving_obstacles).
+
 Points the sensor loses up close (nearer than its minimum range, or beside the rover out of
 the field of view) are remembered and moved with the rover's motion until the rays show
 the space free again (see free_space), so creeping up to an obstacle does not make it
@@ -27,6 +30,11 @@ import numpy as np
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.footprint_sweep import contact_turning, first_contact
 from vineyard_nav.core.free_space import objects_seen_through, seen_through
+from vineyard_nav.core.moving_obstacles import (
+    MovingObstacle,
+    MovingObstacleConfig,
+    MovingObstacleTracker,
+)
 from vineyard_nav.core.porosity import PorousColumns, porous_vegetation
 from vineyard_nav.core.pose import to_frame
 from vineyard_nav.core.sensor_model import SensorModel
@@ -62,6 +70,7 @@ class GuardView:
     view: ViewCheck
     ground: GroundPlane | None = None
     points: int = 0
+    moving: tuple[MovingObstacle, ...] = ()  # obstacles moving on their own, in base_link
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +106,8 @@ class CollisionGuard:
 
     def __init__(self, config: CollisionGuardConfig | None = None,
                  sensor: SensorModel | None = None,
-                 visibility: VisibilityConfig | None = None) -> None:
+                 visibility: VisibilityConfig | None = None,
+                 moving: MovingObstacleConfig | None = None) -> None:
         self.config = config or CollisionGuardConfig()
         self.config.validate()
         self.sensor = sensor
@@ -106,6 +116,7 @@ class CollisionGuard:
         self.view: GuardView | None = None
         self._memory = _Memory()
         self._ground: GroundPlane | None = None
+        self._tracker = MovingObstacleTracker(moving)
         config = self.config
         self._porous = PorousColumns(config.voxel_size, config.remember_travel)
         self._box = CropBox(-config.rear_range, config.front_range, -config.lateral_range,
@@ -119,6 +130,7 @@ class CollisionGuard:
         self._memory = _Memory()
         self._ground = None
         self._porous.move(None)
+        self._tracker.reset()
 
     # Frames -------------------------------------------------------------------------------
     def observe(self, points_sensor: np.ndarray, sensor_to_base: np.ndarray, stamp: float,
@@ -167,8 +179,27 @@ class CollisionGuard:
             # that obstacle stops the rover, and it is reported as such, not as blindness.
             view = dataclasses.replace(view, blind=False,
                                        reason="view occluded by a remembered obstacle")
-        self.view = GuardView(stamp, obstacles, view, ground, len(points))
+        moving = self._tracker.update(obstacles, stamp, motion,
+                                      self._at_view_edge(obstacles, levelling))
+        self.view = GuardView(stamp, obstacles, view, ground, len(points), moving)
         return self.view
+
+    def _at_view_edge(self, obstacles: np.ndarray, levelling: np.ndarray) -> np.ndarray:
+        """Which levelled obstacle points (M, 3) lie where the view cuts an object short:
+        at the crop's far end and sides, near the sides of the field of view or inside the
+        minimum range (and remembered points, which lie out of view)."""
+        config, edge = self.config, 0.15
+        x, y = obstacles[:, 0], obstacles[:, 1]
+        cut = (x >= config.front_range - edge) | (x <= -config.rear_range + edge)
+        cut |= np.abs(y) >= config.lateral_range - edge
+        sensor = self.sensor
+        if sensor is None or not len(obstacles):
+            return cut
+        unlevel = np.linalg.inv(levelling)
+        in_base = obstacles @ unlevel[:3, :3].T + unlevel[:3, 3]
+        local = sensor.into_sensor(in_base)
+        cut |= np.linalg.norm(local, axis=1) <= sensor.config.min_range + edge
+        return cut | ~sensor.in_directions(in_base, inset_deg=2.0)
 
     def _occluded_by(self, remembered: np.ndarray, view: ViewCheck) -> bool:
         """Whether remembered points stand in the sight corridor toward the ground patch."""
@@ -286,9 +317,26 @@ class CollisionGuard:
             points = to_frame(points, motion)
         points = points[~self._inside_body(np.column_stack([points, np.zeros(len(points))]))]
         nearest, nearest_distance = self._nearest(points)
+        predicted = self._predicted(view, linear, now, motion)
+        if len(predicted):
+            points = np.concatenate([points, predicted])
         decision = self._decide(linear, angular, points, nearest, nearest_distance)
         ahead = first_contact(points, 1.0, 0.0, self.config.front_range, self.config)
         return dataclasses.replace(decision, ahead=ahead)
+
+    def _predicted(self, view: GuardView, linear: float, now: float,
+                   motion: Pose | None) -> np.ndarray:
+        """(K, 2) points in base_link now: the view's moving obstacles swept along their
+        velocity over the view's age plus the time to react and stop from `linear`."""
+        if not view.moving:
+            return np.zeros((0, 2))
+        config = self.config
+        horizon = min(self._tracker.config.max_prediction,
+                      max(0.0, now - view.stamp) + config.reaction_time
+                      + abs(linear) / config.deceleration)
+        swept = np.concatenate([moving.swept(horizon, config.voxel_size)
+                                for moving in view.moving])
+        return to_frame(swept, motion) if motion is not None else swept
 
     def _decide(self, linear: float, angular: float, points: np.ndarray, nearest,
                 nearest_distance: float) -> GuardDecision:

@@ -45,6 +45,7 @@ from std_srvs.srv import Trigger
 from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
+from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
@@ -113,11 +114,13 @@ NODE = (
                   "at top speed this long [s] (core.obstacle_hold).", 0.0, 30.0),
 )
 GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
+MOVING_PREFIX = "moving_obstacle_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
+MOVING = dataclass_specs(MovingObstacleConfig, prefix=MOVING_PREFIX)
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
-         *GUARD, *SENSOR, *VIEW, *NODE)
+         *GUARD, *MOVING, *SENSOR, *VIEW, *NODE)
 LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
@@ -130,6 +133,7 @@ def supervisor_config(values: dict[str, Any]) -> SupervisorConfig:
 def _validate(values: dict[str, Any]) -> None:
     supervisor_config(values)
     build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX)
+    build_config(MovingObstacleConfig, values, prefix=MOVING_PREFIX)
     build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
@@ -150,7 +154,8 @@ def collision_guard(values: dict[str, Any]) -> CollisionGuard:
     body = camera_mount(values).matrix(optical=False)
     sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX), body)
     return CollisionGuard(build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX),
-                          sensor, build_config(VisibilityConfig, values, prefix=VIEW_PREFIX))
+                          sensor, build_config(VisibilityConfig, values, prefix=VIEW_PREFIX),
+                          build_config(MovingObstacleConfig, values, prefix=MOVING_PREFIX))
 
 
 class SupervisorNode(GraphNode):

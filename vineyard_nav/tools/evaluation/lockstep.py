@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,6 +25,7 @@ from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
 from vineyard_nav.core.metrics import run_metrics
+from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
@@ -60,12 +61,16 @@ class LockstepOptions:
     seed: int = 0
     camera_rate: float = 15.0
     latency: float = 0.05  # capture to command [s] (the live loop's p95 target)
+    # Capture to the supervisor's guard [s]: over DDS a frame reaches the guard this much
+    # later (transport and the simulator's render), and the guard limits with the old view.
+    guard_latency: float = 0.0
     physics_rate: float = 50.0
     publish_rate: float = 20.0  # the supervisor's repeat rate
     time_limit: float = 150.0  # simulated seconds
     settle_after_goal: float = 6.0
     nmpc: dict[str, Any] = field(default_factory=dict)  # NmpcConfig overrides
     tracker: dict[str, Any] = field(default_factory=dict)  # LaneTrackerConfig overrides
+    moving: dict[str, Any] = field(default_factory=dict)  # MovingObstacleConfig overrides
     # Sensor faults as (start, end, SensorFaults fields), in seconds after the rover first
     # moves: e.g. (6.0, 9.0, {"invalid_depth": True}) blanks every depth pixel for 3 s.
     faults: list[tuple[float, float, dict[str, Any]]] = field(default_factory=list)
@@ -183,7 +188,7 @@ class _Stack(_Pilot):
                                  rover_width=0.67 if husky else 0.43,
                                  traversable_vegetation=True,  # as config/sim.yaml
                                  min_voxel_points=2 if self.lidar else 3),
-            sensor)
+            sensor, moving=MovingObstacleConfig(**options.moving))
         self.forwarder = CommandForwarder(limits, self.guard)
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
@@ -197,6 +202,8 @@ class _Stack(_Pilot):
         self.publish_period = 1.0 / options.publish_rate
         # (due, capture stamp, fit) of the frames whose command is still `latency` away.
         self.pending: deque[tuple[float, float, RowFitResult]] = deque()
+        # (due, capture stamp, points, rgb) of the frames still `guard_latency` away.
+        self.guard_pending: deque[tuple[float, float, Any, Any]] = deque()
         self.next_publish = 0.0
         self.applied = (0.0, 0.0)
 
@@ -297,11 +304,17 @@ class _Stack(_Pilot):
         else:
             frame = simulation.capture(faults=faults)
             points, rgb = frame.points, frame.rgb
-        self.observe(points, rgb, now)
+        if self.options.guard_latency > 0.0:
+            self.guard_pending.append((now + self.options.guard_latency, now, points, rgb))
+        else:
+            self.observe(points, rgb, now)
         self.pending.append((now + self.options.latency, now, self.fit(points, rgb, now)))
 
     def next_command(self, now: float) -> tuple[float, float]:
         """The fits now due, then the supervisor's forward on a fresh fit or its repeat."""
+        while self.guard_pending and self.guard_pending[0][0] <= now + 1e-9:
+            _, stamp, points, rgb = self.guard_pending.popleft()
+            self.observe(points, rgb, stamp)
         fresh = False
         while self.pending and self.pending[0][0] <= now + 1e-9:
             _, stamp, result = self.pending.popleft()
@@ -492,10 +505,13 @@ def solver_metrics(solve_times: list[float], fallbacks: int) -> dict[str, float]
 
 def describe(result: LockstepResult) -> str:
     m = result.metrics
+    person = m.get("min_person_clearance")
+    person = f", person clearance {person:.2f} m" if person is not None else ""
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "
-            f"min clearance {m['min_clearance']:.2f} m, NMPC fallbacks {result.nmpc_fallbacks}")
+            f"min clearance {m['min_clearance']:.2f} m{person}, "
+            f"NMPC fallbacks {result.nmpc_fallbacks}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -505,17 +521,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", nargs="*", default=["straight_1p5", "curved_1p5"])
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--latency", type=float, default=0.05)
+    parser.add_argument("--guard-latency", type=float, default=0.0,
+                        help="capture to the guard's view [s] (over DDS here about 0.2)")
+    parser.add_argument("--static-guard", action="store_true",
+                        help="the guard without its moving obstacles (for comparison)")
+    parser.add_argument("--speed", type=float, default=None,
+                        help="max_linear_speed with its derived settings [m/s]")
     parser.add_argument("--camera-rate", type=float, default=15.0)
     parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",
                         help="NmpcConfig overrides, e.g. angular_change_weight=20")
     arguments = parser.parse_args(argv)
     overrides = {name: float(value) for name, value in (item.split("=") for item in
                                                         arguments.set)}
+    speed: dict[str, Any] = {}
+    if arguments.speed is not None:
+        from vineyard_nav.core.speed_settings import lockstep_overrides, speed_settings
+
+        speed = lockstep_overrides(speed_settings(arguments.speed))
     for name in arguments.scenarios:
         for seed in range(arguments.seeds):
-            result = run_lockstep(replace(LockstepOptions(), scenario=name, seed=seed,
-                                          latency=arguments.latency,
-                                          camera_rate=arguments.camera_rate, nmpc=overrides))
+            options = LockstepOptions(scenario=name, seed=seed, latency=arguments.latency,
+                                      guard_latency=arguments.guard_latency,
+                                      camera_rate=arguments.camera_rate, **speed,
+                                      moving={"enabled": not arguments.static_guard})
+            options.nmpc = {**options.nmpc, **overrides}
+            result = run_lockstep(options)
             print(describe(result), flush=True)
     return 0
 

@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from vineyard_nav.core.collision_guard import CollisionGuardConfig, GuardDecision, GuardState
+from vineyard_nav.core.collision_guard import GuardDecision, GuardState
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 
 # The view rate the guard's zones and safety tests are measured at [Hz] (lock-step and the
 # closed loop run the camera at 15 Hz: test/closed_loop/test_safety_lockstep.py).

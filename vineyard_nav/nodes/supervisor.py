@@ -42,7 +42,8 @@ from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
+from vineyard_nav.core.collision_guard import CollisionGuard
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
 from vineyard_nav.core.nmpc_config import VelocityLimits

@@ -20,7 +20,8 @@ import numpy as np
 
 from vineyard_nav.core.baseline import BaselineCommand, BaselineConfig, BaselineController
 from vineyard_nav.core.cloud_codec import pack_rgb
-from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
+from vineyard_nav.core.collision_guard import CollisionGuard
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory

@@ -25,6 +25,7 @@ from typing import Any
 from tqdm import tqdm
 
 from vineyard_nav.tools.benchmarks.frame_costs import bench_frame_costs, format_frame_costs
+from vineyard_nav.tools.benchmarks.recorded_frames import RecordedFrame, load_frames
 
 STAMP_OFFSET = 4  # after the CDR encapsulation header: Header.stamp (int32 sec, uint32 nsec)
 
@@ -58,11 +59,6 @@ DIAGNOSED_NODES = ("row_detector", "nmpc_controller", "supervisor")
 NODE_INPUTS = ("row_detector", "supervisor")
 
 
-@dataclass
-class _Frame:
-    messages: list[tuple[str, bytearray]]  # (topic, CDR) in publication order
-
-
 def record_stream(case: GraphCase, directory: Path, frames: int) -> Path:
     """The case's stream rendered from the simulator's straight row, uncompressed."""
     from vineyard_nav.tools.bags.record import RecordOptions, record
@@ -72,24 +68,6 @@ def record_stream(case: GraphCase, directory: Path, frames: int) -> Path:
                          resolution=(case.width, case.height), rate=case.rate,
                          compress=False))
     return path
-
-
-def load_frames(path: Path) -> tuple[list[_Frame], dict[str, str]]:
-    """Every camera message of the bag grouped by its recorded time; with the types."""
-    from vineyard_nav.tools.bags.bag_io import find_camera_source, open_bag
-
-    with open_bag(path) as reader:
-        source = find_camera_source(reader, None)
-        types = {topic: reader.topics[topic].msgtype for topic in source.topics}
-        connections = [c for topic in source.topics for c in reader.topics[topic].connections]
-        grouped: dict[int, _Frame] = {}
-        for connection, log_time, raw in reader.messages(connections=connections):
-            frame = grouped.setdefault(log_time, _Frame([]))
-            frame.messages.append((connection.topic, bytearray(raw)))
-    frames = [grouped[key] for key in sorted(grouped)]
-    for frame in frames:  # camera_info before its image, as the driver does
-        frame.messages.sort(key=lambda item: not item[0].endswith("camera_info"))
-    return frames, types
 
 
 def _restamp(data: bytearray, nanoseconds: int) -> bytearray:
@@ -143,7 +121,7 @@ class _Listener:
         self.counts[name] += 1
 
 
-def run_case(case: GraphCase, frames: list[_Frame], types: dict[str, str], duration: float,
+def run_case(case: GraphCase, frames: list[RecordedFrame], types: dict[str, str], duration: float,
              directory: Path, startup_timeout: float = 90.0) -> dict[str, Any]:
     """Start the six nodes, play the frames in a loop for `duration` s, read the figures."""
     import rclpy
@@ -241,7 +219,7 @@ def _snapshot(listener: _Listener, graph) -> dict[str, Any]:
             "frames": _number(detector, "frames"), "rejected": _number(detector, "rejected")}
 
 
-def _play(frames: list[_Frame], publishers: dict[str, Any], rate: float,
+def _play(frames: list[RecordedFrame], publishers: dict[str, Any], rate: float,
           duration: float) -> tuple[int, int]:
     """Publish the frames in a loop at `rate`; (frames published, ticks skipped).
 

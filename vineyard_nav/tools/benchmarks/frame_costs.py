@@ -19,6 +19,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from vineyard_nav.tools.benchmarks.recorded_frames import load_frames
+
 REPEATS = 3  # passes over the recorded frames; the median per frame is reported
 
 
@@ -146,8 +148,6 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
 
 def bench_frame_costs(cases, directory: Path, recorded: dict) -> list[dict[str, Any]]:
     """Each case's costs; `recorded` maps (stream, width, height, rate) to its bag."""
-    from vineyard_nav.tools.benchmarks.bench_graph import load_frames
-
     rows = []
     for case in cases:
         frames, types = load_frames(recorded[(case.stream, case.width, case.height, case.rate)])

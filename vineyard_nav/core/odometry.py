@@ -12,12 +12,75 @@ the fallback whenever odometry is absent, stalled or broken.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
+from collections import deque
 from dataclasses import dataclass
 
-from vineyard_nav.core.lane_tracking import MotionHistory
+from vineyard_nav.core.pose import ORIGIN_POSE, Pose, compose, integrate_pose
 from vineyard_nav.core.settings import check_settings, setting
 
-Pose = tuple[float, float, float]
+
+class MotionHistory:
+    """Commands with the time they took effect; integrates the motion between two times."""
+
+    def __init__(self, horizon: float = 2.0) -> None:
+        self._times: deque[float] = deque()
+        self._commands: deque[tuple[float, float]] = deque()
+        self._horizon = horizon
+
+    def add(self, time: float, linear: float, angular: float) -> None:
+        if not (math.isfinite(time) and math.isfinite(linear) and math.isfinite(angular)):
+            return
+        if self._times and time < self._times[-1]:
+            self.clear()
+        self._times.append(time)
+        self._commands.append((linear, angular))
+        while len(self._times) > 2 and self._times[1] < time - self._horizon:
+            self._times.popleft()
+            self._commands.popleft()
+
+    def clear(self) -> None:
+        self._times.clear()
+        self._commands.clear()
+
+    @property
+    def earliest(self) -> float | None:
+        """Time of the oldest sample kept, or None when empty."""
+        return self._times[0] if self._times else None
+
+    def forward_distance(self, start: float, end: float) -> float:
+        """Path length driven forward between two times [m]: each sample's forward speed
+        until the next sample (or `end`), as in motion()."""
+        if end <= start or not self._times:
+            return 0.0
+        times = list(self._times)
+        total = 0.0
+        for index, begins in enumerate(times):
+            until = times[index + 1] if index + 1 < len(times) else end
+            low, high = max(begins, start), min(until, end)
+            if high > low:
+                total += max(self._commands[index][0], 0.0) * (high - low)
+        return total
+
+    def motion(self, start: float, end: float) -> Pose:
+        """Pose at `end` in the rover frame at `start` (zero motion before the first command)."""
+        pose: Pose = ORIGIN_POSE
+        if end <= start or not self._times:
+            return pose
+        times = list(self._times)
+        index = max(bisect_right(times, start) - 1, 0)
+        cursor = start
+        while cursor < end and index < len(times):
+            if times[index] > cursor:
+                cursor = min(times[index], end)  # nothing known before the first command
+                continue
+            until = times[index + 1] if index + 1 < len(times) else end
+            until = min(until, end)
+            linear, angular = self._commands[index]
+            pose = compose(pose, integrate_pose(ORIGIN_POSE, linear, angular, until - cursor))
+            cursor = until
+            index += 1
+        return pose
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,8 +30,9 @@ from vineyard_nav.core.approach_config import (
 )
 from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
-from vineyard_nav.core.lane_tracking import MotionHistory, lane_in_frame
+from vineyard_nav.core.lane_tracking import lane_in_frame
 from vineyard_nav.core.nmpc_controller import NmpcController
+from vineyard_nav.core.odometry import MotionHistory
 from vineyard_nav.core.pose import point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
 from vineyard_nav.parameters import (

@@ -24,11 +24,12 @@ from vineyard_nav.core.collision_guard import CollisionGuard
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
-from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
+from vineyard_nav.core.odometry import MotionHistory
 from vineyard_nav.core.row_fitting import (
     RowFitResult,
     RowFitter,

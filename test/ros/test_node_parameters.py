@@ -4,6 +4,7 @@ typo'd name stops the node with the name and the reason, and descriptors carry t
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -15,6 +16,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from conftest import REPOSITORY
+from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.nodes.fallback_controller import FallbackControllerNode
 from vineyard_nav.nodes.nmpc_controller import NmpcControllerNode
 from vineyard_nav.nodes.row_detector import RowDetector
@@ -154,3 +156,28 @@ def test_the_node_process_logs_the_error_and_exits_with_code_2(ros_domain):
         capture_output=True, text=True, timeout=60)
     assert process.returncode == 2, process.stderr
     assert "ERROR" in process.stderr and "max_angular_speed must be >= 0.0" in process.stderr
+
+
+def test_the_supervisor_judges_a_fit_s_heading_by_the_configured_lane_tracker_limits(
+        context_with):
+    """The supervisor trusts a short fit's heading by the NMPC's lane tracker rule, with the
+    lane_tracking_* values it is given, not the tracker's defaults."""
+    def trusted_after_a_short_turned_fit(*ros_arguments: str) -> float | None:
+        node = SupervisorNode(context=context_with(*ros_arguments))
+        try:
+            state = node.state
+            state.note_row_status(RowStatus.OK, 0.0)
+            state.note_row_heading(0.0, 5.0)  # a long fit: trusted, the row straight ahead
+            # 16 deg on 1.6 m of row: within 8 deg plus the row's bend, beyond 0.5 deg plus it.
+            state.note_row_heading(math.radians(16.0), 1.6)
+            return state.trusted_heading
+        finally:
+            node.destroy_node()
+
+    assert trusted_after_a_short_turned_fit() == pytest.approx(math.radians(16.0))
+    assert trusted_after_a_short_turned_fit(
+        "-p", "lane_tracking_consistency_heading_deg:=0.5") == 0.0
+    # On as much row as full_evidence_length asks, a fit is never refused.
+    assert trusted_after_a_short_turned_fit(
+        "-p", "lane_tracking_consistency_heading_deg:=0.5",
+        "-p", "lane_tracking_full_evidence_length:=1.5") == pytest.approx(math.radians(16.0))

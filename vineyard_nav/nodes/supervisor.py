@@ -46,7 +46,9 @@ from vineyard_nav.core.collision_guard import CollisionGuard
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc_config import VelocityLimits
+from vineyard_nav.core.row_consistency import ConsistencyLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -83,7 +85,13 @@ from vineyard_nav.ros.node_tools import (
 )
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
-from vineyard_nav.supervision.context import Mission, Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.context import (
+    Mission,
+    Source,
+    SupervisorConfig,
+    SupervisorContext,
+    tracker_consistency,
+)
 from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
 
@@ -115,10 +123,16 @@ NODE = (
 )
 GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
+# The NMPC's lane tracker parameters the row-consistency check of a fit's heading reads, by
+# the NMPC controller's names: one value in the robot config's /** serves both nodes.
+TRACKER_PREFIX = "lane_tracking_"
+TRACKER = dataclass_specs(LaneTrackerConfig, prefix=TRACKER_PREFIX, skip=(
+    "gain", "outlier_distance", "outlier_limit", "timeout", "restart_evidence_fraction",
+    "consistency_hold_distance"))
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
-         *GUARD, *SENSOR, *VIEW, *NODE)
+         *GUARD, *SENSOR, *VIEW, *TRACKER, *NODE)
 LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
@@ -128,8 +142,14 @@ def supervisor_config(values: dict[str, Any]) -> SupervisorConfig:
     return build_config(SupervisorConfig, values)
 
 
+def consistency_limits(values: dict[str, Any]) -> ConsistencyLimits:
+    """The lane tracker's row-consistency limits from this node's lane_tracking_* values."""
+    return tracker_consistency(build_config(LaneTrackerConfig, values, prefix=TRACKER_PREFIX))
+
+
 def _validate(values: dict[str, Any]) -> None:
     supervisor_config(values)
+    consistency_limits(values)
     build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX)
     build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
@@ -161,6 +181,7 @@ class SupervisorNode(GraphNode):
         self.parameters.on_change(self._on_parameters)
         values = self.parameters.values
         self.state = SupervisorContext(config=supervisor_config(values),
+                                         consistency=consistency_limits(values),
                                          mission=Mission(values["mission"]))
         self.supervisor = Supervisor(self.state)
         # Locked: the guard's thread reads it while the forwarder and odometry write it.
@@ -390,6 +411,7 @@ class SupervisorNode(GraphNode):
         self.lane_mode = values["lane_mode"]
         self.extrinsics.configure(values)
         self.state.config = supervisor_config(values)
+        self.state.consistency = consistency_limits(values)
         if not self.state.headland.active:  # a turn under way keeps its geometry
             self.state.headland = self.state.config.headland_turn()
         self.state.mission = Mission(values["mission"])

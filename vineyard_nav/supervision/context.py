@@ -20,8 +20,13 @@ from vineyard_nav.core.headland import (
     TurnReport,
     TurnSide,
 )
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.pose import Pose
-from vineyard_nav.core.row_consistency import DEFAULT_LIMITS, heading_consistent
+from vineyard_nav.core.row_consistency import (
+    ROW_MAX_CURVATURE,
+    ConsistencyLimits,
+    heading_consistent,
+)
 from vineyard_nav.parameters import check_settings, setting
 
 
@@ -53,6 +58,14 @@ class Command:
     linear: float
     angular: float
     received: float
+
+
+def tracker_consistency(tracker: LaneTrackerConfig) -> ConsistencyLimits:
+    """The lane tracker's row-consistency limits: the supervisor trusts a short fit's
+    heading by the rule the NMPC's tracker uses to accept it, so the two never disagree."""
+    return ConsistencyLimits(ROW_MAX_CURVATURE, math.radians(tracker.consistency_heading_deg),
+                             tracker.outlier_distance, tracker.full_evidence_length,
+                             tracker.consistency_hold_distance)
 
 
 HELD_SPEED = 0.02  # [m/s, rad/s] a command below this in both is a standstill
@@ -201,6 +214,9 @@ class SupervisorConfig:
 @dataclass(slots=True)
 class SupervisorContext:
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
+    # The lane tracker's, as configured (the supervisor node declares its parameters).
+    consistency: ConsistencyLimits = field(
+        default_factory=lambda: tracker_consistency(LaneTrackerConfig()))
     now: float = 0.0
     started: bool = False
     emergency_stop: bool = False
@@ -259,7 +275,7 @@ class SupervisorContext:
             # one (the last plants of a ragged row end) vouches for nothing: the rover still
             # faces along the row it has been following (core.row_consistency).
             predicted = self.trusted_heading - (self.turned - self.trusted_heading_turned)
-            trusted = heading_consistent(DEFAULT_LIMITS, predicted, angle,
+            trusted = heading_consistent(self.consistency, predicted, angle,
                                          self.travelled - self.trusted_heading_travelled,
                                          evidence)
         threshold = math.radians(config.recovery_heading_deg)

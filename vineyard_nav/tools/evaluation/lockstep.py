@@ -41,7 +41,12 @@ from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
-from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.context import (
+    Source,
+    SupervisorConfig,
+    SupervisorContext,
+    tracker_consistency,
+)
 from vineyard_nav.supervision.forwarding import CommandForwarder
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
@@ -162,19 +167,21 @@ class _Stack(_Pilot):
         self.evidence = ObstacleEvidence()
         self.motion = MotionHistory()
         self.memory_stamp: float | None = None
+        tracker = LaneTrackerConfig(**options.tracker)
         # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
         self.follower = RowFollower(
             NmpcConfig(**{"limits": limits, "safety_margin": margin, "max_wall_time": 10.0,
                           **footprint,
                           **options.nmpc}),
-            LaneTrackerConfig(**options.tracker))
+            tracker)
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
         mission = {**mission_settings(scenario), **options.supervisor}
         if husky and "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.6
         elif "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.35  # half the Jackal's diagonal
-        self.context = SupervisorContext(config=SupervisorConfig(**mission))
+        self.context = SupervisorContext(config=SupervisorConfig(**mission),
+                                         consistency=tracker_consistency(tracker))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0

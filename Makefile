@@ -25,9 +25,10 @@ $(STAMP): requirements/ros.txt requirements/core.txt requirements/dev.txt setup.
 
 venv: $(STAMP)
 
+# The 20 slowest tests are listed after the run: the whole suite must stay under 20 min.
 test: system-deps $(STAMP)
 	$(VENV)/bin/ruff check vineyard_nav test launch setup.py
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --durations=20 test
 
 # Unit tests only (test/unit): the pure core and tools, no DDS.
 test-fast: system-deps $(STAMP)

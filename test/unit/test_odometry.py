@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from vineyard_nav.core.odometry import Odometer, OdometryConfig
+from vineyard_nav.core.odometry import MotionHistory, Odometer, OdometryConfig
 
 
 def driven(odometer: Odometer, odometry_speed: float | None, commanded: float,
@@ -59,3 +59,15 @@ def test_odometry_that_jumps_back_in_time_starts_afresh():
     driven(odometer, odometry_speed=0.3, commanded=0.3, until=1.0)
     odometer.add_odometry(0.1, 0.3, 0.0)
     assert odometer.source(0.5, 0.9) == "commands"
+
+
+def test_a_motion_history_integrates_each_command_until_the_next_and_counts_forward_only():
+    """A quarter turn at 0.5 m/s over pi seconds, then a second in reverse: the arc's end
+    pose, and a path length that leaves the reversing out."""
+    history = MotionHistory(horizon=10.0)
+    history.add(0.0, 0.5, 0.5)
+    history.add(math.pi, -0.2, 0.0)
+    x, y, theta = history.motion(0.0, math.pi)
+    assert (x, y, theta) == pytest.approx((1.0, 1.0, 0.5 * math.pi), abs=1e-6)
+    assert history.forward_distance(0.0, math.pi + 1.0) == pytest.approx(0.5 * math.pi)
+    assert history.motion(-1.0, 0.0) == (0.0, 0.0, 0.0)  # nothing known before the first

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from closed_loop_runs import shortened
@@ -24,8 +25,13 @@ def test_lockstep_row_is_traversed_centred_and_smooth(name):
 
 
 def test_lockstep_is_deterministic():
-    options = LockstepOptions(scenario=shortened("straight_1p5", 4.0), time_limit=8.0)
+    """Four simulated seconds (60 frames, each fitted and solved) compared pose by pose and
+    command by command: any nondeterminism shows within them, as in a whole row's metrics."""
+    options = LockstepOptions(scenario=shortened("straight_1p5", 3.0), time_limit=4.0)
     first, second = run_lockstep(options), run_lockstep(options)
+    assert len(first.log.time) > 30 and np.ptp(first.log.x) > 0.5, describe(first)
+    for trace in ("time", "x", "y", "yaw", "linear", "angular"):
+        assert np.array_equal(getattr(first.log, trace), getattr(second.log, trace)), trace
     assert first.metrics["mae"] == second.metrics["mae"]
     assert first.metrics["omega_std"] == second.metrics["omega_std"]
 
@@ -42,9 +48,10 @@ def test_a_start_across_the_row_is_turned_onto_it_and_the_row_completed():
 
 
 def test_lockstep_two_row_mission_turns_left_into_lane_1_without_collision(tmp_path):
-    """turn_left_2m, rows shortened: the row end, the headland turn on the fitted row width
-    and the simulator's wheel odometry, and the NMPC again in lane 1."""
-    result = run_lockstep(LockstepOptions(scenario=shortened("turn_left_2m", 8.0), time_limit=60.0,
+    """turn_left_2m, rows shortened to 6 m (as the multi-row tests cut it): the row end, the
+    headland turn on the fitted row width and the simulator's wheel odometry, and the NMPC
+    again in lane 1."""
+    result = run_lockstep(LockstepOptions(scenario=shortened("turn_left_2m", 6.0), time_limit=60.0,
                                           output=tmp_path))
     metrics = result.metrics
     from vineyard_nav.tools.evaluation.multirow import describe_multirow

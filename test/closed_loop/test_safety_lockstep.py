@@ -14,18 +14,32 @@ from vineyard_nav.tools.evaluation.evaluate import lockstep_faults
 from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
 
 
-def run(name: str, start_along: float, **options):
-    """The scenario with the rover started further down the row (the part of the row the
-    test is about, in half the simulated time)."""
+def scenario_near(name: str, start_along: float, length: float | None = None) -> Scenario:
+    """The scenario with the rover started further down the row and the row, if `length`
+    is given, cut a few metres past the event the test is about."""
     scenario = Scenario.from_yaml(scenario_file(name))
     scenario = dataclasses.replace(scenario, start=dataclasses.replace(
         scenario.start, along=start_along))
-    return run_lockstep(LockstepOptions(scenario=scenario, faults=lockstep_faults(name),
+    if length is not None:
+        scenario = dataclasses.replace(scenario, row=dataclasses.replace(scenario.row,
+                                                                         length=length))
+    return scenario
+
+
+def run(name: str, start_along: float, length: float | None = None, **options):
+    """The part of the row the test is about, in a fraction of the simulated time; the
+    scenario's own fault schedule unless `faults` is given."""
+    options.setdefault("faults", lockstep_faults(name))
+    return run_lockstep(LockstepOptions(scenario=scenario_near(name, start_along, length),
                                         **options))
 
 
+# The worker steps out at 9.9 m and has walked off beyond the row by 14.9 m.
+PERSON_ROW_LENGTH = 16.0
+
+
 def test_a_person_stepping_into_the_lane_is_never_touched_and_the_row_is_completed():
-    result = run("person_steps_out", start_along=5.0)
+    result = run("person_steps_out", start_along=5.0, length=PERSON_ROW_LENGTH)
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["min_person_clearance"] > 0.05, describe(result)
     assert not result.metrics["collided"]
@@ -40,10 +54,10 @@ def test_at_one_metre_per_second_a_person_standing_in_the_lane_is_waited_for():
     from vineyard_nav.core.speed_settings import lockstep_overrides, speed_settings
 
     speed = 1.0
-    scenario = Scenario.from_yaml(scenario_file("person_steps_out"))
+    scenario = scenario_near("person_steps_out", 5.0, PERSON_ROW_LENGTH)
     walk = 1.5  # seconds from the trigger to the worker standing on the centre line
     scenario = dataclasses.replace(
-        scenario, start=dataclasses.replace(scenario.start, along=5.0),
+        scenario,
         people=tuple(dataclasses.replace(person, trigger_along=person.trigger_along
                                          - walk * (speed - 0.4))
                      for person in scenario.people))
@@ -57,13 +71,19 @@ def test_at_one_metre_per_second_a_person_standing_in_the_lane_is_waited_for():
     assert np.count_nonzero(waited) * float(np.median(np.diff(log.time))) > 1.0
 
 
+# The scenario's blank (every depth pixel invalid, 3 s) from 3 s after the rover first moves,
+# at cruising speed, instead of the eval's 8 s: the same stop in less row.
+BLANK = [(3.0, 6.0, lockstep_faults("sensor_blackout")[0][2])]
+
+
 def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
-    result = run("sensor_blackout", start_along=9.0)
+    result = run("sensor_blackout", start_along=9.0, length=14.0, faults=BLANK)
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["guard_states"].get("blind", 0) > 0
     log = result.log
     moving = np.flatnonzero(np.abs(log.linear) > 0.02)
-    start = log.time[moving[0]] + lockstep_faults("sensor_blackout")[0][0]
+    start = log.time[moving[0]] + BLANK[0][0]
+    assert np.abs(log.linear[log.time < start]).max() > 0.3, "not cruising when blanked"
     after = log.time >= start
     still = np.flatnonzero(after & (np.abs(log.linear) < 0.02))
     assert len(still), "the rover never stopped while blind"
@@ -73,7 +93,7 @@ def test_a_blanked_sensor_stops_the_rover_within_half_a_metre_and_it_resumes():
 
 
 def test_an_object_past_the_row_end_stops_the_exit_coast_before_it():
-    result = run("crate_in_headland", start_along=13.0)
+    result = run("crate_in_headland", start_along=15.0)
     assert not result.metrics["collided"], describe(result)
     assert result.metrics["min_clearance"] > 0.0, describe(result)
 

@@ -20,15 +20,17 @@ import numpy as np
 
 from vineyard_nav.core.baseline import BaselineCommand, BaselineConfig, BaselineController
 from vineyard_nav.core.cloud_codec import pack_rgb
-from vineyard_nav.core.collision_guard import CollisionGuard, CollisionGuardConfig
+from vineyard_nav.core.collision_guard import CollisionGuard
+from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
-from vineyard_nav.core.lane_tracking import LaneTrackerConfig, MotionHistory
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
+from vineyard_nav.core.odometry import MotionHistory
 from vineyard_nav.core.row_fitting import (
     RowFitResult,
     RowFitter,
@@ -40,7 +42,12 @@ from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
-from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.context import (
+    Source,
+    SupervisorConfig,
+    SupervisorContext,
+    tracker_consistency,
+)
 from vineyard_nav.supervision.forwarding import CommandForwarder
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
@@ -165,19 +172,21 @@ class _Stack(_Pilot):
         self.evidence = ObstacleEvidence()
         self.motion = MotionHistory()
         self.memory_stamp: float | None = None
+        tracker = LaneTrackerConfig(**options.tracker)
         # No wall-time cap: a solve's outcome must not depend on how busy the machine is.
         self.follower = RowFollower(
             NmpcConfig(**{"limits": limits, "safety_margin": margin, "max_wall_time": 10.0,
                           **footprint,
                           **options.nmpc}),
-            LaneTrackerConfig(**options.tracker))
+            tracker)
         self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
         mission = {**mission_settings(scenario), **options.supervisor}
         if husky and "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.6
         elif "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.35  # half the Jackal's diagonal
-        self.context = SupervisorContext(config=SupervisorConfig(**mission))
+        self.context = SupervisorContext(config=SupervisorConfig(**mission),
+                                         consistency=tracker_consistency(tracker))
         self.context.start()
         self.supervisor = Supervisor(self.context)
         self.fallbacks = 0

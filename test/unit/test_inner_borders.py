@@ -8,6 +8,7 @@ import pytest
 from synthetic_rows import Vineyard, true_borders, vineyard_cloud
 from vineyard_nav.core.geometry import Line, RowStatus
 from vineyard_nav.core.inner_borders import _gather_and_fit
+from vineyard_nav.core.occupancy import tall_columns
 from vineyard_nav.core.row_fitting import RowFitter, RowFitterConfig
 from vineyard_nav.core.transforms import CameraMount
 
@@ -83,3 +84,24 @@ def test_a_bend_seen_along_both_borders_is_still_fitted():
     sides = _gather_and_fit(occupied, origin, config, 0.0, 1.8, 1.8)
     assert sides.curves is not None
     assert sides.curves.left.bend == pytest.approx(bend, rel=0.3)
+
+
+def test_a_cover_crop_between_the_rows_is_not_a_border():
+    """Grass up to 0.25 m across the lane stands above z_min; its innermost blades were the
+    borders, 0.7 m inside the rows. Only columns reaching border_min_height are borders."""
+    scene = Vineyard(grass_height=0.25)
+    points = vineyard_cloud(scene, seed=1, mount=CameraMount())
+    result = RowFitter().fit(points)
+    left, right = true_borders(scene)
+    assert result.status is RowStatus.OK
+    assert _offset_error(result.left_border, left) <= OFFSET_TOLERANCE
+    assert _offset_error(result.right_border, right) <= OFFSET_TOLERANCE
+    blades = RowFitter(RowFitterConfig(border_min_height=0.0)).fit(points)
+    assert _offset_error(blades.left_border, left) > 0.3  # the crop it replaces
+
+
+def test_only_columns_reaching_the_height_are_tall():
+    centres = np.array([[1.05, 1.05, 2.05], [0.05, 0.05, 0.05], [0.2, 0.9, 0.3]])
+    tall = tall_columns(centres, (0.0, 0.0), 0.1, (30, 10), 0.45)
+    assert tall[10, 0] and not tall[20, 0]
+    assert np.count_nonzero(tall) == 1

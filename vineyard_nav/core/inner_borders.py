@@ -30,6 +30,7 @@ from vineyard_nav.core.occupancy import (
     gather_inner_borders,
     project_to_grid,
     row_direction,
+    tall_columns,
 )
 from vineyard_nav.core.occupancy import fit_border as _fit_border
 from vineyard_nav.core.row_curvature import (
@@ -170,7 +171,9 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
                               config.direction_step_deg, bin_width)
     timer.lap("grid")
     width = remembered_width or config.nominal_row_width
-    sides = _gather_and_fit(occupied, origin, config, direction, width, remembered_width)
+    borders = occupied & tall_columns(frame.centres, origin, config.grid_resolution,
+                                      config.grid_shape, config.border_min_height)
+    sides = _gather_and_fit(borders, origin, config, direction, width, remembered_width)
     timer.lap("borders")
     frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)

@@ -58,6 +58,25 @@ def project_to_grid(centres: np.ndarray, origin: tuple[float, float], resolution
     return occupied
 
 
+def tall_columns(centres: np.ndarray, origin: tuple[float, float], resolution: float,
+                 shape: tuple[int, int], min_height: float) -> np.ndarray:
+    """Boolean (nx, ny): the cells whose voxels reach min_height above the ground.
+
+    A vine row stands tall in every column it fills (trunk, cordon, canopy, posts), while a
+    cover crop or grass between the rows fills the lane with columns that stay low; only
+    the tall columns can be a border.
+    """
+    tall = np.zeros(shape, dtype=bool)
+    high = centres[:, centres[2] >= min_height] if centres.shape[1] else centres
+    if high.shape[1] == 0:
+        return tall
+    i = np.floor((high[0] - origin[0]) / resolution).astype(np.int64)
+    j = np.floor((high[1] - origin[1]) / resolution).astype(np.int64)
+    inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
+    tall[i[inside], j[inside]] = True
+    return tall
+
+
 # Row direction -------------------------------------------------------------------------------
 def row_direction(cells: np.ndarray, max_angle: float, step: float, bin_width: float) -> float:
     """Angle within +-max_angle whose normal projection of the cells is sharpest (1D Hough).

@@ -117,6 +117,14 @@ class RowFitterConfig:
         "than this [m] inside a border and higher than foliage_height are taken for them, not "
         "for obstacle points, which would otherwise line both borders. 0 (or anything <= "
         "obstacle_clearance) turns the test off.", minimum=0.0, maximum=1.0)
+    border_min_height: float = setting(
+        0.45, "Height above ground [m] a grid column's voxels must reach to be a border "
+        "cell: vine rows are tall in every column (trunks, cordon, canopy, posts), a cover "
+        "crop between the rows (up to about 0.35 m) is not, and its innermost blades "
+        "otherwise become the border. Columns below it stay in the grid and the obstacle "
+        "test. Trades low hedges for cover crop; re-measure with `vineyard-nav eval "
+        "--lockstep --randomised 2 --families cover_crop straight winter gappy`.",
+        minimum=0.0, maximum=2.0)
     foliage_height: float = setting(
         0.5, "Height above ground [m] under which nothing in the foliage band is taken for "
         "shoots (the bottom of the canopy): what stands on the ground beside a border (a box, "

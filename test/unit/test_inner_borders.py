@@ -1,4 +1,4 @@
-"""Which cells make a border: the next row through a gap, and bends only where a border runs."""
+"""Which cells make a border: tall columns only, and bends only where a border runs over them."""
 
 from __future__ import annotations
 
@@ -20,34 +20,6 @@ def _offset_error(line: Line | None, truth: Line) -> float:
     return abs(line.intercept - truth.intercept)
 
 
-@pytest.mark.parametrize("missing", [(1, 2, 3, 4, 5, 6), (3, 4, 5, 6, 7, 8)],
-                         ids=["gap_from_the_rover", "gap_ahead"])
-def test_the_next_row_seen_through_a_long_gap_is_not_a_border(missing):
-    """Plants missing along most of the view: the first cells of those slices are the next
-    row's, a whole pitch out. The fit keeps the lane's width, and its memory of it."""
-    fitter = RowFitter()
-    full = fitter.fit(vineyard_cloud(Vineyard(), seed=1, mount=CameraMount()))
-    assert full.status is RowStatus.OK
-    width = fitter.last_row_width
-    scene = Vineyard(missing_left=missing)
-    result = fitter.fit(vineyard_cloud(scene, seed=1, mount=CameraMount()))
-    left, right = true_borders(scene)
-    assert result.status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
-    assert _offset_error(result.left_border, left) <= OFFSET_TOLERANCE
-    assert _offset_error(result.right_border, right) <= OFFSET_TOLERANCE
-    assert fitter.last_row_width == pytest.approx(width, abs=0.05)
-
-
-def test_without_a_remembered_width_a_wide_row_is_taken_as_it_is():
-    """A first frame has no width to compare with: a 3 m row is not cut to the nominal."""
-    scene = Vineyard(half_width=1.5)
-    result = RowFitter().fit(vineyard_cloud(scene, seed=1, mount=CameraMount()))
-    left, right = true_borders(scene)
-    assert result.status is RowStatus.OK
-    assert _offset_error(result.left_border, left) <= OFFSET_TOLERANCE
-    assert _offset_error(result.right_border, right) <= OFFSET_TOLERANCE
-
-
 def _grid(config: RowFitterConfig, pieces) -> tuple[np.ndarray, tuple[float, float]]:
     """Occupancy of border lines given as (x_start, x_end, y_at_start, slope)."""
     origin = (config.x_min, -config.lateral_half_range)
@@ -66,7 +38,7 @@ def test_two_short_stretches_that_do_not_overlap_fit_no_bend():
     9 degrees. Neither border runs over such a bend, so the straight fits stay."""
     config = RowFitterConfig()
     occupied, origin = _grid(config, [(3.0, 6.0, 0.9, 0.1), (config.x_min, 2.8, -0.9, -0.1)])
-    sides = _gather_and_fit(occupied, origin, config, 0.0, 1.8, 1.8)
+    sides = _gather_and_fit(occupied, origin, config, 0.0, 1.8)
     assert sides.curves is None
     assert sides.left.line.slope == pytest.approx(0.1, abs=0.02)
     assert sides.right.line.slope == pytest.approx(-0.1, abs=0.02)
@@ -81,7 +53,7 @@ def test_a_bend_seen_along_both_borders_is_still_fitted():
         for offset in (0.9, -0.9):
             y = offset + bend * x * x
             occupied[int((x - origin[0]) / resolution), int((y - origin[1]) / resolution)] = True
-    sides = _gather_and_fit(occupied, origin, config, 0.0, 1.8, 1.8)
+    sides = _gather_and_fit(occupied, origin, config, 0.0, 1.8)
     assert sides.curves is not None
     assert sides.curves.left.bend == pytest.approx(bend, rel=0.3)
 

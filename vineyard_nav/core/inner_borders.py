@@ -173,7 +173,7 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
     width = remembered_width or config.nominal_row_width
     borders = occupied & tall_columns(frame.centres, origin, config.grid_resolution,
                                       config.grid_shape, config.border_min_height)
-    sides = _gather_and_fit(borders, origin, config, direction, width, remembered_width)
+    sides = _gather_and_fit(borders, origin, config, direction, width)
     timer.lap("borders")
     frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
@@ -186,18 +186,14 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
 
 
 def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
-                    config: RowFitterConfig, direction: float, width: float,
-                    remembered_width: float | None = None) -> _Sides:
+                    config: RowFitterConfig, direction: float, width: float) -> _Sides:
     """Two passes: from a centre line through the rover along the row direction, then from
     the middle of what the first pass fitted (skipped when it would find the same cells);
-    with curved borders, a third from the middle of the curves the straight fits seed.
-    Each pass keeps the nearest row on each side (_nearest_rows)."""
-    sides = _nearest_rows(_fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0)),
-                          config, remembered_width)
+    with curved borders, a third from the middle of the curves the straight fits seed."""
+    sides = _fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0))
     centre = _centre_from(sides, width)
     if centre is not None and not sides.gathered.same_for(centre):
-        second = _nearest_rows(_fit_sides(occupied, origin, config, centre), config,
-                               remembered_width)
+        second = _fit_sides(occupied, origin, config, centre)
         if second.fitted >= sides.fitted:
             sides = second
     sides = _consistent(sides, config)
@@ -297,64 +293,6 @@ def _centre_from(sides: _Sides, width: float) -> Line | None:
         return sides.left.line.shifted(-0.5 * width)
     if sides.right is not None:
         return sides.right.line.shifted(0.5 * width)
-    return None
-
-
-def _nearest_rows(sides: _Sides, config: RowFitterConfig,
-                  remembered_width: float | None) -> _Sides:
-    """The borders of this lane, not of the next one seen through a gap of missing plants.
-
-    Where a stretch of plants is missing, the first occupied cells of those slices belong to
-    the next row, a whole pitch out; when they outnumber the plants left on that side, the
-    line lands on the next row, and the lane and the remembered width follow it. A fit
-    wider than max_width_growth times the remembered width (a width measured, not the
-    nominal one: rows are 1.5-4 m apart) is such a view. Each side is fitted again on its
-    candidates within that reach of the other border: the side that lost its row keeps
-    the plants before and after the gap, the other side has none there. When neither or
-    both refit, the side with fewer cells is dropped and synthesised from the width.
-    """
-    if remembered_width is None or sides.left is None or sides.right is None:
-        return sides
-    left, right = sides.left, sides.right
-    x_middle = 0.5 * (config.x_min + config.x_max)
-    reach = config.max_width_growth * remembered_width
-    if _perpendicular_width(left.line, right.line, x_middle) <= reach:
-        return sides
-    refit_left = _fit_within(sides.gathered.left, right.line, remembered_width, config)
-    refit_right = _fit_within(sides.gathered.right, left.line, -remembered_width, config)
-    if refit_left is not None and refit_right is None:
-        return replace(sides, left=refit_left)
-    if refit_right is not None and refit_left is None:
-        return replace(sides, right=refit_right)
-    if len(left.cells) >= len(right.cells):
-        return replace(sides, right=None)
-    return replace(sides, left=None)
-
-
-def _fit_within(candidates: np.ndarray, other: Line, width: float,
-                config: RowFitterConfig) -> BorderFit | None:
-    """A border fitted on the candidates within max_width_growth of the remembered width
-    across from the other border (width > 0: the left side, measured from the right border),
-    refused unless it stays that close to the width over all its cells: a line joining the
-    last plants before a gap with weeds in the lane crosses it."""
-    if not len(candidates):
-        return None
-    growth = config.max_width_growth
-    side = math.copysign(1.0, width)
-
-    def across(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return side * (y - other.y_at(x)) * math.cos(other.angle)
-
-    near = (across(candidates[:, 0], candidates[:, 1]) > 0.0) & (
-        across(candidates[:, 0], candidates[:, 1]) <= growth * abs(width))
-    fit = _fit_border(candidates[near], other.slope, config.border_tolerance,
-                      config.min_border_cells, config.min_border_extent)
-    if fit is None:
-        return None
-    ends = np.array([fit.cells[:, 0].min(), fit.cells[:, 0].max()])
-    widths = across(ends, fit.line.y_at(ends))
-    if np.all(widths >= abs(width) / growth) and np.all(widths <= growth * abs(width)):
-        return fit
     return None
 
 

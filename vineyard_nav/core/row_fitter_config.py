@@ -157,14 +157,6 @@ class RowFitterConfig:
     remember_row_width: bool = setting(
         True, "Synthesise a missing side from the width of the last two-sided fit (state "
         "kept by RowFitter, cleared by reset()) instead of the nominal width.")
-    max_width_growth: float = setting(
-        1.5, "A two-sided fit wider than this times the remembered row width has one border "
-        "on the next row, seen through a gap of missing plants (the next row's inner edge "
-        "lies a whole pitch, more than twice the width, away). That side is fitted again on "
-        "its cells within this reach of the other border, or is synthesised when none are "
-        "left. Lower trades real width changes for earlier rejection; re-measure with "
-        "`vineyard-nav eval --lockstep --randomised 2 --families gappy straight wide`.",
-        minimum=1.1, maximum=10.0)
     min_lane_width: float = setting(
         0.1, "Narrowest lane [m] the safety margin may leave; narrower rows collapse onto "
         "their middle line instead of inverting the lane.", minimum=0.01, maximum=2.0)

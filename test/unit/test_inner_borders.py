@@ -77,3 +77,8 @@ def test_only_columns_reaching_the_height_are_tall():
     tall = tall_columns(centres, (0.0, 0.0), 0.1, (30, 10), 0.45)
     assert tall[10, 0] and not tall[20, 0]
     assert np.count_nonzero(tall) == 1
+
+
+def test_a_border_height_above_the_crop_is_refused_by_name():
+    with pytest.raises(ValueError, match="border_min_height"):
+        RowFitterConfig(border_min_height=1.6, z_max=1.5).validate()

@@ -202,6 +202,8 @@ class RowFitterConfig:
         """Raise ValueError naming the first unacceptable field and why."""
         check_settings(self)
         _require("z_max", self.z_max > self.z_min, f"must be > z_min ({self.z_min})")
+        _require("border_min_height", self.border_min_height < self.z_max,
+                 f"must be < z_max ({self.z_max}), or no column can be a border")
         _require("x_max", self.x_max > self.x_min, f"must be > x_min ({self.x_min})")
         _require("grid_resolution", self.grid_resolution >= self.voxel_size - 1e-12,
                  f"must be >= voxel_size ({self.voxel_size}), or voxels leave holes")

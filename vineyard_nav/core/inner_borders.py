@@ -30,6 +30,7 @@ from vineyard_nav.core.occupancy import (
     gather_inner_borders,
     project_to_grid,
     row_direction,
+    tall_columns,
 )
 from vineyard_nav.core.occupancy import fit_border as _fit_border
 from vineyard_nav.core.row_curvature import (
@@ -37,7 +38,6 @@ from vineyard_nav.core.row_curvature import (
     ParallelBorders,
     corridor_depth,
     fit_parallel_borders,
-    sagitta,
 )
 from vineyard_nav.core.row_fitter_config import RowFitterConfig
 from vineyard_nav.core.visibility import ViewCheck
@@ -171,7 +171,9 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
                               config.direction_step_deg, bin_width)
     timer.lap("grid")
     width = remembered_width or config.nominal_row_width
-    sides = _gather_and_fit(occupied, origin, config, direction, width)
+    borders = occupied & tall_columns(frame.centres, origin, config.grid_resolution,
+                                      config.grid_shape, config.border_min_height)
+    sides = _gather_and_fit(borders, origin, config, direction, width)
     timer.lap("borders")
     frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
@@ -224,11 +226,26 @@ def _curved(occupied: np.ndarray, origin: tuple[float, float], config: RowFitter
     if curves.left is not None and curves.right is not None and (
             curves.left.offset - curves.right.offset < config.min_lane_width):
         return sides  # crossed curves: keep the straight verdict
-    if sagitta(curves) < config.min_row_sagitta:
+    if _border_sagitta(curves) < config.min_row_sagitta:
         return sides  # no measurable bend: the straight fits, unbiased by a shared shape
     return _Sides(_tangent_fit(curves.left, curves.left_cells, config),
                   _tangent_fit(curves.right, curves.right_cells, config),
                   gathered, sides.candidates, curves)
+
+
+def _border_sagitta(curves: ParallelBorders) -> float:
+    """The bend's offset from its chord along the longest single border seen [m].
+
+    A bend is measured along a border that runs over it. Where the plants of one side are
+    seen only near and the other side's only far (gaps on both sides), the shared parabola
+    is fixed by two short stretches of row that do not overlap: any small disagreement of
+    their directions becomes a bend, whose sagitta over the whole stretch both sides span
+    looks like a tight real curve, and its tangent swings the lane 25 degrees.
+    """
+    curve = curves.left if curves.left is not None else curves.right
+    longest = max((float(np.ptp(cells[:, 0])) for cells in
+                   (curves.left_cells, curves.right_cells) if len(cells)), default=0.0)
+    return 0.0 if curve is None else abs(curve.bend) * longest**2 / 4.0
 
 
 def _seeds(left, right, width: float) -> tuple[Parabola | None, Parabola | None]:

@@ -535,3 +535,31 @@ def test_fewer_obstacles_parks_the_farthest_slots():
     assert np.array_equal(reduced[:, :keep], selection[:, :keep])
     assert np.all(reduced[:, keep:, 0] == PARKED_OBSTACLE[0])
     assert np.all(reduced[:, keep:, 2] == pytest.approx(CONFIG.obstacle_radius**2))
+
+
+def test_bent_lane_plans_along_a_12_m_arc(controller):
+    """At 1 m/s the 2 m plan on a straight tangent leaves a 12 m radius row by 0.16 m; with
+    the bend it follows the arc."""
+    radius, fast = 12.0, VelocityLimits(0.0, 1.0, 1.0)
+    lane, borders = straight_lane(1.5)
+    for bend, worst in ((0.0, None), (0.5 / radius, 0.03)):
+        controller.reset()
+        for _ in range(3):
+            result = controller.step(lane, borders, None, previous_command=(1.0, 1.0 / radius),
+                                     elapsed=0.0, limits=fast, bend=bend)
+        assert result.success
+        x, y = result.trajectory[:, 0], result.trajectory[:, 1]
+        error = np.abs(y - (radius - np.sqrt(radius**2 - x**2))).max()
+        if worst is None:
+            assert error > 0.1  # the straight plan, which the bend must improve on
+        else:
+            assert error <= worst
+            assert result.command[1] == pytest.approx(1.0 / radius, abs=0.03)
+
+
+def test_non_finite_bend_is_a_stop(controller):
+    lane, borders = straight_lane()
+    result = controller.step(lane, borders, None, bend=math.nan)
+    assert result.command == (0.0, 0.0)
+    assert result.status == nmpc_config.INVALID_LANE
+

@@ -7,13 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.geometry import Lane, Line, RowStatus
 from vineyard_nav.core.row_curvature import (
     CurveFitSettings,
     Parabola,
+    RowBendEstimator,
     bend_penalty,
     fit_parallel_borders,
     sagitta,
+    tangents_at_origin,
 )
 from vineyard_nav.core.row_fitting import RowFitter, RowFitterConfig
 
@@ -122,3 +124,46 @@ def test_a_straight_row_keeps_the_straight_fits():
     straight = RowFitter(RowFitterConfig(ground_levelling=False, curved_borders=False)).fit(cloud)
     assert curved.left_border == straight.left_border
     assert curved.right_border == straight.right_border
+
+
+def drive_along_arc(estimator: RowBendEstimator, radius: float, metres: float,
+                    step: float = 0.04, lag: float = 0.0) -> None:
+    """The rover on the centre of a row of this radius, heading `lag` rad behind it, seeing
+    the tangent 0.4 m ahead: the frames a row follower would give the estimator."""
+    turn = step / radius
+    moved = (radius * math.sin(turn), radius * (1.0 - math.cos(turn)), turn)
+    for index in range(round(metres / step)):
+        estimator.add(0.1 * index, moved, math.tan(0.4 / radius + lag))
+
+
+@pytest.mark.parametrize("radius", [12.0, -20.0])
+def test_bend_estimator_measures_the_row_curvature_from_turning_tangents(radius):
+    estimator = RowBendEstimator(window=1.5, max_curvature=0.125)
+    drive_along_arc(estimator, radius, 0.6)
+    assert estimator.curvature() == 0.0  # less than half a window driven: straight
+    drive_along_arc(estimator, radius, 3.0)
+    assert estimator.curvature() == pytest.approx(1.0 / radius, rel=0.02)
+    assert estimator.bend(0.0) == pytest.approx(0.5 / radius, rel=0.02)
+
+
+def test_bend_estimator_is_zero_on_a_straight_row_and_clips_a_too_tight_bend():
+    estimator = RowBendEstimator(window=1.5, max_curvature=0.125)
+    for index in range(100):
+        estimator.add(0.1 * index, (0.04, 0.0, 0.0), 0.02)
+    assert estimator.curvature() == pytest.approx(0.0, abs=1e-9)
+    estimator.reset()
+    drive_along_arc(estimator, 3.0, 3.0)
+    assert estimator.curvature() == pytest.approx(0.125)
+
+
+def test_tangents_at_origin_touch_the_same_parabola():
+    curve = Parabola(0.7, 0.1, 0.04)
+    depth = 0.4
+    lane = Lane(curve.tangent(depth), curve.shifted(-1.0).tangent(depth))
+    moved = tangents_at_origin(lane, curve.bend, depth)
+    assert moved.left.slope == pytest.approx(curve.slope)
+    assert moved.left.intercept == pytest.approx(curve.offset)
+    x = np.linspace(0.0, 3.0, 7)
+    assert np.allclose(moved.left.y_at(x) + curve.bend * x * x, curve.y_at(x))
+    assert tangents_at_origin(lane, 0.0, depth) == lane
+    assert isinstance(moved.right, Line)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 from std_msgs.msg import Header
 
 from vineyard_nav.core.geometry import Lane, Line
@@ -78,3 +81,21 @@ def test_delay_compensation_moves_the_lane_by_the_applied_motion():
     lane, _, _ = row_follower._current_row(frame, now=0.5)
     assert lane.left.slope < -0.05
     assert lane.left.intercept < 0.45
+
+
+def test_row_curvature_is_measured_from_the_tracked_lane_and_odometry():
+    """Driving the centre of a 12 m radius row, the tangents the fitter hands on turn with
+    the rover; the follower measures the row's curvature from them, to bend the lane."""
+    radius, speed = 12.0, 0.4
+    row_follower = follower()
+    tangent = Line(math.tan(0.4 / radius), radius - math.sqrt(radius**2 - 0.16)
+                   - 0.4 * math.tan(0.4 / radius))
+    lane = Lane(Line(tangent.slope, tangent.intercept + 0.45),
+                Line(tangent.slope, tangent.intercept - 0.45))
+    for index in range(80):
+        now = 0.1 * index
+        row_follower.note_applied(now, speed, speed / radius)
+        row_follower._current_row(RowFrameInput(lane, None, np.zeros((0, 2)), stamp=now), now)
+    assert row_follower.bend_estimator.curvature() == pytest.approx(1.0 / radius, rel=0.05)
+    row_follower.reset()
+    assert row_follower.bend_estimator.curvature() == 0.0

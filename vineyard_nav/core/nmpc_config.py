@@ -148,6 +148,12 @@ class NmpcConfig:
         200.0, "Exact (L1) penalty on the keep-in slack: larger than any multiplier, so the "
         "slack stays zero whenever the hard keep-in constraint would be feasible.",
         minimum=1.0, maximum=1.0e5)
+    curvature_window: float = setting(
+        1.5, "Metres driven over which the row follower measures the row's curvature from "
+        "how the tracked lane turns (odometry heading plus lane heading), to bend the lane "
+        "and border lines by: longer is steadier and lags a bend's start by half of it; 0 "
+        "keeps the straight tangents. Re-measure with `vineyard-nav eval --lockstep "
+        "--randomised 2 --families curved straight`.", minimum=0.0, maximum=20.0)
     minimum_lane_width: float = setting(
         0.1, "Floor on the lane width inside C_lane [m], so lines crossing ahead never make it "
         "singular.", minimum=0.01, maximum=2.0)

@@ -91,6 +91,7 @@ class NmpcController:
         self._plan: Plan | None = None
         self._previous_solution: Plan | None = None
         self._last_command = (0.0, 0.0)
+        self._bend = 0.0
 
     @property
     def last_command(self) -> tuple[float, float]:
@@ -104,11 +105,14 @@ class NmpcController:
         previous_command: tuple[float, float] | None = None,
         elapsed: float | None = None,
         limits: VelocityLimits | None = None,
+        bend: float = 0.0,
     ) -> NmpcResult:
         """One control step in the current rover frame.
 
         lane: the (already margin-shifted) lines the cost centres on, chosen by lane mode.
         row_borders: raw row borders for the keep-in constraint, or None to drop it.
+        bend: c of the row's curve y = b + a x + c x^2 (curvature / 2), shared by the lane and
+        border lines, which are its tangents at x = 0 (0: a straight row).
         obstacles: (M, 2) points, any M. previous_command: the command applied since the
         last step (default: the one returned last); elapsed: for how long (default dt).
         limits: velocity limits for this step (default: the configured ones).
@@ -116,6 +120,12 @@ class NmpcController:
         started = time.perf_counter()
         limits = self.config.limits if limits is None else limits
         problem = self._input_problem(lane, row_borders, obstacles, previous_command, elapsed)
+        try:
+            bend = float(bend)
+        except (TypeError, ValueError):
+            bend = math.nan
+        if not problem and not math.isfinite(bend):
+            problem = INVALID_LANE
         if not isinstance(limits, VelocityLimits) or limits.problem():
             problem = INVALID_LIMITS
             limits = VelocityLimits(0.0, 0.0, 0.0)
@@ -129,7 +139,7 @@ class NmpcController:
         previous_plan, self._plan = self._plan, None
         try:
             self._plan = shifted_plan(previous_plan, applied, elapsed, self.config)
-            result = self._solve(lane, row_borders, points, applied, limits)
+            result = self._solve(lane, row_borders, points, applied, limits, bend)
         except Exception as error:  # never raise into the control loop
             result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
         return self._finish(result, limits, started)
@@ -169,7 +179,7 @@ class NmpcController:
                 return INVALID_ELAPSED
         return None
 
-    def _solve(self, lane, row_borders, points, applied, limits) -> NmpcResult:
+    def _solve(self, lane, row_borders, points, applied, limits, bend: float) -> NmpcResult:
         """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
         config = self.config
         warm = self._plan is not None and config.warm_start
@@ -178,8 +188,9 @@ class NmpcController:
             guess = cold_guess(applied, limits, config, self._layout.constraint_stride)
         radii = obstacle_radii(self.config, points)
         selection = select_obstacles(config, points, radii, guess.states[1:])
-        lane_weight = lane_weight_for(config, lane, points, limits)
-        fixed = fixed_parameters(lane, row_borders, lane_weight, applied)
+        lane_weight = lane_weight_for(config, lane, points, limits, bend)
+        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend)
+        self._bend = bend
         solution, status, success, iterations = self._call_solver(
             guess, fixed, selection, limits, warm
         )
@@ -254,12 +265,13 @@ class NmpcController:
     def _inside_row(self, states: np.ndarray, borders: Lane) -> bool:
         """Every predicted position at least R inside both raw row borders (or not worse
         than where the rover already is, so a rover brushing a border can leave it)."""
-        margin = self.config.safety_margin
+        margin, bend = self.config.safety_margin, self._bend
         x, y = states[:, 0], states[:, 1]
-        left = (borders.left.slope * x + borders.left.intercept - y) / math.hypot(
-            1.0, borders.left.slope)
-        right = (y - borders.right.slope * x - borders.right.intercept) / math.hypot(
-            1.0, borders.right.slope)
+        curve, turn = bend * x * x, 2.0 * bend * x
+        left = (borders.left.slope * x + borders.left.intercept + curve - y) / np.hypot(
+            1.0, borders.left.slope + turn)
+        right = (y - borders.right.slope * x - borders.right.intercept - curve) / np.hypot(
+            1.0, borders.right.slope + turn)
         need_left = min(margin, float(left[0])) - OBSTACLE_TOLERANCE
         need_right = min(margin, float(right[0])) - OBSTACLE_TOLERANCE
         return bool(np.all(left[1:] >= need_left) and np.all(right[1:] >= need_right))

@@ -10,8 +10,13 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
                R inside both raw row borders, up to the slack s_k+1 >= 0.
 
 Multiple shooting keeps every constraint stage-local. All per-step data (lane and border
-lines, K_lane, the previous command, the selected obstacle points and their radii) enter as
-parameters and the limits as bounds, so one build serves every step.
+lines, the row's bend, K_lane, the previous command, the selected obstacle points and their
+radii) enter as parameters and the limits as bounds, so one build serves every step.
+
+On a curved row the lane and border lines are the tangents of parabolas y = b + a x + c x^2
+sharing the bend c (rows are planted parallel), and every stage evaluates them at its own
+depth x1: a straight lane on a bend asks the plan to leave the row, by (x - x_t)^2 c at a
+depth x from the tangent point x_t. With c = 0 every term is the straight-line one.
 """
 
 from __future__ import annotations
@@ -32,27 +37,30 @@ PARKED_OBSTACLE = (-50.0, 0.0)
 # Stand-in borders when the caller gives none: the keep-in constraint is then inactive.
 PARKED_BORDERS = Lane(Line(0.0, 1.0e3), Line(0.0, -1.0e3))
 ORIGIN_STATE_ROW = np.array([ORIGIN_STATE], dtype=float)
+# The lane parameter: both lines' slope and intercept, then the bend c they share.
+LANE_SIZE = 5
 
 
 # ------------------------------------------------------------------ the paper's cost terms
 
-def lane_edges(state, lane):
-    """Lane lines evaluated at the stage's depth x1: (y_left, y_right)."""
-    return lane[0] * state[0] + lane[1], lane[2] * state[0] + lane[3]
+def lane_edges(state, lane, bend=0.0):
+    """Lane lines, bent by c x^2, evaluated at the stage's depth x1: (y_left, y_right)."""
+    curve = bend * state[0] ** 2
+    return lane[0] * state[0] + lane[1] + curve, lane[2] * state[0] + lane[3] + curve
 
 
-def lane_cost(state, lane, minimum_width: float):
+def lane_cost(state, lane, minimum_width: float, bend=0.0):
     """The paper's C_lane: 0 on the lane centre, 1 on either lane line.
 
     Its expanded form equals ((2 y - (y_l + y_r)) / (y_l - y_r))^2; the width gets a floor
     so that lines that cross ahead of the rover never make it singular.
     """
-    left, right = lane_edges(state, lane)
+    left, right = lane_edges(state, lane, bend)
     width = ca.fmax(left - right, minimum_width)
     return ((2.0 * state[1] - left - right) / width) ** 2
 
 
-def alignment_cost(state, lane):
+def alignment_cost(state, lane, bend=0.0):
     """C_align = 2 (1 - cos(theta - atan(a_avg))), zero when aligned with the middle line.
 
     The paper's (a_avg - tan theta)^2 divides by cos theta: it is singular at 90 deg
@@ -61,8 +69,9 @@ def alignment_cost(state, lane):
     near it, it is (theta - atan a_avg)^2, which is the paper's term to second order for a
     row straight ahead (and that term divided by (1 + a_avg^2)^2 otherwise).
     cos theta = x3^2 - x4^2 and sin theta = 2 x3 x4, so no trigonometry enters the graph.
+    On a bend the middle line's slope is the one at the stage's depth, a + 2 c x1.
     """
-    slope = 0.5 * (lane[0] + lane[2])
+    slope = 0.5 * (lane[0] + lane[2]) + 2.0 * bend * state[0]
     cosine = state[2] ** 2 - state[3] ** 2
     sine = 2.0 * state[2] * state[3]
     return 2.0 * (1.0 - (cosine + slope * sine) / ca.sqrt(1.0 + slope**2))
@@ -74,10 +83,13 @@ def travel(state, lane):
     return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
 
 
-def keep_in_margins(state, borders, margin: float):
-    """Signed clearances to the row borders shifted inward by R (>= 0 means inside)."""
-    left = (borders[0] * state[0] + borders[1] - state[1]) / ca.sqrt(1.0 + borders[0] ** 2)
-    right = (state[1] - borders[2] * state[0] - borders[3]) / ca.sqrt(1.0 + borders[2] ** 2)
+def keep_in_margins(state, borders, margin: float, bend=0.0):
+    """Signed clearances to the (bent) row borders shifted inward by R (>= 0 means inside)."""
+    curve, turn = bend * state[0] ** 2, 2.0 * bend * state[0]
+    left = (borders[0] * state[0] + borders[1] + curve - state[1]) / ca.sqrt(
+        1.0 + (borders[0] + turn) ** 2)
+    right = (state[1] - borders[2] * state[0] - borders[3] - curve) / ca.sqrt(
+        1.0 + (borders[2] + turn) ** 2)
     return ca.vertcat(left - margin, right - margin)
 
 
@@ -101,15 +113,16 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
     control = ca.SX.sym("u", CONTROL_SIZE)
     before = ca.SX.sym("u_before", CONTROL_SIZE)
     slack = ca.SX.sym("s")
-    lane = ca.SX.sym("lane", 4)
+    lane = ca.SX.sym("lane", LANE_SIZE)
     borders = ca.SX.sym("borders", 4)
     obstacles = ca.SX.sym("obstacles", 3 * slots)
     lane_weight = ca.SX.sym("lane_weight")
+    lines, bend = lane[0:4], lane[4]
 
     change = control - before
     tracking = lane_weight * lane_cost(
-        state, lane, config.minimum_lane_width
-    ) + config.alignment_weight * alignment_cost(state, lane)
+        state, lines, config.minimum_lane_width, bend
+    ) + config.alignment_weight * alignment_cost(state, lines, bend)
     smoothing = (
         config.linear_change_weight * change[0] ** 2
         + config.angular_change_weight * change[1] ** 2
@@ -124,14 +137,15 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
         for slot in range(slots)
         for centre in centres
     ]
-    margins = keep_in_margins(state, borders, config.safety_margin)
+    margins = keep_in_margins(state, borders, config.safety_margin, bend)
     constraints = ca.vertcat(*clearances, margins + slack)
     return StageFunctions(
         ca.Function("tracking", [state, lane, lane_weight], [tracking]),
         ca.Function("smoothing", [control, before, slack], [smoothing]),
-        ca.Function("stage_constraints", [state, slack, obstacles, borders], [constraints]),
+        ca.Function("stage_constraints", [state, slack, obstacles, borders, lane],
+                    [constraints]),
         discrete_model(config.time_step, config.rk4_substeps),
-        ca.Function("travel", [state, lane], [-config.travel_weight * travel(state, lane)]),
+        ca.Function("travel", [state, lane], [-config.travel_weight * travel(state, lines)]),
     )
 
 
@@ -202,7 +216,7 @@ def ipopt_nlp(config: NmpcConfig, symbol, pieces: StageFunctions, parameters
         cost += pieces.tracking(states[k + 1], lane, lane_weight)
         cost += pieces.smoothing(controls[k], before, slacks[k])
         blocks.append(states[k + 1] - pieces.model(states[k], controls[k]))
-        blocks.append(pieces.constraints(states[k + 1], slacks[k], obstacles[k], borders))
+        blocks.append(pieces.constraints(states[k + 1], slacks[k], obstacles[k], borders, lane))
         decision += [states[k], controls[k], slacks[k]]
     decision.append(states[horizon])
     stride = STATE_SIZE + CONTROL_SIZE + 1
@@ -253,7 +267,7 @@ def fatrop_nlp(config: NmpcConfig, symbol, pieces: StageFunctions, parameters
             blocks += [states[0] - ca.DM(ORIGIN_STATE), befores[0] - previous]
             equality += [True] * (STATE_SIZE + CONTROL_SIZE)
             count += STATE_SIZE + CONTROL_SIZE
-        blocks.append(pieces.constraints(following, slacks[k], obstacles[k], borders))
+        blocks.append(pieces.constraints(following, slacks[k], obstacles[k], borders, lane))
         rows = obstacle_rows(config) + 2
         equality += [False] * rows
         index.append(dynamics + list(range(count, count + rows)))
@@ -333,7 +347,7 @@ def build_problem(config: NmpcConfig) -> NmpcProblem:
     horizon, slots = config.horizon, config.obstacles_per_stage
     symbol = ca.SX if config.symbolic == "sx" else ca.MX
     pieces = stage_functions(config)
-    lane = symbol.sym("lane", 4)
+    lane = symbol.sym("lane", LANE_SIZE)
     borders = symbol.sym("borders", 4)
     lane_weight = symbol.sym("lane_weight")
     previous = symbol.sym("u_prev", CONTROL_SIZE)
@@ -365,12 +379,14 @@ def build_problem(config: NmpcConfig) -> NmpcProblem:
 # ------------------------------------------------------------------ per-step parameters
 
 def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
-                     applied) -> np.ndarray:
-    """Lane and border lines, K_lane and the previous command (the tail: the FATROP layout's
-    initial p_0 is read from there), in the order build_problem declares them."""
+                     applied, bend: float = 0.0) -> np.ndarray:
+    """Lane lines and the bend, border lines, K_lane and the previous command (the tail: the
+    FATROP layout's initial p_0 is read from there), in the order build_problem declares
+    them."""
     borders = row_borders or PARKED_BORDERS
     return np.concatenate([
-        np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept]),
+        np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept,
+                  bend]),
         np.array([borders.left.slope, borders.left.intercept, borders.right.slope,
                   borders.right.intercept]),
         [lane_weight],
@@ -399,7 +415,7 @@ def reachable_points(config: NmpcConfig, points: np.ndarray, limits: VelocityLim
 
 
 def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
-                    limits: VelocityLimits | None = None) -> float:
+                    limits: VelocityLimits | None = None, bend: float = 0.0) -> float:
     """K_lane for this step: obstacle_lane_weight while a point intrudes on the lane.
 
     C_lane charges a detour at every stage of the horizon, the travel term rewards it only
@@ -414,8 +430,9 @@ def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
     reach = config.obstacle_radius
     reach_of_horizon = horizon_reach(config, limits or config.limits)  # whatever the selection
     ahead = (x > min(config.circle_offsets) - reach) & (x * x + y * y <= reach_of_horizon**2)
-    inside = (y < lane.left.slope * x + lane.left.intercept + reach) & (
-        y > lane.right.slope * x + lane.right.intercept - reach)
+    curve = bend * x * x
+    inside = (y < lane.left.slope * x + lane.left.intercept + curve + reach) & (
+        y > lane.right.slope * x + lane.right.intercept + curve - reach)
     if np.any(ahead & inside):
         return config.obstacle_lane_weight
     return config.lane_weight

@@ -7,8 +7,9 @@ slope a and the bend c are shared by both borders and only the offsets b_i diffe
 sides' cells estimate the shape together, which halves its variance. The bend is shrunk
 toward 0 (ridge) so a fit on few cells or a short stretch of row stays straight.
 
-The NMPC and the row messages keep their straight lines: the tangents of the parabolas at a
-look-ahead distance, where the plan spends the middle of its horizon.
+The row messages keep their straight lines: the tangents of the parabolas at a look-ahead
+distance. The row follower bends them again for the NMPC, by the curvature RowBendEstimator
+measures from how those tangents turn per metre driven.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vineyard_nav.core.geometry import Line
+from vineyard_nav.core.geometry import Lane, Line
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,3 +180,78 @@ def corridor_depth(left: Parabola, right: Parabola, x: np.ndarray, y: np.ndarray
 def perpendicular_width(left: Parabola, right: Parabola) -> float:
     """Border-to-border width across the row (the offsets differ at every x alike)."""
     return float((left.offset - right.offset) / math.hypot(1.0, left.slope))
+
+
+def tangents_at_origin(lane: Lane, bend: float, depth: float) -> Lane:
+    """Lines touching the bent curves at x = 0, from lines touching them at x = depth.
+
+    The row fitter hands on the tangents of its parabolas at its tangent distance; the
+    NMPC's lane is line + c x^2, which touches its line at the rover. The same parabola
+    y = b + a x + c x^2 is, around x_t, (y_t + a_t (x - x_t)) + c (x - x_t)^2.
+    """
+    def moved(line: Line) -> Line:
+        return Line(line.slope - 2.0 * bend * depth, line.intercept + bend * depth * depth)
+
+    return Lane(moved(lane.left), moved(lane.right))
+
+
+class RowBendEstimator:
+    """The row's bend c from how the tracked lane turns per metre driven, without a map.
+
+    Only straight lines reach the NMPC (the row topics and the fitter's result carry the
+    tangents of its curve), but each is the row's heading where it touches the row. Added
+    to the rover's own heading from odometry, successive tangents give the row's heading
+    against the distance driven; its slope over the last `window` metres is the curvature
+    the plan bends its lane by. The estimate lags the row by about half the window, and a
+    bend tighter than any vineyard row (max_curvature) is clipped.
+    """
+
+    def __init__(self, window: float, max_curvature: float, gap: float = 1.0) -> None:
+        self.window = window
+        self.max_curvature = max_curvature
+        self.gap = gap  # seconds without a sample that break the row's history
+        self.reset()
+
+    def reset(self) -> None:
+        self._travelled = 0.0
+        self._heading = 0.0
+        self._samples: list[tuple[float, float]] = []  # (metres driven, row heading)
+        self._last_time: float | None = None
+
+    def add(self, time: float, moved: tuple[float, float, float], slope: float | None
+            ) -> None:
+        """The rover moved by `moved` (x, y, theta in the previous call's frame) and now sees
+        the row's middle line with this slope (None: no lane this frame)."""
+        if self.window <= 0.0:
+            return
+        self._travelled += math.hypot(moved[0], moved[1])
+        self._heading += moved[2]
+        if slope is None:
+            return
+        if self._last_time is not None and time - self._last_time > self.gap:
+            self._samples.clear()
+        self._last_time = time
+        heading = self._heading + math.atan(slope)
+        if self._samples:
+            # Keep the heading continuous: a tangent never turns a half-turn between frames.
+            previous = self._samples[-1][1]
+            heading = previous + math.remainder(heading - previous, 2.0 * math.pi)
+        self._samples.append((self._travelled, heading))
+        start = self._travelled - self.window
+        while self._samples and self._samples[0][0] < start:
+            self._samples.pop(0)
+
+    def curvature(self) -> float:
+        """Row heading change per metre over the window, 0 until half a window is driven."""
+        if len(self._samples) < 3:
+            return 0.0
+        driven, heading = np.array(self._samples).T
+        if float(driven[-1] - driven[0]) < 0.5 * self.window:
+            return 0.0
+        centred = driven - driven.mean()
+        curvature = float(centred @ (heading - heading.mean()) / (centred @ centred))
+        return max(-self.max_curvature, min(self.max_curvature, curvature))
+
+    def bend(self, slope: float) -> float:
+        """c of y = b + a x + c x^2 for the current slope a (1/R = 2c / (1 + a^2)^1.5)."""
+        return 0.5 * self.curvature() * (1.0 + slope * slope) ** 1.5

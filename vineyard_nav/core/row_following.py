@@ -3,8 +3,10 @@
 A camera frame describes the row where the rover was when the frame was taken. Before the
 NMPC plans from it, the lane, borders and obstacles are moved to where the rover is now
 (dead reckoning on the commands really applied since), and the lines are blended with the
-tracked estimate so one noisy fit does not jerk the plan. The node and the lock-step
-evaluation both call this, so what is tuned offline is what runs on the rover.
+tracked estimate so one noisy fit does not jerk the plan. On a bend the lines are bent
+again, by the row's curvature measured from how the tracked lane turns per metre driven.
+The node and the lock-step evaluation both call this, so what is tuned offline is what runs
+on the rover.
 """
 
 from __future__ import annotations
@@ -23,6 +25,12 @@ from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, NmpcResult
 from vineyard_nav.core.nmpc_controller import NmpcController
 from vineyard_nav.core.odometry import Odometer
 from vineyard_nav.core.pose import to_frame
+from vineyard_nav.core.row_consistency import ROW_MAX_CURVATURE
+from vineyard_nav.core.row_curvature import RowBendEstimator, tangents_at_origin
+from vineyard_nav.core.row_fitter_config import RowFitterConfig
+
+# Where the row fitter's lines touch its curved borders [m]: what the lines are tangents at.
+TANGENT_DEPTH: float = RowFitterConfig.__dataclass_fields__["tangent_distance"].default
 
 # A frame older than this is not moved by dead reckoning: the history would be a guess.
 MAX_COMPENSATED_DELAY = 1.0
@@ -49,6 +57,7 @@ class RowFollower:
         self.lane_tracker = LaneTracker(tracker)
         self.border_tracker = LaneTracker(tracker)
         self.motion = Odometer()
+        self.bend_estimator = RowBendEstimator(nmpc.curvature_window, ROW_MAX_CURVATURE)
         self.applied: tuple[float, float] = (0.0, 0.0)
         self.tracked_time: float | None = None
         self.last_step: float | None = None
@@ -78,6 +87,7 @@ class RowFollower:
         if not keep_tracks:
             self.lane_tracker.reset()
             self.border_tracker.reset()
+            self.bend_estimator.reset()
             self.tracked_time = None
 
     def step(self, frame: RowFrameInput, now: float) -> NmpcResult:
@@ -89,8 +99,12 @@ class RowFollower:
         if lane is None:
             self.controller.reset()
             return lane_lost_stop(self.config.horizon)
-        return self.controller.step(lane, borders, obstacles,
-                                    previous_command=self.applied, elapsed=elapsed)
+        bend = self.bend_estimator.bend(lane.middle.slope)
+        if bend:
+            lane = tangents_at_origin(lane, bend, TANGENT_DEPTH)
+            borders = tangents_at_origin(borders, bend, TANGENT_DEPTH) if borders else None
+        return self.controller.step(lane, borders, obstacles, previous_command=self.applied,
+                                    elapsed=elapsed, bend=bend)
 
     def _current_row(self, frame: RowFrameInput, now: float
                      ) -> tuple[Lane | None, Lane | None, np.ndarray]:
@@ -104,6 +118,7 @@ class RowFollower:
             borders = lane_in_frame(borders, delay) if borders is not None else None
             if len(obstacles):
                 obstacles = to_frame(obstacles, delay)
+        moved = (0.0, 0.0, 0.0)
         if self.tracked_time is not None:
             moved = self.motion.motion(self.tracked_time, now)
             elapsed = now - self.tracked_time
@@ -111,6 +126,7 @@ class RowFollower:
             self.border_tracker.predict(moved, elapsed)
         self.tracked_time = now
         tracked = self.lane_tracker.update(lane, frame.seen_length)
+        self.bend_estimator.add(now, moved, tracked.middle.slope if tracked else None)
         if borders is not None:
             borders = self.border_tracker.update(borders, frame.seen_length)
         return tracked, borders, obstacles

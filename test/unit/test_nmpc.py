@@ -563,3 +563,24 @@ def test_non_finite_bend_is_a_stop(controller):
     assert result.command == (0.0, 0.0)
     assert result.status == nmpc_config.INVALID_LANE
 
+
+def test_wide_lane_pulls_to_its_centre_as_hard_as_a_centring_width_lane():
+    """C_lane's pull per metre of offset does not fall with the lane's width beyond
+    centring_width (the paper's form divides by the width, and a 3 m lane barely centres)."""
+    state = ca.DM([1.0, 0.15, 1.0, 0.0])
+
+    def cost(width: float, centring_width: float = math.inf) -> float:
+        lane = ca.DM([0.0, 0.5 * width, 0.0, -0.5 * width])
+        return float(lane_cost(state, lane, 0.1, centring_width))
+
+    assert cost(2.8, 2.0) == pytest.approx(cost(2.0))
+    assert cost(1.9, 2.0) == pytest.approx(cost(1.9))  # narrower lanes unchanged
+    assert cost(2.8) < 0.6 * cost(2.0)  # the paper's width-relative form
+
+
+def test_offset_in_a_wide_lane_halves_within_six_seconds(controller):
+    """The paper's width-relative C_lane leaves 0.2 of the 0.3 m here after 6 s."""
+    corridor = StraightCorridor(width=3.4)
+    trace = run(controller, corridor, steps=60, start=(0.0, 0.3, 0.0))
+    assert_valid_commands(trace)
+    assert abs(trace.laterals[-1]) <= 0.15

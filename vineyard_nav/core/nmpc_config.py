@@ -148,6 +148,13 @@ class NmpcConfig:
         200.0, "Exact (L1) penalty on the keep-in slack: larger than any multiplier, so the "
         "slack stays zero whenever the hard keep-in constraint would be feasible.",
         minimum=1.0, maximum=1.0e5)
+    centring_width: float = setting(
+        2.0, "Widest lane [m] whose C_lane is 1 on its lines: a wider lane's C_lane divides "
+        "the offset by this, not by its width, so its pull toward the centre per metre does "
+        "not keep falling with the width squared (a 3-4 m row's lane is 2.4-3.4 m; the 1.5 "
+        "and 2.5 m rows' lanes are narrower and unchanged). Lower centres harder in more "
+        "lanes and makes passing a box costlier; re-measure with `vineyard-nav eval "
+        "--lockstep --randomised 2 --families wide straight`.", minimum=0.1, maximum=100.0)
     curvature_window: float = setting(
         1.5, "Metres driven over which the row follower measures the row's curvature from "
         "how the tracked lane turns (odometry heading plus lane heading), to bend the lane "

@@ -21,6 +21,7 @@ depth x from the tangent point x_t. With c = 0 every term is the straight-line o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -49,14 +50,20 @@ def lane_edges(state, lane, bend=0.0):
     return lane[0] * state[0] + lane[1] + curve, lane[2] * state[0] + lane[3] + curve
 
 
-def lane_cost(state, lane, minimum_width: float, bend=0.0):
-    """The paper's C_lane: 0 on the lane centre, 1 on either lane line.
+def lane_cost(state, lane, minimum_width: float, centring_width: float = math.inf, bend=0.0):
+    """The paper's C_lane: 0 on the lane centre, 1 on either lane line of a lane up to
+    centring_width wide.
 
-    Its expanded form equals ((2 y - (y_l + y_r)) / (y_l - y_r))^2; the width gets a floor
-    so that lines that cross ahead of the rover never make it singular.
+    Its expanded form equals ((2 y - (y_l + y_r)) / (y_l - y_r))^2, whose pull per metre of
+    offset falls with the width squared: in a 3-4 m row a rover 0.15 m off the centre takes
+    seconds to come back. Beyond centring_width the width in the denominator stays at it,
+    so a wide lane pulls toward its centre per metre as hard as a lane that wide. The width
+    also gets a floor so that lines that cross ahead of the rover never make it singular.
     """
     left, right = lane_edges(state, lane, bend)
     width = ca.fmax(left - right, minimum_width)
+    if math.isfinite(centring_width):
+        width = ca.fmin(width, max(centring_width, minimum_width))
     return ((2.0 * state[1] - left - right) / width) ** 2
 
 
@@ -121,7 +128,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
 
     change = control - before
     tracking = lane_weight * lane_cost(
-        state, lines, config.minimum_lane_width, bend
+        state, lines, config.minimum_lane_width, config.centring_width, bend
     ) + config.alignment_weight * alignment_cost(state, lines, bend)
     smoothing = (
         config.linear_change_weight * change[0] ** 2
@@ -422,7 +429,9 @@ def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
     once: with K_lane = 1 a rover facing a box that leaves room to pass on one side prefers
     to park in front of it (a local optimum it never leaves). While something stands in the
     lane (within the obstacle radius of it, ahead of the rear footprint circle) centrality
-    yields, and the keep-in constraint still holds the rover R inside the row.
+    yields, and the keep-in constraint still holds the rover R inside the row. It yields to
+    the paper's width-relative pull: in a lane wider than centring_width the weight is
+    scaled down by (centring_width / width)^2, which undoes the cap on C_lane's width.
     """
     if not len(points) or config.obstacle_lane_weight >= config.lane_weight:
         return config.lane_weight
@@ -434,7 +443,9 @@ def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
     inside = (y < lane.left.slope * x + lane.left.intercept + curve + reach) & (
         y > lane.right.slope * x + lane.right.intercept + curve - reach)
     if np.any(ahead & inside):
-        return config.obstacle_lane_weight
+        width = lane.width_at(0.0)
+        relative = min(1.0, config.centring_width / width) if width > 0.0 else 1.0
+        return config.obstacle_lane_weight * relative**2
     return config.lane_weight
 
 

@@ -535,3 +535,52 @@ def test_fewer_obstacles_parks_the_farthest_slots():
     assert np.array_equal(reduced[:, :keep], selection[:, :keep])
     assert np.all(reduced[:, keep:, 0] == PARKED_OBSTACLE[0])
     assert np.all(reduced[:, keep:, 2] == pytest.approx(CONFIG.obstacle_radius**2))
+
+
+def test_bent_lane_plans_along_a_12_m_arc(controller):
+    """At 1 m/s the 2 m plan on a straight tangent leaves a 12 m radius row by 0.16 m; with
+    the bend it follows the arc."""
+    radius, fast = 12.0, VelocityLimits(0.0, 1.0, 1.0)
+    lane, borders = straight_lane(1.5)
+    for bend, worst in ((0.0, None), (0.5 / radius, 0.03)):
+        controller.reset()
+        for _ in range(3):
+            result = controller.step(lane, borders, None, previous_command=(1.0, 1.0 / radius),
+                                     elapsed=0.0, limits=fast, bend=bend)
+        assert result.success
+        x, y = result.trajectory[:, 0], result.trajectory[:, 1]
+        error = np.abs(y - (radius - np.sqrt(radius**2 - x**2))).max()
+        if worst is None:
+            assert error > 0.1  # the straight plan, which the bend must improve on
+        else:
+            assert error <= worst
+            assert result.command[1] == pytest.approx(1.0 / radius, abs=0.03)
+
+
+def test_non_finite_bend_is_a_stop(controller):
+    lane, borders = straight_lane()
+    result = controller.step(lane, borders, None, bend=math.nan)
+    assert result.command == (0.0, 0.0)
+    assert result.status == nmpc_config.INVALID_LANE
+
+
+def test_wide_lane_pulls_to_its_centre_as_hard_as_a_centring_width_lane():
+    """C_lane's pull per metre of offset does not fall with the lane's width beyond
+    centring_width (the paper's form divides by the width, and a 3 m lane barely centres)."""
+    state = ca.DM([1.0, 0.15, 1.0, 0.0])
+
+    def cost(width: float, centring_width: float = math.inf) -> float:
+        lane = ca.DM([0.0, 0.5 * width, 0.0, -0.5 * width])
+        return float(lane_cost(state, lane, 0.1, centring_width))
+
+    assert cost(2.8, 2.0) == pytest.approx(cost(2.0))
+    assert cost(1.9, 2.0) == pytest.approx(cost(1.9))  # narrower lanes unchanged
+    assert cost(2.8) < 0.6 * cost(2.0)  # the paper's width-relative form
+
+
+def test_offset_in_a_wide_lane_halves_within_six_seconds(controller):
+    """The paper's width-relative C_lane leaves 0.2 of the 0.3 m here after 6 s."""
+    corridor = StraightCorridor(width=3.4)
+    trace = run(controller, corridor, steps=60, start=(0.0, 0.3, 0.0))
+    assert_valid_commands(trace)
+    assert abs(trace.laterals[-1]) <= 0.15

@@ -148,6 +148,22 @@ class NmpcConfig:
         200.0, "Exact (L1) penalty on the keep-in slack: larger than any multiplier, so the "
         "slack stays zero whenever the hard keep-in constraint would be feasible.",
         minimum=1.0, maximum=1.0e5)
+    centring_width: float = setting(
+        2.0, "Widest lane [m] whose C_lane is 1 on its lines: a wider lane's C_lane divides "
+        "the offset by this, not by its width, so its pull toward the centre per metre does "
+        "not keep falling with the width squared (a 3-4 m row's lane is 2.4-3.4 m; the 1.5 "
+        "and 2.5 m rows' lanes are narrower and unchanged). Lower centres harder in more "
+        "lanes and makes passing a box costlier; re-measure with `vineyard-nav eval "
+        "--lockstep --randomised 2 --families wide straight`.", minimum=0.1, maximum=100.0)
+    # Off by default: on the drawn curved family it adds angular chatter (curved_0000
+    # omega_std 0.043 -> 0.063-0.084 rad/s at 1.5 m) without closing the MAE gap to the
+    # baseline, whose cause is the fitted lane sitting off the bend's centre. Re-measure
+    # with `vineyard-nav eval --lockstep --randomised 2 --families curved straight`.
+    curvature_window: float = setting(
+        0.0, "Metres driven over which the row follower measures the row's curvature from "
+        "how the tracked lane turns (odometry heading plus lane heading), to bend the lane "
+        "and border lines by: longer is steadier and lags a bend's start by half of it; 0 "
+        "keeps the straight tangents.", minimum=0.0, maximum=20.0)
     minimum_lane_width: float = setting(
         0.1, "Floor on the lane width inside C_lane [m], so lines crossing ahead never make it "
         "singular.", minimum=0.01, maximum=2.0)

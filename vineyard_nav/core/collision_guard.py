@@ -197,9 +197,7 @@ class CollisionGuard:
             return cut
         unlevel = np.linalg.inv(levelling)
         in_base = obstacles @ unlevel[:3, :3].T + unlevel[:3, 3]
-        local = sensor.into_sensor(in_base)
-        cut |= np.linalg.norm(local, axis=1) <= sensor.config.min_range + edge
-        return cut | ~sensor.in_directions(in_base, inset_deg=2.0)
+        return cut | ~sensor.in_view(in_base, inset_deg=2.0, range_inset=edge)
 
     def _occluded_by(self, remembered: np.ndarray, view: ViewCheck) -> bool:
         """Whether remembered points stand in the sight corridor toward the ground patch."""

@@ -104,34 +104,30 @@ class _Track:
         moved = to_frame(np.asarray(self.centres, dtype=float), motion)
         self.centres = [(float(x), float(y)) for x, y in moved[:, :2]]
 
-    def velocity(self, window: float, min_views: int) -> tuple[float, float] | None:
-        """Least-squares velocity over the window's views; None when there are too few or
-        when it is not three standard errors from standing (centroid noise)."""
-        newest = self.times[-1]
-        keep = [index for index, time in enumerate(self.times) if newest - time <= window]
-        if len(keep) < min_views:
+    def velocity(self, min_views: int) -> tuple[float, float] | None:
+        """Least-squares velocity over the track's views (kept within the window by
+        `_associate`); None when there are too few or when it is not three standard errors
+        from standing (centroid noise)."""
+        if len(self.times) < min_views:
             return None
-        times = np.asarray([self.times[index] for index in keep])
-        centres = np.asarray([self.centres[index] for index in keep])
+        times = np.asarray(self.times)
+        centres = np.asarray(self.centres)
         spread = times - times.mean()
         scale = float(spread @ spread)
         if scale <= 1e-9:
             return None
         centred = centres - centres.mean(axis=0)
         slope = spread @ centred / scale
-        if len(keep) > 2:
+        if len(times) > 2:
             residual = centred - spread[:, None] * slope[None, :]
-            error = math.sqrt(float(np.sum(residual * residual)) / (2 * (len(keep) - 2))
+            error = math.sqrt(float(np.sum(residual * residual)) / (2 * (len(times) - 2))
                               / scale)
             if math.hypot(*slope) < 3.0 * error:
                 return None
         return float(slope[0]), float(slope[1])
 
-    def displacement(self, window: float) -> float:
-        newest = self.times[-1]
-        inside = [centre for time, centre in zip(self.times, self.centres, strict=True)
-                  if newest - time <= window]
-        return math.dist(inside[0], inside[-1])
+    def displacement(self) -> float:
+        return math.dist(self.centres[0], self.centres[-1])
 
 
 def _size(xy: np.ndarray) -> tuple[float, float]:
@@ -215,11 +211,11 @@ class MovingObstacleTracker:
         self._tracks = self._associate(compact, stamp, elapsed)
         moving = []
         for track in self._tracks:
-            velocity = track.velocity(config.window, config.min_views)
+            velocity = track.velocity(config.min_views)
             if velocity is None:
                 continue
             speed = math.hypot(*velocity)
-            if speed < config.min_speed or track.displacement(config.window) < \
+            if speed < config.min_speed or track.displacement() < \
                     config.min_displacement:
                 continue
             if speed > config.max_speed:

@@ -155,10 +155,9 @@ class NmpcConfig:
         "and 2.5 m rows' lanes are narrower and unchanged). Lower centres harder in more "
         "lanes and makes passing a box costlier; re-measure with `vineyard-nav eval "
         "--lockstep --randomised 2 --families wide straight`.", minimum=0.1, maximum=100.0)
-    # Off by default: on the drawn curved family it adds angular chatter (curved_0000
-    # omega_std 0.043 -> 0.063-0.084 rad/s at 1.5 m) without closing the MAE gap to the
-    # baseline, whose cause is the fitted lane sitting off the bend's centre. Re-measure
-    # with `vineyard-nav eval --lockstep --randomised 2 --families curved straight`.
+    # Off by default: on the drawn curved family it adds angular chatter without closing the
+    # MAE gap to the baseline, whose cause is the fitted lane sitting off the bend's centre.
+    # Re-measure with `vineyard-nav eval --lockstep --randomised 2 --families curved straight`.
     curvature_window: float = setting(
         0.0, "Metres driven over which the row follower measures the row's curvature from "
         "how the tracked lane turns (odometry heading plus lane heading), to bend the lane "

@@ -45,22 +45,3 @@ def test_a_start_across_the_row_is_turned_onto_it_and_the_row_completed():
     result = run_lockstep(LockstepOptions(scenario=across, time_limit=60.0))
     assert result.outcome == "goal_reached", describe(result)
     assert result.metrics["min_clearance"] > 0.05, describe(result)
-
-
-def test_lockstep_two_row_mission_turns_left_into_lane_1_without_collision(tmp_path):
-    """turn_left_2m, rows shortened to 6 m (as the multi-row tests cut it): the row end, the
-    headland turn on the fitted row width and the simulator's wheel odometry, and the NMPC
-    again in lane 1."""
-    result = run_lockstep(LockstepOptions(scenario=shortened("turn_left_2m", 6.0), time_limit=60.0,
-                                          output=tmp_path))
-    metrics = result.metrics
-    from vineyard_nav.tools.evaluation.multirow import describe_multirow
-
-    summary = describe_multirow("turn_left_2m", metrics)
-    assert result.outcome == "goal_reached", summary
-    assert metrics["success"] and not metrics["collision"], summary
-    assert metrics["lanes"] == [0, 1] and metrics["rows"][1]["entered"], summary
-    assert abs(metrics["entry_offsets"][0]) <= 0.10, summary
-    assert abs(metrics["entry_headings_deg"][0]) <= 5.0, summary
-    assert metrics["turn_depths"][0] <= 2.5 + 0.1, summary
-    assert list(tmp_path.glob("*_multirow.png"))

@@ -112,6 +112,7 @@ def test_the_fitter_hands_on_tangents_of_a_12_m_bend_and_no_leaves_as_obstacles(
         assert line.slope == pytest.approx(slope, abs=0.02)
         assert line.y_at(x) == pytest.approx(offset + bend * x * x, abs=0.05)
     assert len(result.obstacle_points) == 0  # the inner row ahead is border, not obstacle
+    assert result.row_bend == pytest.approx(bend, abs=0.01)
     straight = RowFitter(RowFitterConfig(ground_levelling=False, curved_borders=False)).fit(
         curved_row_cloud(bend))
     assert len(straight.obstacle_points) > 0 or abs(
@@ -124,6 +125,7 @@ def test_a_straight_row_keeps_the_straight_fits():
     straight = RowFitter(RowFitterConfig(ground_levelling=False, curved_borders=False)).fit(cloud)
     assert curved.left_border == straight.left_border
     assert curved.right_border == straight.right_border
+    assert curved.row_bend is None
 
 
 def drive_along_arc(estimator: RowBendEstimator, radius: float, metres: float,

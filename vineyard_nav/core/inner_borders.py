@@ -69,6 +69,10 @@ class RowFitResult:
     ground: GroundPlane | None = None
     levelling_matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
     row_width: float | None = None
+    # c of the parallel parabolas the lines are tangents of (None: straight fits): the bend
+    # this frame measured, for a consumer that bends the lane without waiting for the rover
+    # to drive through it.
+    row_bend: float | None = None
     view: ViewCheck | None = None  # the blind-view test's verdict and counts
 
     def direction_borders(self, width: float) -> Lane | None:
@@ -345,7 +349,13 @@ def _classify(frame: _Survivors, sides: _Sides, direction: float, width: float,
         RowStatus.OK if synthesised is None else RowStatus.ONE_SIDE_MISSING,
         left_border=left, right_border=right, lane=lane, obstacle_points=obstacles, grid=grid,
         synthesised_side=synthesised, row_direction=middle_line(left, right).angle,
-        row_width=_perpendicular_width(left, right, x_middle), **cells)
+        row_width=_perpendicular_width(left, right, x_middle), row_bend=_bend_of(sides.curves),
+        **cells)
+
+
+def _bend_of(curves: ParallelBorders | None) -> float | None:
+    curve = None if curves is None else (curves.left or curves.right)
+    return None if curve is None else curve.bend
 
 
 def _perpendicular_width(left: Line, right: Line, x: float) -> float:

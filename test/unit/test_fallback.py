@@ -121,3 +121,80 @@ def test_creeps_forward_only_when_nearly_aligned():
 def test_validate_rejects_bad_settings(change):
     with pytest.raises(ValueError):
         FallbackConfig(**change).validate()
+
+
+def degrees_line(degrees: float) -> Line:
+    return Line(math.tan(math.radians(degrees)), 0.0)
+
+
+def test_a_short_fit_through_a_gap_does_not_turn_the_rover():
+    """At a ragged row end a one-sided fit on 1.85 m of plants ran 60 deg off, a line through
+    the gap to the next row; realigning to it turned the rover into the row."""
+    controller = FallbackController()
+    assert controller.set_row_line(degrees_line(-3.0), 4.0)
+    controller.advance(0.0, 1.0, 0.4)
+    assert not controller.set_row_line(degrees_line(-60.0), 1.85)
+    assert controller.heading_error == pytest.approx(math.radians(-3.0))
+    assert controller.refused == 1
+    command = controller.step()
+    assert abs(command.angular) == pytest.approx(math.radians(3.0))
+
+
+def test_the_same_direction_on_enough_row_counts():
+    controller = FallbackController()
+    controller.set_row_line(degrees_line(-3.0), 4.0)
+    assert controller.set_row_line(degrees_line(-60.0), 3.5)
+    assert controller.heading_error == pytest.approx(math.radians(-60.0))
+
+
+def test_a_short_fit_the_row_can_turn_to_is_followed():
+    controller = FallbackController()
+    controller.set_row_line(degrees_line(0.0), 4.0)
+    assert controller.set_row_line(degrees_line(-6.0), 1.8)
+    assert controller.heading_error == pytest.approx(math.radians(-6.0))
+
+
+def test_the_distance_driven_widens_the_bend_a_short_fit_may_show():
+    # 30 deg on a 2 m fit: beyond 8 deg + 0.125 / m * 2 m just after the trust, within it
+    # after 4 m more of row, over which the row may have bent that far.
+    fresh, driven = FallbackController(), FallbackController()
+    for controller in (fresh, driven):
+        controller.set_row_line(degrees_line(0.0), 4.0)
+    for _ in range(100):
+        driven.advance(0.0, DT, 0.4)
+    assert driven.travelled == pytest.approx(4.0)
+    assert not fresh.set_row_line(degrees_line(30.0), 2.0)
+    assert driven.set_row_line(degrees_line(30.0), 2.0)
+
+
+def test_the_check_compares_with_the_dead_reckoned_direction():
+    # Turned left 40 deg on the spot since the trusted fit: the row now lies 40 deg right.
+    controller = FallbackController()
+    controller.set_row_line(degrees_line(0.0), 4.0)
+    for _ in range(14):
+        controller.advance(0.5, DT)
+    assert controller.set_row_line(degrees_line(-40.0), 1.8)
+    controller.set_row_line(degrees_line(0.0), 4.0)
+    for _ in range(14):
+        controller.advance(0.5, DT)
+    assert not controller.set_row_line(degrees_line(0.0), 1.8)
+
+
+def test_a_near_perpendicular_seed_is_replaced_by_the_first_trusted_fit():
+    """A rover started across the row turns toward a guess; the first fit on the row, even
+    a short one far from the guess, is the row."""
+    controller = FallbackController()
+    controller.seed_row_line(degrees_line(80.0))
+    assert controller.heading_error == pytest.approx(math.radians(80.0))
+    controller.seed_row_line(degrees_line(-80.0))  # only a first direction is a seed
+    assert controller.heading_error == pytest.approx(math.radians(80.0))
+    assert controller.set_row_line(degrees_line(20.0), 1.6)
+    assert not controller.set_row_line(degrees_line(-50.0), 1.6)
+    assert controller.heading_error == pytest.approx(math.radians(20.0))
+
+
+def test_a_reset_forgets_the_trusted_direction():
+    controller = FallbackController()
+    controller.set_row_line(degrees_line(0.0), 4.0)
+    controller.reset()
+    assert controller.set_row_line(degrees_line(-60.0), 1.6)

@@ -1,9 +1,11 @@
 """fallback_controller: the paper's P-controller that turns the rover back into the row.
 
-Trusts the row direction only from frames the fitter reports ok (or one side missing);
-between them the heading error is dead-reckoned from supervisor/command, the command the
-wheels really got. Publishes fallback/cmd_vel (TwistStamped) and fallback/aligned (Bool)
-on every row frame and at 10 Hz, so the supervisor can hand over whenever it needs to.
+Trusts the row direction only from frames the fitter reports ok (or one side missing), and
+from a short fit only if the row could have turned that way since the last trusted one (the
+lane tracker's lane_tracking_* limits, read as the supervisor reads them); between them the
+heading error is dead-reckoned from supervisor/command, the command the wheels really got.
+Publishes fallback/cmd_vel (TwistStamped) and fallback/aligned (Bool) on every row frame
+and at 10 Hz, so the supervisor can hand over whenever it needs to.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from std_msgs.msg import Bool, String
 
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.nodes.supervisor import TRACKER, consistency_limits
 from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
 from vineyard_nav.ros.messages import (
     make_header,
@@ -36,7 +39,8 @@ NODE = (
                   "row end the fit on the last plant swings and would fake a misalignment.",
                   0.0, 10.0),
 )
-SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *NODE)
+SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *TRACKER,
+         *NODE)
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
 HEARTBEAT_PERIOD = 0.1  # [s] the slowest this node publishes, with or without frames
 
@@ -63,12 +67,13 @@ class FallbackControllerNode(GraphNode):
         self.last_trusted = float("-inf")
         self.last_applied: float | None = None
         self.applied_angular = 0.0
+        self.applied_linear = 0.0
         self.last_published = float("-inf")
         self._configure(self.parameters.values)
         self.create_timer(HEARTBEAT_PERIOD, self._on_timer)
 
     def _configure(self, values: dict[str, Any]) -> None:
-        self.controller = FallbackController(fallback_config(values))
+        self.controller = FallbackController(fallback_config(values), consistency_limits(values))
 
     def _on_status(self, message: String) -> None:
         try:
@@ -91,8 +96,15 @@ class FallbackControllerNode(GraphNode):
         extent = polygon_extent(message)
         evidence = extent[1] - extent[0] if extent is not None else float("inf")
         if borders is not None and evidence >= self.parameters.values["min_row_evidence"]:
-            self.controller.set_row_line(borders.middle)
-            self.last_trusted = time.monotonic()
+            seen = evidence if math.isfinite(evidence) else None
+            if self.controller.set_row_line(borders.middle, seen):
+                self.last_trusted = time.monotonic()
+            else:
+                self.get_logger().info(
+                    f"{self.status.value} fit on {evidence:.2f} m of row at "
+                    f"{borders.middle.angle:+.2f} rad refused: the row cannot have turned "
+                    f"that far from the dead-reckoned {self.controller.heading_error:+.2f} rad",
+                    throttle_duration_sec=2.0)
         self._publish()
 
     def _seed(self, message: PolygonStamped) -> None:
@@ -103,7 +115,7 @@ class FallbackControllerNode(GraphNode):
         except ValueError:
             return
         if borders is not None:
-            self.controller.set_row_line(borders.middle)
+            self.controller.seed_row_line(borders.middle)
             self.last_trusted = time.monotonic()
             self.get_logger().info(f"no trusted row direction yet: turning toward the "
                                    f"near-perpendicular fit ({borders.middle.angle:+.2f} rad)")
@@ -112,9 +124,11 @@ class FallbackControllerNode(GraphNode):
         """Dead reckoning: the row turns by -omega dt in the rover frame as the rover turns."""
         now = time.monotonic()
         if self.last_applied is not None:
-            self.controller.advance(self.applied_angular, min(now - self.last_applied, 0.5))
-        angular = message.twist.angular.z
+            self.controller.advance(self.applied_angular, min(now - self.last_applied, 0.5),
+                                    self.applied_linear)
+        angular, linear = message.twist.angular.z, message.twist.linear.x
         self.applied_angular = angular if math.isfinite(angular) else 0.0
+        self.applied_linear = linear if math.isfinite(linear) else 0.0
         self.last_applied = now
 
     def _on_timer(self) -> None:

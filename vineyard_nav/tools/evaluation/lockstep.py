@@ -179,7 +179,10 @@ class _Stack(_Pilot):
                           **footprint,
                           **options.nmpc}),
             tracker)
-        self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
+        # The fallback judges a new fit's direction by the lane tracker's limits, as the
+        # supervisor does.
+        self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5),
+                                           tracker_consistency(tracker))
         mission = {**mission_settings(scenario), **options.supervisor}
         if husky and "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.6
@@ -263,12 +266,12 @@ class _Stack(_Pilot):
         self.context.note_row_heading(borders.middle.angle if borders is not None else None,
                                       seen if seen is not None else 0.0)
         if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
-            self.fallback.set_row_line(borders.middle)
+            self.fallback.set_row_line(borders.middle, seen)
         elif status is RowStatus.NEAR_PERPENDICULAR and self.fallback.heading_error is None:
             seed = result.direction_borders(
                 self.fitter.last_row_width or self.fitter.config.nominal_row_width)
             if seed is not None:  # as the row detector and fallback nodes do
-                self.fallback.set_row_line(seed.middle)
+                self.fallback.seed_row_line(seed.middle)
         fallback = self.fallback.step(0.0)
         self.context.note_command(Source.FALLBACK, *fallback.command, now)
         self.context.fallback_aligned = bool(fallback.aligned)
@@ -340,7 +343,7 @@ class _Stack(_Pilot):
               dt: float) -> None:
         """The physics step from `now`: the fallback's dead reckoning, the wheel odometry,
         the trace."""
-        self.fallback.advance(command[1], dt)
+        self.fallback.advance(command[1], dt, command[0])
         if self.options.odometry:
             self.note_odometry(now, simulation.odometry_sample())
         after = now + dt

@@ -207,6 +207,15 @@ def test_fallback_node_turns_toward_the_last_trusted_row(executor, ros_context):
     last = peer.received["fallback/cmd_vel"][-1].twist
     assert last.angular.z == pytest.approx(0.4, abs=0.05) and last.linear.x == 0.0
     assert not peer.received["fallback/aligned"][-1].data
+    # A one-sided fit on 1.9 m of row, 1 rad off that (a line through a gap to the next
+    # row): the row cannot turn so far, the fallback keeps turning toward the trusted row.
+    through_gap = Lane(Line(math.tan(-0.6), 0.8), Line(math.tan(-0.6), -0.8))
+    status.publish(String(data="one_side_missing"))
+    spin_until(executor, lambda: False, timeout=0.05)
+    borders.publish(lane_to_polygon(through_gap, make_header("base_link"), 1.0, 2.9))
+    spin_until(executor, lambda: False, timeout=0.3)
+    last = peer.received["fallback/cmd_vel"][-1].twist
+    assert last.angular.z == pytest.approx(0.4, abs=0.05)
 
 
 def test_target_approach_node_plans_with_the_footprint_of_the_robot_file(executor, ros_context):

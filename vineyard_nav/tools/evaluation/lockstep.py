@@ -374,6 +374,9 @@ class _Stack(_Pilot):
         metrics["guard_blocked_fraction"] = (self.guard_states.get("blocked", 0) / ticks
                                              if ticks else 0.0)
         metrics.update(solver_metrics(self.solve_times, self.fallbacks))
+        # Short fits the fallback refused as a turn the row cannot make: 0 means its commands
+        # were those of a fallback that trusts every fit.
+        metrics["fallback_refused_fits"] = float(self.fallback.refused)
         if self.rows > 1:
             world = simulation.world
             metrics.update(multirow_metrics(world, self.trace, self.context, outcome))
@@ -519,11 +522,13 @@ def describe(result: LockstepResult) -> str:
     m = result.metrics
     person = m.get("min_person_clearance")
     person = f", person clearance {person:.2f} m" if person is not None else ""
+    refused = m.get("fallback_refused_fits")
+    refused = f", fallback refused {refused:.0f} fits" if refused is not None else ""
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "
             f"min clearance {m['min_clearance']:.2f} m{person}, "
-            f"NMPC fallbacks {result.nmpc_fallbacks}")
+            f"NMPC fallbacks {result.nmpc_fallbacks}{refused}")
 
 
 def main(argv: list[str] | None = None) -> int:

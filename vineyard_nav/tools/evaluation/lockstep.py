@@ -179,7 +179,10 @@ class _Stack(_Pilot):
                           **footprint,
                           **options.nmpc}),
             tracker)
-        self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5))
+        # The fallback judges a new fit's direction by the lane tracker's limits, as the
+        # supervisor does.
+        self.fallback = FallbackController(FallbackConfig(angular_velocity_max=0.5),
+                                           tracker_consistency(tracker))
         mission = {**mission_settings(scenario), **options.supervisor}
         if husky and "headland_turn_radius" not in mission:
             mission["headland_turn_radius"] = 0.6
@@ -263,12 +266,12 @@ class _Stack(_Pilot):
         self.context.note_row_heading(borders.middle.angle if borders is not None else None,
                                       seen if seen is not None else 0.0)
         if status in TRUSTED and borders is not None and seen is not None and seen >= 1.5:
-            self.fallback.set_row_line(borders.middle)
+            self.fallback.set_row_line(borders.middle, seen)
         elif status is RowStatus.NEAR_PERPENDICULAR and self.fallback.heading_error is None:
             seed = result.direction_borders(
                 self.fitter.last_row_width or self.fitter.config.nominal_row_width)
             if seed is not None:  # as the row detector and fallback nodes do
-                self.fallback.set_row_line(seed.middle)
+                self.fallback.seed_row_line(seed.middle)
         fallback = self.fallback.step(0.0)
         self.context.note_command(Source.FALLBACK, *fallback.command, now)
         self.context.fallback_aligned = bool(fallback.aligned)
@@ -340,7 +343,7 @@ class _Stack(_Pilot):
               dt: float) -> None:
         """The physics step from `now`: the fallback's dead reckoning, the wheel odometry,
         the trace."""
-        self.fallback.advance(command[1], dt)
+        self.fallback.advance(command[1], dt, command[0])
         if self.options.odometry:
             self.note_odometry(now, simulation.odometry_sample())
         after = now + dt
@@ -371,6 +374,9 @@ class _Stack(_Pilot):
         metrics["guard_blocked_fraction"] = (self.guard_states.get("blocked", 0) / ticks
                                              if ticks else 0.0)
         metrics.update(solver_metrics(self.solve_times, self.fallbacks))
+        # Short fits the fallback refused as a turn the row cannot make: 0 means its commands
+        # were those of a fallback that trusts every fit.
+        metrics["fallback_refused_fits"] = float(self.fallback.refused)
         if self.rows > 1:
             world = simulation.world
             metrics.update(multirow_metrics(world, self.trace, self.context, outcome))
@@ -516,11 +522,13 @@ def describe(result: LockstepResult) -> str:
     m = result.metrics
     person = m.get("min_person_clearance")
     person = f", person clearance {person:.2f} m" if person is not None else ""
+    refused = m.get("fallback_refused_fits")
+    refused = f", fallback refused {refused:.0f} fits" if refused is not None else ""
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "
             f"min clearance {m['min_clearance']:.2f} m{person}, "
-            f"NMPC fallbacks {result.nmpc_fallbacks}")
+            f"NMPC fallbacks {result.nmpc_fallbacks}{refused}")
 
 
 def main(argv: list[str] | None = None) -> int:

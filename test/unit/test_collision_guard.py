@@ -166,23 +166,6 @@ def test_an_old_view_stops_the_rover():
     assert guard.limit(0.4, 0.0, now=JACKAL.max_frame_age + 0.01).state is GuardState.STALE
 
 
-def test_a_late_view_slows_the_rover_to_its_blind_distance_along_the_same_arc():
-    """A view 0.5 s old lets 1.0 m/s cover 0.5 m unseen: the guard cuts the speed to what
-    covers max_blind_distance in that time, and keeps the arc's curvature."""
-    sim = simulation()
-    guard = guard_for(sim)
-    points, colours, matrix = frame_at(sim, 2.0)
-    guard.observe(points, matrix, stamp=0.0, colours=colours)
-    fresh = guard.limit(1.0, 0.2, now=0.1)
-    assert fresh.state is GuardState.CLEAR and fresh.linear == 1.0, fresh
-    late = guard.limit(1.0, 0.2, now=0.5)
-    limit = JACKAL.max_blind_distance / 0.5
-    assert late.state is GuardState.SLOWING and "0.50 s old" in late.reason, late
-    assert abs(late.linear - limit) < 1e-9 and abs(late.angular - 0.2 * limit) < 1e-9
-    slow = guard.limit(0.3, 0.0, now=0.5)  # within the blind distance already
-    assert slow.state is GuardState.CLEAR and slow.linear == 0.3, slow
-
-
 def test_reversing_is_refused_where_a_camera_cannot_see():
     sim = simulation()
     guard = guard_for(sim)

@@ -310,7 +310,6 @@ class CollisionGuard:
             return GuardDecision(0.0, 0.0, GuardState.STALE, age)
         if view.view.blind:
             return GuardDecision(0.0, 0.0, GuardState.BLIND, view.view.reason)
-        linear, angular, late = self._blind_distance_cap(linear, angular, now - view.stamp)
         points = view.obstacles[:, :2]
         if motion is not None and len(points):
             points = to_frame(points, motion)
@@ -321,20 +320,7 @@ class CollisionGuard:
             points = np.concatenate([points, predicted])
         decision = self._decide(linear, angular, points, nearest, nearest_distance)
         ahead = first_contact(points, 1.0, 0.0, self.config.front_range, self.config)
-        if late and decision.state is GuardState.CLEAR:
-            decision = dataclasses.replace(decision, state=GuardState.SLOWING, reason=late)
         return dataclasses.replace(decision, ahead=ahead)
-
-    def _blind_distance_cap(self, linear: float, angular: float,
-                            age: float) -> tuple[float, float, str]:
-        """The command scaled (along its arc) so that `age` seconds of it cover at most
-        max_blind_distance, and the reason when it was scaled."""
-        limit = self.config.max_blind_distance / age if age > 0.0 else math.inf
-        if abs(linear) <= limit:
-            return linear, angular, ""
-        scale = limit / abs(linear)
-        return (linear * scale, angular * scale,
-                f"view {age:.2f} s old: at most {limit:.2f} m/s")
 
     def _predicted(self, view: GuardView, linear: float, now: float,
                    motion: Pose | None) -> np.ndarray:

@@ -72,17 +72,8 @@ class CollisionGuardConfig:
         "every tenth point still leaves two-centimetre spacing at 3 m.",
         minimum=1000, maximum=2_000_000)
     max_frame_age: float = setting(
-        0.5, "A view older than this [s] (no frame from the sensor, or frames refused) "
+        0.35, "A view older than this [s] (no frame from the sensor, or frames refused) "
         "stops the rover: never move without seeing.", minimum=0.05, maximum=5.0)
-    # 0.35 m is what a 0.35 s view allowed at 1.0 m/s, with a stop at once beyond it; the
-    # cap trades that stop for a slowdown to 0.7 m/s at max_frame_age. Re-measured by
-    # `vineyard-nav eval --seeds 3 --speed 1.0 --scenarios straight_1p5 sensor_blackout
-    # person_steps_out` (v_avg, stop times, person clearance).
-    max_blind_distance: float = setting(
-        0.35, "Farthest the rover may drive on one view [m]: a view `age` seconds old caps "
-        "the speed at max_blind_distance / age, so a late frame slows the rover rather than "
-        "stopping it, and whatever entered the path since the view was taken is at most "
-        "this much nearer than seen.", minimum=0.01, maximum=5.0)
     rotation_margin_deg: float = setting(
         5.0, "Extra angle [deg] the footprint is swept through beyond its braking angle "
         "when the rover turns on the spot.", minimum=0.0, maximum=90.0)

@@ -87,6 +87,15 @@ class LaneTrackerConfig:
         check_settings(self)
 
 
+def tracker_consistency(tracker: LaneTrackerConfig) -> ConsistencyLimits:
+    """The lane tracker's row-consistency limits. The supervisor and the fallback judge a
+    short fit's heading by the same limits, so none of them disagrees with the NMPC's
+    tracker."""
+    return ConsistencyLimits(ROW_MAX_CURVATURE, math.radians(tracker.consistency_heading_deg),
+                             tracker.outlier_distance, tracker.full_evidence_length,
+                             tracker.consistency_hold_distance)
+
+
 class LaneTracker:
     """Smoothed lane lines in the current rover frame."""
 
@@ -100,11 +109,7 @@ class LaneTracker:
         self.lost = False  # short fits refused past the hold: no lane until a long fit
         self._outliers = 0
         self._age = 0.0
-        config = self.config
-        self.gate = RowConsistencyGate(ConsistencyLimits(
-            ROW_MAX_CURVATURE, math.radians(config.consistency_heading_deg),
-            config.outlier_distance, config.full_evidence_length,
-            config.consistency_hold_distance))
+        self.gate = RowConsistencyGate(tracker_consistency(self.config))
 
     def predict(self, motion: Pose, elapsed: float) -> None:
         """The rover moved by `motion` (in the old frame) over `elapsed` seconds."""

@@ -20,10 +20,9 @@ from vineyard_nav.core.headland import (
     TurnReport,
     TurnSide,
 )
-from vineyard_nav.core.lane_tracking import LaneTrackerConfig
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig, tracker_consistency
 from vineyard_nav.core.pose import Pose
 from vineyard_nav.core.row_consistency import (
-    ROW_MAX_CURVATURE,
     ConsistencyLimits,
     heading_consistent,
 )
@@ -58,14 +57,6 @@ class Command:
     linear: float
     angular: float
     received: float
-
-
-def tracker_consistency(tracker: LaneTrackerConfig) -> ConsistencyLimits:
-    """The lane tracker's row-consistency limits: the supervisor trusts a short fit's
-    heading by the rule the NMPC's tracker uses to accept it, so the two never disagree."""
-    return ConsistencyLimits(ROW_MAX_CURVATURE, math.radians(tracker.consistency_heading_deg),
-                             tracker.outlier_distance, tracker.full_evidence_length,
-                             tracker.consistency_hold_distance)
 
 
 HELD_SPEED = 0.02  # [m/s, rad/s] a command below this in both is a standstill

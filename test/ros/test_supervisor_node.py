@@ -232,8 +232,12 @@ def test_commands_are_forwarded_while_the_guard_observes_a_frame(ros_context):
             return observe(*arguments, **options)
 
         rig.supervisor.observer.observe = held_observe
-        rig.drive(0.1)  # a camera frame: the guard's thread now holds it
-        assert entered.wait(timeout=5.0)
+        # Camera frames until the guard's thread holds one: the sensor topic is best effort,
+        # and under load a single frame can be dropped or skipped by the guard's frame rate.
+        deadline = time.monotonic() + 5.0
+        while not entered.is_set() and time.monotonic() < deadline:
+            rig.drive(0.1)
+        assert entered.is_set()
         sent = len(rig.commands)
         rig.drive(0.4, camera=False)
         forwarded_while_observing = len(rig.commands) - sent

@@ -25,10 +25,15 @@ $(STAMP): requirements/ros.txt requirements/core.txt requirements/dev.txt setup.
 
 venv: $(STAMP)
 
-# The 20 slowest tests are listed after the run: the whole suite must stay under 20 min.
+# The slowest tests are listed after each part: the whole suite must stay under 20 min.
+# The unit and lock-step tests share no DDS and no wall clock, so they run two at a time;
+# the nodes over DDS then run alone, one test at a time, as their timing needs.
 test: system-deps $(STAMP)
 	$(VENV)/bin/ruff check vineyard_nav test launch setup.py
-	$(PY) -m pytest -q --durations=20 test
+	status=0; \
+	$(PY) -m pytest -q -n 2 --durations=10 -m "unit or lockstep" test || status=$$?; \
+	$(PY) -m pytest -q --durations=20 -m "not (unit or lockstep)" test || status=$$?; \
+	exit $$status
 
 # Unit tests only (test/unit): the pure core and tools, no DDS.
 test-fast: system-deps $(STAMP)

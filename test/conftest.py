@@ -29,11 +29,14 @@ _domains = itertools.count()
 
 
 def pytest_collection_modifyitems(items) -> None:
-    """Mark every test with its kind, the folder it lives in."""
+    """Mark every test with its kind, the folder it lives in, and the closed-loop tests that
+    run the whole core in simulated time (no DDS, deterministic under any load) as lockstep."""
     for item in items:
         kind = Path(str(item.fspath)).parent.name
         if kind in KINDS:
             item.add_marker(getattr(pytest.mark, kind))
+        if kind == "closed_loop" and "lockstep" in Path(str(item.fspath)).stem:
+            item.add_marker(pytest.mark.lockstep)
 
 
 def next_domain_id() -> int:

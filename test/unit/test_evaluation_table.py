@@ -36,6 +36,17 @@ def test_ours_wins_only_with_a_lower_mae_and_no_failure_where_the_baseline_succe
     assert failing.both_succeeded == 1 and failing.mae_ours == 0.01
 
 
+def test_on_a_bend_the_verdict_is_the_perpendicular_mae_not_the_y_at_x_one():
+    """A rover centred on an arc whose y-at-x error grows with the row's heading: the paper's
+    MAE says worse, the distance from the centre line says better, and the verdict follows
+    the distance."""
+    ours = [run(0.17, perpendicular_mae=0.05)]
+    baseline = [run(0.09, perpendicular_mae=0.08)]
+    comparison = compare(ours, baseline)
+    assert comparison.beats_on_mae and comparison.mae_ours == 0.05
+    assert "perp. MAE 0.050 vs 0.080 (better" in comparison.verdict
+
+
 def test_nothing_completed_by_both_has_no_mae_verdict():
     comparison = compare([run(0.01, success=False)], [run(0.02, success=False)])
     assert comparison.beats_on_mae is None and math.isnan(comparison.mae_ours)

@@ -4,6 +4,12 @@ An accuracy figure alone says little: a median-of-plants P-controller may do as 
 easy row. Every suite therefore runs the baseline on the same scenario and seed as the NMPC
 stack, and the verdict asks two things of ours: a lower MAE on the runs both complete, and a
 success on every run the baseline completes.
+
+The MAE compared is the perpendicular one, the distance from the lane's centre line where the
+rover is. The paper's MAE takes the centre line's y at the rover's world x; on a straight row
+along x the two are the same number, but on a bend the paper's grows with the row's heading
+(by 1 / cos of it, and with any lag along the row), so on a 70 degree arc it judges where the
+rover is along the row as much as how centred it is. Both stay in the tables.
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ class Comparison:
     def verdict(self) -> str:
         """One cell: the MAE pair and both tests' answers."""
         mae = ("MAE n/a (no run completed by both)" if self.beats_on_mae is None else
-               f"MAE {self.mae_ours:.3f} vs {self.mae_baseline:.3f} "
+               f"perp. MAE {self.mae_ours:.3f} vs {self.mae_baseline:.3f} "
                f"({'better' if self.beats_on_mae else 'WORSE'}, {self.both_succeeded} runs)")
         success = ("succeeds wherever it does" if self.succeeds_wherever_baseline_does else
                    f"FAILS {self.failed_where_baseline_succeeded} run(s) it completes")
@@ -52,6 +58,11 @@ class Comparison:
     @property
     def won(self) -> bool:
         return self.beats_on_mae is not False and self.succeeds_wherever_baseline_does
+
+
+def tracking_error(run: Metrics) -> float:
+    """The perpendicular MAE [m] where the run measured it, else the paper's MAE."""
+    return float(run.get("perpendicular_mae", run["mae"]))
 
 
 def _success(run: Metrics) -> bool:
@@ -63,8 +74,8 @@ def compare(ours: Sequence[Metrics], baseline: Sequence[Metrics]) -> Comparison:
     pairs = list(zip(ours, baseline, strict=False))
     both = [(a, b) for a, b in pairs if _success(a) and _success(b)]
     failed = sum(1 for a, b in pairs if _success(b) and not _success(a))
-    mae_ours = float(np.mean([a["mae"] for a, _ in both])) if both else math.nan
-    mae_baseline = float(np.mean([b["mae"] for _, b in both])) if both else math.nan
+    mae_ours = float(np.mean([tracking_error(a) for a, _ in both])) if both else math.nan
+    mae_baseline = float(np.mean([tracking_error(b) for _, b in both])) if both else math.nan
     return Comparison(len(pairs), len(both), mae_ours, mae_baseline, failed)
 
 

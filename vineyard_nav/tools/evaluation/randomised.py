@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from vineyard_nav.sim.families import draw_scenario
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.tools.evaluation.comparison import Metrics, compare
+from vineyard_nav.tools.evaluation.comparison import Metrics, compare, tracking_error
 
 CONTROLLER_NAMES = ("nmpc", "baseline")
 # One run: (scenario, controller) -> (outcome, metrics).
@@ -72,13 +72,15 @@ def _mean(values: list[float]) -> float:
 
 
 def family_summary(runs: list[WorldRun], controller: str) -> dict[str, float]:
-    """Success rate, collisions, and MAE and omega_std means over the successful runs."""
+    """Success rate, collisions, and the MAE (the paper's and the perpendicular one) and
+    omega_std means over the successful runs."""
     metrics = [run.metrics[controller] for run in runs]
     successes = [m for m in metrics if m.get("success")]
     return {"runs": float(len(metrics)),
             "success_rate": len(successes) / len(metrics) if metrics else math.nan,
             "collisions": float(sum(bool(m.get("collided")) for m in metrics)),
             "mae": _mean([float(m["mae"]) for m in successes]),
+            "perpendicular_mae": _mean([tracking_error(m) for m in successes]),
             "omega_std": _mean([float(m["omega_std"]) for m in successes])}
 
 
@@ -88,8 +90,8 @@ def _number(value: float, digits: int) -> str:
 
 def format_randomised(results: dict[str, list[WorldRun]]) -> str:
     """Markdown: per family and controller, then the verdict and every failed world."""
-    lines = ["| family | controller | worlds | success | collisions | MAE [m] | "
-             "omega_std [rad/s] | vs baseline |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| family | controller | worlds | success | collisions | MAE [m] | perp. MAE [m] | "
+             "omega_std [rad/s] | vs baseline |", "|---|---|---|---|---|---|---|---|---|"]
     failures: list[str] = []
     for family, runs in results.items():
         if not runs:
@@ -101,7 +103,8 @@ def format_randomised(results: dict[str, list[WorldRun]]) -> str:
             lines.append(
                 f"| {family} | {controller} | {int(row['runs'])} | "
                 f"{_number(100 * row['success_rate'], 0)}% | {int(row['collisions'])} | "
-                f"{_number(row['mae'], 3)} | {_number(row['omega_std'], 3)} | "
+                f"{_number(row['mae'], 3)} | {_number(row['perpendicular_mae'], 3)} | "
+                f"{_number(row['omega_std'], 3)} | "
                 f"{verdict if controller == 'nmpc' else ''} |")
         for run in runs:
             failed = [_failure(run, name) for name in CONTROLLER_NAMES
@@ -109,7 +112,9 @@ def format_randomised(results: dict[str, list[WorldRun]]) -> str:
             if failed:
                 failures.append(f"- {run.scenario.name} ({', '.join(failed)}): "
                                 + describe_drawn(run.scenario))
-    lines.append("MAE and omega_std: means over the successful runs.")
+    lines.append("MAE (the paper's, y at the rover's world x), perp. MAE (from the centre line "
+                 "where the rover is; the verdict's) and omega_std: means over the successful "
+                 "runs.")
     if failures:
         lines += ["", "Failed worlds (drawn parameters):", *failures]
     return "\n".join(lines)

@@ -11,8 +11,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig, tracker_consistency
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
 from vineyard_nav.core.odometry import Odometer, OdometryConfig
+from vineyard_nav.core.row_consistency import ConsistencyLimits
 from vineyard_nav.core.settings import (
     ParameterSpec,
     ParameterValue,
@@ -29,10 +31,11 @@ from vineyard_nav.core.settings import (
 from vineyard_nav.core.transforms import CameraMount
 
 __all__ = [
-    "CAMERA", "FOOTPRINT", "MOTION", "ROBOT", "ParameterSpec", "ParameterValue",
-    "build_config", "camera_mount", "check_all", "check_settings", "dataclass_specs",
-    "defaults", "field_spec", "footprint_specs", "odometer", "planner_config", "setting",
-    "spec_names", "undescribed_fields", "velocity_limits",
+    "CAMERA", "FOOTPRINT", "MOTION", "ROBOT", "ROW_CONSISTENCY", "TRACKER_PREFIX",
+    "ParameterSpec", "ParameterValue", "build_config", "camera_mount", "check_all",
+    "check_settings", "consistency_limits", "dataclass_specs", "defaults", "field_spec",
+    "footprint_specs", "odometer", "planner_config", "setting", "spec_names",
+    "undescribed_fields", "velocity_limits",
 ]
 
 
@@ -115,3 +118,17 @@ def planner_config(values: Mapping[str, Any]) -> NmpcConfig:
     NMPC's defaults: a planner with the robot's limits, R and body. Validated."""
     return build_config(NmpcConfig, {name: values[name] for name in FOOTPRINT}, overrides={
         "limits": velocity_limits(values), "safety_margin": float(values["safety_margin"])})
+
+
+# The NMPC's lane tracker parameters the row-consistency check of a fit's heading reads, by
+# the NMPC controller's names: the supervisor and the fallback declare them too, so one value
+# in the robot config's /** serves all three nodes.
+TRACKER_PREFIX = "lane_tracking_"
+ROW_CONSISTENCY = dataclass_specs(LaneTrackerConfig, prefix=TRACKER_PREFIX, skip=(
+    "gain", "outlier_distance", "outlier_limit", "timeout", "restart_evidence_fraction",
+    "consistency_hold_distance"))
+
+
+def consistency_limits(values: Mapping[str, Any]) -> ConsistencyLimits:
+    """The lane tracker's row-consistency limits from a node's lane_tracking_* values."""
+    return tracker_consistency(build_config(LaneTrackerConfig, values, prefix=TRACKER_PREFIX))

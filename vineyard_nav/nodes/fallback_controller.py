@@ -19,8 +19,14 @@ from std_msgs.msg import Bool, String
 
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import RowStatus
-from vineyard_nav.nodes.supervisor import TRACKER, consistency_limits
-from vineyard_nav.parameters import ROBOT, ParameterSpec, build_config, dataclass_specs
+from vineyard_nav.parameters import (
+    ROBOT,
+    ROW_CONSISTENCY,
+    ParameterSpec,
+    build_config,
+    consistency_limits,
+    dataclass_specs,
+)
 from vineyard_nav.ros.messages import (
     make_header,
     make_twist_stamped,
@@ -39,7 +45,7 @@ NODE = (
                   "row end the fit on the last plant swings and would fake a misalignment.",
                   0.0, 10.0),
 )
-SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *TRACKER,
+SPECS = (*ROBOT, *dataclass_specs(FallbackConfig, skip={"angular_velocity_max"}), *ROW_CONSISTENCY,
          *NODE)
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
 HEARTBEAT_PERIOD = 0.1  # [s] the slowest this node publishes, with or without frames

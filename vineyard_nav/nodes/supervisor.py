@@ -46,19 +46,19 @@ from vineyard_nav.core.collision_guard import CollisionGuard
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
-from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import VelocityLimits
-from vineyard_nav.core.row_consistency import ConsistencyLimits
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
     CAMERA,
     MOTION,
     ROBOT,
+    ROW_CONSISTENCY,
     ParameterSpec,
     build_config,
     camera_mount,
+    consistency_limits,
     dataclass_specs,
     odometer,
 )
@@ -91,7 +91,6 @@ from vineyard_nav.supervision.context import (
     Source,
     SupervisorConfig,
     SupervisorContext,
-    tracker_consistency,
 )
 from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
 from vineyard_nav.supervision.tree import Supervisor
@@ -126,16 +125,10 @@ GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
 MOVING_PREFIX = "moving_obstacle_"
 GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
 MOVING = dataclass_specs(MovingObstacleConfig, prefix=MOVING_PREFIX)
-# The NMPC's lane tracker parameters the row-consistency check of a fit's heading reads, by
-# the NMPC controller's names: one value in the robot config's /** serves both nodes.
-TRACKER_PREFIX = "lane_tracking_"
-TRACKER = dataclass_specs(LaneTrackerConfig, prefix=TRACKER_PREFIX, skip=(
-    "gain", "outlier_distance", "outlier_limit", "timeout", "restart_evidence_fraction",
-    "consistency_hold_distance"))
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
-         *GUARD, *MOVING, *SENSOR, *VIEW, *TRACKER, *NODE)
+         *GUARD, *MOVING, *SENSOR, *VIEW, *ROW_CONSISTENCY, *NODE)
 LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
@@ -143,11 +136,6 @@ CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd
 
 def supervisor_config(values: dict[str, Any]) -> SupervisorConfig:
     return build_config(SupervisorConfig, values)
-
-
-def consistency_limits(values: dict[str, Any]) -> ConsistencyLimits:
-    """The lane tracker's row-consistency limits from this node's lane_tracking_* values."""
-    return tracker_consistency(build_config(LaneTrackerConfig, values, prefix=TRACKER_PREFIX))
 
 
 def _validate(values: dict[str, Any]) -> None:

@@ -37,9 +37,7 @@ class Rover:
         context.note_command(Source.NMPC, 0.4, 0.0, self.now)
         decision, _ = self.supervisor.tick(self.now)
         command = (0.0, 0.0)
-        if decision.source is Source.COAST:
-            command = (context.config.exit_speed, 0.0)
-        elif decision.source is not Source.NONE:
+        if decision.source is not Source.NONE:
             fresh = context.fresh_command(decision.source)
             command = (fresh.linear, fresh.angular) if fresh else (0.0, 0.0)
         context.travelled += max(command[0], 0.0) * DT

@@ -449,9 +449,6 @@ class SupervisorNode(GraphNode):
         period = 1.0 / self.parameters.values["publish_rate"]
         if self._now() - self.last_sent < 0.9 * period:
             return
-        if decision.source is Source.COAST:
-            self._send(self.state.config.exit_speed, 0.0)
-            return
         command = self.state.fresh_command(decision.source) if decision.source is not (
             Source.NONE) else None
         if command is None:

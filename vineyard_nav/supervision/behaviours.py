@@ -9,6 +9,7 @@ from py_trees.common import Status
 
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.headland import HeadlandPhase
+from vineyard_nav.supervision.coast import CoastState, coast_command, coast_reason
 from vineyard_nav.supervision.context import Decision, Mission, Source, SupervisorContext
 
 LOST_ROW = (RowStatus.NEAR_PERPENDICULAR, RowStatus.NO_ROW)
@@ -59,11 +60,14 @@ class Drive(py_trees.behaviour.Behaviour):
 
 
 class ExitRow(py_trees.behaviour.Behaviour):
-    """Coast straight through a lost view once the rover is well into the row.
+    """Coast along the tracked row through a lost view once the rover is well into the row.
 
-    After real travel an empty or lost view is a gap or the row end: the last trusted fit
-    had the rover aligned, so it keeps its heading at exit_speed. If the row comes back the
-    NMPC resumes; after exit_distance without it the row is done and the mission complete.
+    After real travel an empty or lost view is a gap or the row end. The coast drives at
+    exit_speed holding the row's direction of the last trusted fit, dead-reckoned since;
+    a rover turned off it (the NMPC's last short fits at a ragged row end) pivots back onto
+    it first, or stops when that direction is too old to trust (supervision.coast). If the
+    row comes back the NMPC resumes; after exit_distance without it the row is done and the
+    mission complete.
     """
 
     def __init__(self, context: SupervisorContext) -> None:
@@ -79,6 +83,7 @@ class ExitRow(py_trees.behaviour.Behaviour):
         if not lost or context.recovering or (
                 context.row_travelled() < config.end_of_row_min_travel):
             context.coast_start = None
+            context.coast_realigning = False
             return Status.FAILURE
         if context.coast_start is None:
             context.coast_start = context.travelled
@@ -99,8 +104,23 @@ class ExitRow(py_trees.behaviour.Behaviour):
             context.decision = Decision("mission complete", Source.NONE,
                                         f"end of row after {context.travelled:.1f} m")
             return Status.SUCCESS
-        context.decision = Decision(self.name, Source.COAST,
-                                    f"row {context.row_status.value}: coasting straight")
+        return self._coast(context)
+
+    def _coast(self, context: SupervisorContext) -> Status:
+        """Along the tracked row, or back onto it first (see supervision.coast)."""
+        since_fit = context.since_trusted_fit()
+        command = coast_command(context.tracked_row_angle(), since_fit,
+                                context.coast_realigning, context.consistency,
+                                context.config.exit_speed, context.config.turn_angular_speed)
+        turning_back = command.state is not CoastState.COASTING
+        if turning_back and not context.coast_realigning:
+            context.coast_started_off = command.heading_error
+        context.coast_realigning = command.state is CoastState.REALIGNING
+        reason = coast_reason(command, context.coast_started_off, since_fit,
+                              context.row_status.value)
+        source = Source.NONE if command.state is CoastState.STOPPED else Source.COAST
+        context.note_command(Source.COAST, command.linear, command.angular, context.now)
+        context.decision = Decision(self.name, source, reason)
         return Status.RUNNING
 
 

@@ -290,9 +290,7 @@ class _Stack(_Pilot):
         the same clamp, guard and odometer as the node."""
         decision, _ = self.supervisor.tick(now)
         wanted = (0.0, 0.0)
-        if decision.source is Source.COAST:
-            wanted = (self.context.config.exit_speed, 0.0)
-        elif decision.source is not Source.NONE:
+        if decision.source is not Source.NONE:
             command = self.context.fresh_command(decision.source)
             if command is not None:
                 wanted = (command.linear, command.angular)

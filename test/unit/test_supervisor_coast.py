@@ -1,0 +1,143 @@
+"""The coast out of a row holds the tracked row's direction: a rover the NMPC turned toward a
+gap at a ragged row end pivots back onto the row before it coasts, or stops."""
+
+import math
+
+import pytest
+
+from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.pose import integrate_pose
+from vineyard_nav.core.row_consistency import DEFAULT_LIMITS
+from vineyard_nav.supervision.coast import (
+    CoastState,
+    aligned_band,
+    coast_command,
+    coast_heading_limit,
+)
+from vineyard_nav.supervision.context import Source, SupervisorContext
+from vineyard_nav.supervision.tree import Supervisor
+
+DT = 1 / 15
+
+
+class Rover:
+    """The supervisor, the forwarded command integrated into its travel and turn, as the
+    node and the lock-step loop chain them."""
+
+    def __init__(self) -> None:
+        self.supervisor = Supervisor(SupervisorContext())
+        self.context = self.supervisor.context
+        self.context.start()
+        self.now = 0.0
+        self.command = (0.0, 0.0)
+
+    def frame(self, status, heading=None, evidence=0.0, nmpc=(0.4, 0.0)):
+        self.now += DT
+        context = self.context
+        context.note_row_status(status, self.now)
+        context.note_row_heading(heading, evidence)
+        context.note_command(Source.NMPC, *nmpc, self.now)
+        decision, _ = self.supervisor.tick(self.now)
+        fresh = (context.fresh_command(decision.source)
+                 if decision.source is not Source.NONE else None)
+        self.command = (fresh.linear, fresh.angular) if fresh is not None else (0.0, 0.0)
+        context.travelled += max(self.command[0], 0.0) * DT
+        context.note_motion(integrate_pose((0.0, 0.0, 0.0), *self.command, DT))
+        return decision
+
+    def along_the_row(self, metres: float) -> None:
+        while self.context.travelled < metres:
+            self.frame(RowStatus.OK, heading=0.0, evidence=5.0)
+
+    def turn(self, degrees: float) -> None:
+        """The NMPC's spin toward a gap on the last short fits (none of them trusted)."""
+        self.context.note_motion((0.0, 0.0, math.radians(degrees)))
+
+
+def test_a_coast_that_starts_aligned_drives_along_the_tracked_row():
+    rover = Rover()
+    rover.along_the_row(10.0)
+    decision = rover.frame(RowStatus.EMPTY_VIEW)
+    assert decision.behaviour == "exit row" and decision.source is Source.COAST
+    assert rover.command == pytest.approx((rover.context.config.exit_speed, 0.0))
+
+
+def test_a_coast_misaligned_by_the_nmpc_pivots_back_onto_the_row_first():
+    """The NMPC turned the rover 40 deg right toward a gap; the view goes empty. The old
+    coast drove straight on, into the canopy beyond the gap; this one turns on the spot back
+    onto the row, then coasts along it."""
+    rover = Rover()
+    rover.along_the_row(10.0)
+    rover.turn(-40.0)
+    start = rover.context.travelled
+    decision = rover.frame(RowStatus.EMPTY_VIEW)
+    assert decision.behaviour == "exit row" and decision.source is Source.COAST
+    assert decision.reason == "row end: heading 40 deg off the tracked row, re-aligning"
+    assert rover.command[0] == 0.0 and rover.command[1] > 0.0  # left, back onto the row
+    reasons = set()
+    for _ in range(60):
+        decision = rover.frame(RowStatus.EMPTY_VIEW)
+        reasons.add(decision.reason)
+        if rover.command[0] > 0.0:
+            break
+    assert rover.command[0] > 0.0, "never coasted after re-aligning"
+    # Nothing coasted while off the row, only the one frame since the pivot ended.
+    assert rover.context.travelled == pytest.approx(
+        start + rover.context.config.exit_speed * DT)
+    assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
+    assert len(reasons - {decision.reason}) == 1  # one log line for the whole pivot
+    for _ in range(40):  # the coast holds the row's direction
+        rover.frame(RowStatus.EMPTY_VIEW)
+        assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
+
+
+def test_a_misaligned_rover_with_only_an_old_tracked_direction_stops():
+    """Past the tracker's hold distance of dead reckoning the row's direction is a guess:
+    a rover off it stops rather than pivot onto it and coast blind."""
+    rover = Rover()
+    rover.along_the_row(10.0)
+    for _ in range(90):  # 6 s on one-sided fits with no trusted direction: 2.4 m
+        rover.frame(RowStatus.ONE_SIDE_MISSING, heading=None)
+    assert rover.context.since_trusted_fit() > DEFAULT_LIMITS.hold_distance
+    rover.turn(-40.0)
+    decision = rover.frame(RowStatus.EMPTY_VIEW)
+    assert decision.behaviour == "exit row" and decision.source is Source.NONE
+    assert decision.reason.startswith("row end: heading 40 deg off the tracked row")
+    assert decision.reason.endswith("stopping")
+    assert rover.command == (0.0, 0.0)
+
+
+def test_a_small_drift_within_a_fits_wobble_coasts_and_steers_back():
+    rover = Rover()
+    rover.along_the_row(10.0)
+    rover.turn(-5.0)
+    decision = rover.frame(RowStatus.NO_ROW)
+    assert decision.source is Source.COAST and rover.command[0] > 0.0
+    assert rover.command[1] > 0.0
+
+
+@pytest.mark.parametrize("tracked_deg", [-60.0, -20.0, 20.0, 60.0])
+def test_coast_command_never_drives_off_the_tracked_row(tracked_deg):
+    tracked = math.radians(tracked_deg)
+    command = coast_command(tracked, 0.5, False, DEFAULT_LIMITS, 0.3, 0.4)
+    assert command.state is CoastState.REALIGNING and command.linear == 0.0
+    assert math.copysign(1.0, command.angular) == math.copysign(1.0, tracked)
+    assert abs(command.angular) <= 0.4
+    old = coast_command(tracked, 3.0, False, DEFAULT_LIMITS, 0.3, 0.4)
+    if abs(tracked) > coast_heading_limit(DEFAULT_LIMITS, 3.0):  # a row could not bend so
+        assert old.state is CoastState.STOPPED and (old.linear, old.angular) == (0.0, 0.0)
+    else:
+        assert old.state is CoastState.COASTING
+
+
+def test_the_limit_is_the_trackers_consistency_limit():
+    """A fit's wobble plus the row's largest bend over the metres since the trusted fit."""
+    assert coast_heading_limit(DEFAULT_LIMITS, 0.0) == pytest.approx(
+        DEFAULT_LIMITS.heading_wobble)
+    assert coast_heading_limit(DEFAULT_LIMITS, 1.0) == pytest.approx(
+        DEFAULT_LIMITS.heading_wobble + DEFAULT_LIMITS.max_curvature)
+    within = coast_command(0.9 * DEFAULT_LIMITS.heading_wobble, 0.0, False, DEFAULT_LIMITS,
+                           0.3, 0.4)
+    assert within.state is CoastState.COASTING and within.linear == 0.3
+    nothing = coast_command(None, 0.0, False, DEFAULT_LIMITS, 0.3, 0.4)
+    assert (nothing.state, nothing.linear, nothing.angular) == (CoastState.COASTING, 0.3, 0.0)

@@ -31,7 +31,7 @@ from vineyard_nav.core.settings import (
 from vineyard_nav.core.transforms import CameraMount
 
 __all__ = [
-    "CAMERA", "FOOTPRINT", "MOTION", "ROBOT", "ROW_CONSISTENCY", "TRACKER_PREFIX",
+    "CAMERA", "FOOTPRINT", "MOTION", "ROBOT", "ROW_CONSISTENCY", "ROW_END_HOLD", "TRACKER_PREFIX",
     "ParameterSpec", "ParameterValue", "build_config", "camera_mount", "check_all",
     "check_settings", "consistency_limits", "dataclass_specs", "defaults", "field_spec",
     "footprint_specs", "odometer", "planner_config", "setting", "spec_names",
@@ -127,6 +127,12 @@ TRACKER_PREFIX = "lane_tracking_"
 ROW_CONSISTENCY = dataclass_specs(LaneTrackerConfig, prefix=TRACKER_PREFIX, skip=(
     "gain", "outlier_distance", "outlier_limit", "timeout", "restart_evidence_fraction",
     "consistency_hold_distance"))
+
+
+# The supervisor's coast out of a row also stops on a row direction dead-reckoned further
+# than the tracker's hold distance (supervision.coast), so it declares that one too.
+ROW_END_HOLD = tuple(spec for spec in dataclass_specs(LaneTrackerConfig, prefix=TRACKER_PREFIX)
+                     if spec.name == TRACKER_PREFIX + "consistency_hold_distance")
 
 
 def consistency_limits(values: Mapping[str, Any]) -> ConsistencyLimits:

@@ -141,3 +141,16 @@ def test_the_limit_is_the_trackers_consistency_limit():
     assert within.state is CoastState.COASTING and within.linear == 0.3
     nothing = coast_command(None, 0.0, False, DEFAULT_LIMITS, 0.3, 0.4)
     assert (nothing.state, nothing.linear, nothing.angular) == (CoastState.COASTING, 0.3, 0.0)
+
+
+def test_the_supervisor_declares_the_trackers_hold_distance_it_stops_on():
+    """One lane_tracking_consistency_hold_distance in the robot config's /** must reach the
+    supervisor's coast as it reaches the NMPC's tracker."""
+    from vineyard_nav.parameters import ROW_CONSISTENCY, ROW_END_HOLD, consistency_limits
+
+    names = {spec.name for spec in (*ROW_CONSISTENCY, *ROW_END_HOLD)}
+    assert "lane_tracking_consistency_hold_distance" in names
+    limits = consistency_limits({"lane_tracking_consistency_hold_distance": 3.5})
+    assert limits.hold_distance == 3.5
+    assert coast_command(math.radians(40.0), 3.0, False, limits, 0.3, 0.4).state is (
+        CoastState.REALIGNING)

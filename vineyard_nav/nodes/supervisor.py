@@ -55,6 +55,7 @@ from vineyard_nav.parameters import (
     MOTION,
     ROBOT,
     ROW_CONSISTENCY,
+    ROW_END_HOLD,
     ParameterSpec,
     build_config,
     camera_mount,
@@ -128,7 +129,7 @@ MOVING = dataclass_specs(MovingObstacleConfig, prefix=MOVING_PREFIX)
 SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
 VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
-         *GUARD, *MOVING, *SENSOR, *VIEW, *ROW_CONSISTENCY, *NODE)
+         *GUARD, *MOVING, *SENSOR, *VIEW, *ROW_CONSISTENCY, *ROW_END_HOLD, *NODE)
 LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}

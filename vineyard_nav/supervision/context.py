@@ -81,7 +81,7 @@ class SupervisorConfig:
         minimum=1, maximum=100)
     end_of_row_min_travel: float = setting(
         2.0, "After this much travel [m], a lost or empty view means a gap or the row end, "
-        "not a misalignment: the rover coasts straight instead of recovering.",
+        "not a misalignment: the rover coasts along the row instead of recovering.",
         minimum=0.1, maximum=100.0)
     exit_speed: float = setting(
         0.3, "Speed of the blind coast out of the row [m/s], clamped to the robot's limits "

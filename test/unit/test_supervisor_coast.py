@@ -86,9 +86,9 @@ def test_a_coast_misaligned_by_the_nmpc_pivots_back_onto_the_row_first():
         start + rover.context.config.exit_speed * DT)
     assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
     assert len(reasons - {decision.reason}) == 1  # one log line for the whole pivot
-    for _ in range(40):  # the coast holds the row's direction
+    for _ in range(40):  # then straight on, along the row
         rover.frame(RowStatus.EMPTY_VIEW)
-        assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
+        assert rover.command == (rover.context.config.exit_speed, 0.0)
 
 
 def test_a_misaligned_rover_with_only_an_old_tracked_direction_stops():
@@ -99,47 +99,51 @@ def test_a_misaligned_rover_with_only_an_old_tracked_direction_stops():
     for _ in range(90):  # 6 s on one-sided fits with no trusted direction: 2.4 m
         rover.frame(RowStatus.ONE_SIDE_MISSING, heading=None)
     assert rover.context.since_trusted_fit() > DEFAULT_LIMITS.hold_distance
-    rover.turn(-40.0)
+    rover.turn(-60.0)
     decision = rover.frame(RowStatus.EMPTY_VIEW)
     assert decision.behaviour == "exit row" and decision.source is Source.NONE
-    assert decision.reason.startswith("row end: heading 40 deg off the tracked row")
+    assert decision.reason.startswith("row end: heading 60 deg off the tracked row")
     assert decision.reason.endswith("stopping")
     assert rover.command == (0.0, 0.0)
 
 
-def test_a_small_drift_within_a_fits_wobble_coasts_and_steers_back():
+def test_a_drift_a_new_fit_could_show_coasts_straight():
+    """Within a fit's wobble plus the row's bend over the fit and since, the rover may still
+    face along the row (a curve, a wobbly last fit): the coast goes straight, as before."""
     rover = Rover()
     rover.along_the_row(10.0)
-    rover.turn(-5.0)
+    rover.turn(-15.0)
     decision = rover.frame(RowStatus.NO_ROW)
-    assert decision.source is Source.COAST and rover.command[0] > 0.0
-    assert rover.command[1] > 0.0
+    assert decision.source is Source.COAST
+    assert rover.command == (rover.context.config.exit_speed, 0.0)
 
 
-@pytest.mark.parametrize("tracked_deg", [-60.0, -20.0, 20.0, 60.0])
+@pytest.mark.parametrize("tracked_deg", [-60.0, -35.0, 35.0, 60.0])
 def test_coast_command_never_drives_off_the_tracked_row(tracked_deg):
     tracked = math.radians(tracked_deg)
-    command = coast_command(tracked, 0.5, False, DEFAULT_LIMITS, 0.3, 0.4)
+    command = coast_command(tracked, 0.5, 1.5, False, DEFAULT_LIMITS, 0.3, 0.4)
     assert command.state is CoastState.REALIGNING and command.linear == 0.0
     assert math.copysign(1.0, command.angular) == math.copysign(1.0, tracked)
     assert abs(command.angular) <= 0.4
-    old = coast_command(tracked, 3.0, False, DEFAULT_LIMITS, 0.3, 0.4)
-    if abs(tracked) > coast_heading_limit(DEFAULT_LIMITS, 3.0):  # a row could not bend so
+    old = coast_command(tracked, 3.0, 1.5, False, DEFAULT_LIMITS, 0.3, 0.4)
+    if abs(tracked) > coast_heading_limit(DEFAULT_LIMITS, 3.0, 1.5):  # no row bends so
         assert old.state is CoastState.STOPPED and (old.linear, old.angular) == (0.0, 0.0)
     else:
         assert old.state is CoastState.COASTING
 
 
 def test_the_limit_is_the_trackers_consistency_limit():
-    """A fit's wobble plus the row's largest bend over the metres since the trusted fit."""
-    assert coast_heading_limit(DEFAULT_LIMITS, 0.0) == pytest.approx(
-        DEFAULT_LIMITS.heading_wobble)
-    assert coast_heading_limit(DEFAULT_LIMITS, 1.0) == pytest.approx(
-        DEFAULT_LIMITS.heading_wobble + DEFAULT_LIMITS.max_curvature)
-    within = coast_command(0.9 * DEFAULT_LIMITS.heading_wobble, 0.0, False, DEFAULT_LIMITS,
-                           0.3, 0.4)
-    assert within.state is CoastState.COASTING and within.linear == 0.3
-    nothing = coast_command(None, 0.0, False, DEFAULT_LIMITS, 0.3, 0.4)
+    """A fit's wobble plus the row's largest bend over the metres since the trusted fit and
+    the stretch it rested on (capped where the gate stops gating)."""
+    limits = DEFAULT_LIMITS
+    assert coast_heading_limit(limits, 0.0, 0.0) == pytest.approx(limits.heading_wobble)
+    assert coast_heading_limit(limits, 1.0, 1.5) == pytest.approx(
+        limits.heading_wobble + 2.5 * limits.max_curvature)
+    assert coast_heading_limit(limits, 0.0, 10.0) == pytest.approx(
+        coast_heading_limit(limits, 0.0, limits.short_evidence))
+    within = coast_command(0.9 * limits.heading_wobble, 0.0, 0.0, False, limits, 0.3, 0.4)
+    assert (within.state, within.linear, within.angular) == (CoastState.COASTING, 0.3, 0.0)
+    nothing = coast_command(None, 0.0, 0.0, False, limits, 0.3, 0.4)
     assert (nothing.state, nothing.linear, nothing.angular) == (CoastState.COASTING, 0.3, 0.0)
 
 
@@ -152,5 +156,25 @@ def test_the_supervisor_declares_the_trackers_hold_distance_it_stops_on():
     assert "lane_tracking_consistency_hold_distance" in names
     limits = consistency_limits({"lane_tracking_consistency_hold_distance": 3.5})
     assert limits.hold_distance == 3.5
-    assert coast_command(math.radians(40.0), 3.0, False, limits, 0.3, 0.4).state is (
+    assert coast_command(math.radians(50.0), 3.0, 1.5, False, limits, 0.3, 0.4).state is (
         CoastState.REALIGNING)
+
+
+@pytest.mark.parametrize("status", [RowStatus.ONE_SIDE_MISSING, RowStatus.OK])
+def test_a_pivot_back_onto_the_row_goes_on_through_untrusted_fits(status):
+    """The ragged row end's short fits that turned the rover keep flickering in during the
+    pivot: the NMPC gets the rover back only once it faces along the row."""
+    rover = Rover()
+    rover.along_the_row(10.0)
+    rover.turn(-50.0)
+    assert rover.frame(RowStatus.EMPTY_VIEW).reason.endswith("re-aligning")
+    for _ in range(3):
+        decision = rover.frame(status, heading=None, nmpc=(0.4, -0.3))
+        assert decision.source is Source.COAST and rover.command[0] == 0.0
+        assert rover.command[1] > 0.0
+    for _ in range(60):
+        decision = rover.frame(status, heading=None, nmpc=(0.4, -0.3))
+        if decision.source is Source.NMPC:
+            break
+    assert decision.source is Source.NMPC
+    assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05

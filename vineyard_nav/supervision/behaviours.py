@@ -62,10 +62,11 @@ class Drive(py_trees.behaviour.Behaviour):
 class ExitRow(py_trees.behaviour.Behaviour):
     """Coast along the tracked row through a lost view once the rover is well into the row.
 
-    After real travel an empty or lost view is a gap or the row end. The coast drives at
-    exit_speed holding the row's direction of the last trusted fit, dead-reckoned since;
-    a rover turned off it (the NMPC's last short fits at a ragged row end) pivots back onto
-    it first, or stops when that direction is too old to trust (supervision.coast). If the
+    After real travel an empty or lost view is a gap or the row end. The coast drives
+    straight at exit_speed while the rover faces along the row's direction of the last
+    trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short fits at a
+    ragged row end) pivots back onto it first, or stops when that direction is too old to
+    trust (supervision.coast). If the
     row comes back the NMPC resumes; after exit_distance without it the row is done and the
     mission complete.
     """
@@ -80,11 +81,19 @@ class ExitRow(py_trees.behaviour.Behaviour):
         # (end posts lined up across the view), not a misalignment.
         lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
             context.row_status is RowStatus.NEAR_PERPENDICULAR and context.facing_row())
-        if not lost or context.recovering or (
+        # A pivot back onto the row goes on through the ragged row end's short fits (which
+        # turned the rover in the first place) until the rover faces along the tracked row:
+        # handing it back to the NMPC mid-pivot drives it on toward the gap. A trusted fit
+        # moves the tracked row itself, and ends the pivot once the rover faces along it.
+        pivoting = context.coast_realigning
+        if not (lost or pivoting) or context.recovering or (
                 context.row_travelled() < config.end_of_row_min_travel):
             context.coast_start = None
             context.coast_realigning = False
             return Status.FAILURE
+        if not lost:
+            self._coast(context)
+            return Status.RUNNING if context.coast_realigning else Status.FAILURE
         if context.coast_start is None:
             context.coast_start = context.travelled
         coasted = context.travelled - context.coast_start
@@ -110,7 +119,8 @@ class ExitRow(py_trees.behaviour.Behaviour):
         """Along the tracked row, or back onto it first (see supervision.coast)."""
         since_fit = context.since_trusted_fit()
         command = coast_command(context.tracked_row_angle(), since_fit,
-                                context.coast_realigning, context.consistency,
+                                context.trusted_heading_evidence, context.coast_realigning,
+                                context.consistency,
                                 context.config.exit_speed, context.config.turn_angular_speed)
         turning_back = command.state is not CoastState.COASTING
         if turning_back and not context.coast_realigning:

@@ -119,3 +119,23 @@ def test_the_prediction_moves_with_odometry_before_it_is_judged():
     expected = lane_in_frame(lane(), (0.05, 0.0, turned))
     assert tracker.update(expected, seen_length=1.0) is not None
     assert tracker.gate.refused == 0
+
+
+def test_after_a_second_without_fits_a_short_fit_still_cannot_turn_the_row():
+    """At a ragged row end the statuses flicker to no_row for a second and the track times
+    out; the first fit after it (the next row seen through a gap, 60 deg off, on 1.85 m)
+    used to restart the track and the NMPC turned the rover toward the gap. It is judged
+    against the dropped track, moved with the rover, as any short fit is; a fit along the
+    row then restarts the track."""
+    tracker = LaneTracker()
+    tracker.update(lane(), seen_length=5.0)
+    tracker.predict((0.4, 0.0, 0.0), tracker.config.timeout + 0.1)
+    assert tracker.estimate is None
+    assert tracker.update(lane(math.radians(-60.0), 1.5), seen_length=1.85) is None
+    assert tracker.gate.refused == 1
+    drive(tracker, STEP)
+    restarted = tracker.update(lane(math.radians(2.0), 0.05), seen_length=1.85)
+    assert restarted is not None and abs(restarted.middle.angle) < math.radians(3.0)
+    # A fit on enough row is the row, whatever the dropped track said.
+    tracker.predict((0.4, 0.0, 0.0), tracker.config.timeout + 0.1)
+    assert tracker.update(lane(math.radians(40.0)), seen_length=5.0) is not None

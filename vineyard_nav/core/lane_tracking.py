@@ -106,21 +106,33 @@ class LaneTracker:
 
     def reset(self) -> None:
         self.estimate: Lane | None = None
+        # The last estimate after it timed out, still moved with the rover: it is no lane to
+        # follow, but the row has not turned while unseen, so it judges the next fit.
+        self.reference: Lane | None = None
         self.lost = False  # short fits refused past the hold: no lane until a long fit
         self._outliers = 0
         self._age = 0.0
         self.gate = RowConsistencyGate(tracker_consistency(self.config))
 
     def predict(self, motion: Pose, elapsed: float) -> None:
-        """The rover moved by `motion` (in the old frame) over `elapsed` seconds."""
-        if self.estimate is None:
+        """The rover moved by `motion` (in the old frame) over `elapsed` seconds.
+
+        With no fit for `timeout` the estimate is dropped, but not its row: at a ragged row
+        end the statuses flicker to no_row for a second, and the first fit after it (two
+        plants of the next row seen through a gap, at 60 degrees) would otherwise restart
+        the track on any direction. The dropped estimate stays as the reference the row
+        consistency gate judges that fit against, as it judges every short fit.
+        """
+        tracked = self.estimate if self.estimate is not None else self.reference
+        if tracked is None:
             return
         self._age += elapsed
-        if self._age > self.config.timeout:
-            self.reset()
-            return
-        self.estimate = lane_in_frame(self.estimate, motion)
+        tracked = lane_in_frame(tracked, motion)
         self.gate.moved(math.hypot(motion[0], motion[1]))
+        if self.estimate is not None and self._age <= self.config.timeout:
+            self.estimate = tracked
+        else:
+            self.estimate, self.reference = None, tracked
 
     def update(self, measured: Lane, seen_length: float | None = None) -> Lane | None:
         """Blend a new fit (already in the current frame) and return the estimate, or None
@@ -128,8 +140,15 @@ class LaneTracker:
 
         seen_length: the stretch of row the fit rests on [m]; None means a full view.
         """
-        if self.estimate is None or not measured.is_finite():
-            self.estimate = measured if measured.is_finite() else self.estimate
+        if not measured.is_finite():
+            return self.estimate
+        if self.estimate is None:
+            if self.reference is not None:
+                verdict = self.gate.judge(self.reference, measured, seen_length)
+                if verdict is not Verdict.ACCEPTED:
+                    self.lost = self.lost or verdict is Verdict.LOST
+                    return None
+            self.estimate, self.reference, self.lost = measured, None, False
             self._outliers, self._age = 0, 0.0
             return self.estimate
         verdict = self.gate.judge(self.estimate, measured, seen_length)

@@ -139,3 +139,15 @@ def test_after_a_second_without_fits_a_short_fit_still_cannot_turn_the_row():
     # A fit on enough row is the row, whatever the dropped track said.
     tracker.predict((0.4, 0.0, 0.0), tracker.config.timeout + 0.1)
     assert tracker.update(lane(math.radians(40.0)), seen_length=5.0) is not None
+
+
+def test_after_a_headland_turn_the_timed_out_track_judges_nothing():
+    """Half a turn since the track timed out: the rover faces the next lane, a pitch over,
+    and its first short fit restarts the track."""
+    tracker = LaneTracker()
+    tracker.update(lane(), seen_length=5.0)
+    tracker.predict((0.4, 0.0, 0.0), tracker.config.timeout + 0.1)
+    for _ in range(10):
+        tracker.predict((0.0, 0.0, math.pi / 10), 0.2)
+    assert tracker.reference is None
+    assert tracker.update(lane(0.0, 1.5), seen_length=1.0) is not None

@@ -25,6 +25,10 @@ from vineyard_nav.core.row_consistency import (
 )
 from vineyard_nav.core.settings import check_settings, setting
 
+# [rad] The turn after which a timed-out track no longer judges fits: a headland turn is a
+# half turn, the swing toward a gap at a ragged row end well under a quarter.
+REFERENCE_MAX_TURN = 0.5 * math.pi
+
 
 def line_in_frame(line: Line, pose: Pose) -> Line:
     """The same line seen from a rover at `pose` (x, y, theta in the line's frame)."""
@@ -109,6 +113,7 @@ class LaneTracker:
         # The last estimate after it timed out, still moved with the rover: it is no lane to
         # follow, but the row has not turned while unseen, so it judges the next fit.
         self.reference: Lane | None = None
+        self._reference_turn = 0.0  # [rad] turned since the reference was the estimate
         self.lost = False  # short fits refused past the hold: no lane until a long fit
         self._outliers = 0
         self._age = 0.0
@@ -131,8 +136,13 @@ class LaneTracker:
         self.gate.moved(math.hypot(motion[0], motion[1]))
         if self.estimate is not None and self._age <= self.config.timeout:
             self.estimate = tracked
-        else:
-            self.estimate, self.reference = None, tracked
+            return
+        self._reference_turn = 0.0 if self.estimate is not None else (
+            self._reference_turn + abs(motion[2]))
+        self.estimate = None
+        # A rover that turned a quarter turn since (a headland turn into the next lane)
+        # faces another row: the reference says nothing of it.
+        self.reference = tracked if self._reference_turn <= REFERENCE_MAX_TURN else None
 
     def update(self, measured: Lane, seen_length: float | None = None) -> Lane | None:
         """Blend a new fit (already in the current frame) and return the estimate, or None

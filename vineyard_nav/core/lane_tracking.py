@@ -158,16 +158,12 @@ class LaneTracker:
                 if verdict is not Verdict.ACCEPTED:
                     self.lost = self.lost or verdict is Verdict.LOST
                     return None
-            self.estimate, self.reference, self.lost = measured, None, False
-            self._outliers, self._age = 0, 0.0
-            return self.estimate
+            return self._restart(measured)
         verdict = self.gate.judge(self.estimate, measured, seen_length)
         if verdict is Verdict.ACCEPTED and self.lost:
             # Lost, a fit the gate accepts (on enough row, or in line with the track again)
             # restarts the track.
-            self.estimate, self.lost = measured, False
-            self._outliers, self._age = 0, 0.0
-            return self.estimate
+            return self._restart(measured)
         if verdict is not Verdict.ACCEPTED or self.lost:
             self.lost = self.lost or verdict is Verdict.LOST
             self._age = 0.0
@@ -183,7 +179,7 @@ class LaneTracker:
             if fraction >= self.config.restart_evidence_fraction:
                 self._outliers += 1
                 if self._outliers >= self.config.outlier_limit:
-                    self.estimate, self._outliers = measured, 0
+                    return self._restart(measured)
             self._age = 0.0
             return self.estimate
         self._outliers, self._age = 0, 0.0
@@ -191,6 +187,12 @@ class LaneTracker:
         self.estimate = Lane(_blend(self.estimate.left, measured.left, gain),
                              _blend(self.estimate.right, measured.right, gain))
         return self.estimate
+
+    def _restart(self, measured: Lane) -> Lane:
+        """The track starts again from this fit."""
+        self.estimate, self.reference, self.lost = measured, None, False
+        self._outliers, self._age = 0, 0.0
+        return measured
 
 
 def _blend(previous: Line, measured: Line, gain: float) -> Line:

@@ -66,9 +66,8 @@ class ExitRow(py_trees.behaviour.Behaviour):
     straight at exit_speed while the rover faces along the row's direction of the last
     trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short fits at a
     ragged row end) pivots back onto it first, or stops when that direction is too old to
-    trust (supervision.coast). If the
-    row comes back the NMPC resumes; after exit_distance without it the row is done and the
-    mission complete.
+    trust (supervision.coast). If the row comes back the NMPC resumes; after exit_distance
+    without it the row is done and the mission complete.
     """
 
     def __init__(self, context: SupervisorContext) -> None:

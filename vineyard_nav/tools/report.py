@@ -119,7 +119,8 @@ SECTIONS: tuple[Section, ...] = (
     Section("eval_dds_fast", "Scenario suite at 1.0 m/s beside 0.4 m/s over DDS, three seeds",
             ("vineyard-nav", "eval", "--seeds", "3", "--speed", "1.0", "0.4", "--no-baseline",
              "--no-render-at-idle", "--output", OUTPUT), extract=SUITE_TABLE),
-    Section("bench_graph", "Node graph CPU and latency", ("vineyard-nav", "bench", "graph")),
+    Section("bench_graph", "Node graph CPU and latency", ("vineyard-nav", "bench", "graph"),
+            extract=preformatted),
 )
 
 HEADER = """# Results

@@ -3,7 +3,8 @@
 The row follower's safety rests on the row fit; the guard's does not. In the role of Nav2's
 collision_monitor it takes the raw cloud (camera or lidar), levels it on its own ground
 plane, keeps what stands in the rover's height band (minus ground, and minus the low green
-vegetation the rover drives through when that is enabled), and checks each command's arc
+vegetation the rover drives through when that is enabled; the band reaches the sensor's top
+plus a margin, since the sensor is the rover's highest point), and checks each command's arc
 with the rover's footprint: a stop zone (the footprint plus the braking distance at the
 commanded speed plus a margin) where the command becomes a stop, and a slow-down zone ahead
 of it, scaled with speed, where the command is slowed. A sensor that cannot see (blind), or
@@ -37,7 +38,7 @@ from vineyard_nav.core.moving_obstacles import (
 )
 from vineyard_nav.core.porosity import PorousColumns, porous_vegetation
 from vineyard_nav.core.pose import to_frame
-from vineyard_nav.core.sensor_model import SensorModel
+from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.vegetation import excess_green, traversable
 from vineyard_nav.core.visibility import ViewCheck, VisibilityConfig, check_view
 from vineyard_nav.core.voxel_filter import (
@@ -111,6 +112,10 @@ class CollisionGuard:
         self.config = config or CollisionGuardConfig()
         self.config.validate()
         self.sensor = sensor
+        # The sensor's top above its origin: each frame's band reaches the origin's height
+        # above that frame's ground plus this and the margin.
+        self._sensor_size = (sensor.config if sensor is not None
+                             else SensorModelConfig()).top_above_origin
         self.visibility = visibility or VisibilityConfig()
         self.visibility.validate()
         self.view: GuardView | None = None
@@ -124,6 +129,26 @@ class CollisionGuard:
         self._search = GroundSearch(band=0.6, inlier_tolerance=config.ground_tolerance,
                                     max_tilt=math.radians(12.0), max_offset=0.3,
                                     min_inliers=60, sample_size=800, hypotheses=32)
+
+    @property
+    def height_band(self) -> tuple[float, float]:
+        """The heights above the ground [m] that count, with the sensor at its mount over
+        flat ground and base_link on the ground (each frame measures its own)."""
+        top = self.sensor.top if self.sensor is not None else None
+        return self.config.min_height, self.config.band_top(top)
+
+    def describe_height_band(self) -> str:
+        """One line for the start-up log: which heights count and why."""
+        low, high = self.height_band
+        line = f"collision guard: counting points {low:.2f}-{high:.2f} m above the ground"
+        if self.sensor is None:
+            return f"{line} (the body's max_height; no sensor model)"
+        top = self.sensor.top
+        if high > self.config.max_height:
+            return (f"{line} (sensor top {top:.2f} m + {self.config.height_margin:.2f} m "
+                    f"margin)")
+        return (f"{line} (the body's max_height; sensor top {top:.2f} m + "
+                f"{self.config.height_margin:.2f} m margin is below it)")
 
     def reset(self) -> None:
         self.view = None
@@ -211,14 +236,16 @@ class CollisionGuard:
     def _obstacles(self, levelled: np.ndarray, colours: np.ndarray | None,
                    origin: np.ndarray) -> np.ndarray:
         """Voxel centres (M, 3) of the cells in the height band with enough points, from
-        (3, N) levelled points (z is height above the ground) seen from `origin`."""
+        (3, N) levelled points (z is height above the ground) seen from `origin`, the
+        sensor's origin levelled: the band's top follows the sensor's height above this
+        frame's ground, so it stays the same relative to the sensor on bumps and slopes."""
         config = self.config
         x, y, z = levelled[0], levelled[1], levelled[2]
         band = x >= -config.rear_range
         band &= x < config.front_range
         band &= np.abs(y) < config.lateral_range
         band &= z >= config.min_height
-        band &= z < config.max_height
+        band &= z < config.band_top(float(origin[2]) + self._sensor_size)
         inside = levelled[:, band]
         if not inside.shape[1]:
             return np.zeros((0, 3))

@@ -50,9 +50,16 @@ class CollisionGuardConfig:
         0.12, "Lowest height above the ground [m] that counts: ground roughness and short "
         "grass are below it.", minimum=0.0, maximum=2.0)
     max_height: float = setting(
-        0.6, "Highest height above the ground [m] that counts: the rover's body with its "
-        "sensor mast; the canopy above it (shoots hanging into the row) cannot touch it.",
-        minimum=0.1, maximum=5.0)
+        0.6, "Highest height above the ground [m] that counts for the rover's body without "
+        "its sensor; the band reaches the sensor's top plus height_margin where that is "
+        "higher (a Husky's camera, a lidar mast).", minimum=0.1, maximum=5.0)
+    # 0.10 trades overhead canopy counted (pergola roofs, shoots) against a sagging wire or
+    # a swaying branch missed; re-measured by `vineyard-nav eval --lockstep --speed 1.0
+    # --no-baseline --scenarios pergola_4 turn_right_husky lidar_off_heading`.
+    height_margin: float = setting(
+        0.10, "Clearance [m] above the sensor's top that still counts as the rover's height: "
+        "a branch or wire this little above the camera or lidar would still strike it as the "
+        "rover pitches over bumps.", minimum=0.0, maximum=1.0)
     front_range: float = setting(
         4.0, "How far ahead points are considered [m]; beyond the longest stop and slow-down "
         "zone at full speed.", minimum=0.5, maximum=30.0)
@@ -119,6 +126,14 @@ class CollisionGuardConfig:
     @property
     def footprint_rear(self) -> float:
         return self.footprint_offset - 0.5 * self.rover_length
+
+    def band_top(self, sensor_top: float | None) -> float:
+        """Highest height above the ground [m] that counts: the body's max_height, or the
+        sensor's top (its height above the ground, None: unknown) plus height_margin where
+        that is higher, because the sensor is the rover's highest point."""
+        if sensor_top is None or not math.isfinite(sensor_top):
+            return self.max_height
+        return max(self.max_height, sensor_top + self.height_margin)
 
     def stopping_distance(self, speed: float) -> float:
         """Distance [m] covered from a frame to standing still at `speed`."""

@@ -35,6 +35,11 @@ class SensorModelConfig:
     max_range: float = setting(
         6.0, "Farthest depth trusted [m] (D455 6: beyond it the 0.002 z^2 noise exceeds the "
         "border tolerance; a VLP-16 up to 100).", minimum=0.5, maximum=200.0)
+    top_above_origin: float = setting(
+        0.015, "Height [m] of the sensor's top above its frame's origin (the mount point): "
+        "0.015 for a D455 (29 mm tall, origin on its centre line), 0.035 for a VLP-16 (72 mm "
+        "tall, origin 38 mm above its base). The collision guard counts obstacles up to it.",
+        minimum=0.0, maximum=1.0)
 
     def validate(self) -> None:
         check_settings(self)
@@ -53,6 +58,11 @@ class SensorModel:
     @property
     def position(self) -> np.ndarray:
         return self.sensor_to_base[:3, 3]
+
+    @property
+    def top(self) -> float:
+        """z of the sensor's top in base_link [m]: the rover's highest point on a mast."""
+        return float(self.position[2]) + self.config.top_above_origin
 
     @property
     def sees_all_around(self) -> bool:

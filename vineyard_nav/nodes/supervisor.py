@@ -271,6 +271,8 @@ class SupervisorNode(GraphNode):
             f"supervisor up: mission {self.state.mission}, commands on "
             f"{values['cmd_vel_topic']} ({kind}) through the collision guard on "
             f"{self.sensor.topic}, odometry {odometry}, autostart {values['autostart']}")
+        # From the camera_* mount; each frame measures the sensor's height above its ground.
+        self.get_logger().info(self.guard.describe_height_band())
 
     def _now(self) -> float:
         return time.monotonic() - self.started_at

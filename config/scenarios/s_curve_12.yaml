@@ -3,6 +3,8 @@
 # whose tightest bend is 12 m over this length, found by bisection on the centre line built:
 #   python -c "from vineyard_nav.sim.families import s_curve_amplitude as a; print(a(15.0, 12.0))"
 # prints 2.968 (sim.families.smallest_radius(15.0, 2.968) gives 12.00 m at both bends).
+# Not in the default suite (tools.evaluation.evaluate.SUITE); run it with
+#   vineyard-nav eval --lockstep --seeds 3 --speed 0.4 1.0 --scenarios s_curve_12
 name: s_curve_12
 description: S-curved row, 1.8 m spacing, 15 m long, bends of 12 m radius each way (2.97 m shift).
 seed: 12

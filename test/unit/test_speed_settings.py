@@ -64,6 +64,8 @@ def test_the_lockstep_overrides_match_the_node_parameters():
     assert overrides["max_linear_speed"] == parameters["/**"]["max_linear_speed"]
     assert overrides["nmpc"]["horizon"] == parameters["/**/nmpc_controller"]["horizon"]
     assert overrides["supervisor"]["exit_speed"] == parameters["/**/supervisor"]["exit_speed"]
+    # The baseline's node reads the shared max_linear_speed; in lock-step it is passed on.
+    assert overrides["baseline"]["linear_speed"] == parameters["/**"]["max_linear_speed"]
 
 
 def test_several_speeds_are_one_eval_run_with_the_speed_in_each_row():

@@ -114,7 +114,10 @@ def node_parameters(settings: SpeedSettings) -> dict[str, dict[str, Any]]:
 
 
 def lockstep_overrides(settings: SpeedSettings) -> dict[str, Any]:
-    """The settings as LockstepOptions fields: the same values the parameters file sets."""
+    """The settings as LockstepOptions fields: the same values the parameters file sets.
+    The baseline drives at the same v_max, as its node does over DDS (it reads
+    max_linear_speed), so a row at 1.0 m/s compares both controllers at 1.0 m/s."""
     return {"max_linear_speed": settings.max_linear_speed,
+            "baseline": {"linear_speed": settings.max_linear_speed},
             "nmpc": {"horizon": settings.horizon, "time_step": settings.time_step},
             "supervisor": {"exit_speed": settings.exit_speed}}

@@ -28,6 +28,7 @@ from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.nmpc_status import result_state
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.odometry import MotionHistory
@@ -205,6 +206,7 @@ class _Stack(_Pilot):
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
+        self.nmpc_states: dict[str, int] = {}  # answers per NMPC state (core.nmpc_status)
         self.last_command_time: float | None = None
         self.row_index = 0
         self.rows = self.context.config.rows_to_traverse
@@ -278,12 +280,16 @@ class _Stack(_Pilot):
         if not status.has_lane:
             self.follower.reset(keep_tracks=True)
             self.context.note_command(Source.NMPC, 0.0, 0.0, now)
+            self.context.note_nmpc_state(result_state(None), now)  # as on nmpc/status
             return
         answer = self.follower.step(
             RowFrameInput(result.lane, borders, result.obstacle_points, stamp, seen), now)
         self.fallbacks += int(answer.used_fallback)
         self.solve_times.append(answer.solve_time)
         self.context.note_command(Source.NMPC, *answer.command, now)
+        state = result_state(answer)
+        self.nmpc_states[state.value] = self.nmpc_states.get(state.value, 0) + 1
+        self.context.note_nmpc_state(state, now)
 
     def command(self, now: float) -> tuple[float, float]:
         """The supervisor's forward: the active source's fresh command (else zero) through
@@ -363,6 +369,7 @@ class _Stack(_Pilot):
     def add_metrics(self, metrics: dict[str, Any], simulation: Simulation, outcome: str,
                     scenario: Scenario) -> None:
         metrics["guard_states"] = dict(self.guard_states)
+        metrics["nmpc_states"] = dict(self.nmpc_states)
         metrics["row_statuses"] = self.statuses
         metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
                                               default=float("nan"))
@@ -522,6 +529,8 @@ def describe(result: LockstepResult) -> str:
     person = f", person clearance {person:.2f} m" if person is not None else ""
     refused = m.get("fallback_refused_fits")
     refused = f", fallback refused {refused:.0f} fits" if refused is not None else ""
+    lost = m.get("nmpc_states", {}).get("lane_lost")
+    refused += f", NMPC lane lost {lost} answers" if lost else ""
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "

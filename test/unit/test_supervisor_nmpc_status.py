@@ -137,11 +137,14 @@ def test_no_row_frames_between_the_lost_answers_keep_the_loss():
     rover = Rover()
     rover.along_the_row(10.0)
     rover.lane_lost(rover.context.config.recovery_confirm_frames)
+    reasons = set()
     for _ in range(30):
         for decision in (rover.frame(RowStatus.NO_ROW, NmpcState.NO_LANE, nmpc=(0.0, 0.0)),
                          rover.lane_lost(1)[0]):
             assert decision.source is Source.COAST
             assert rover.command[0] > 0.0
+            reasons.add(decision.reason)
+    assert len(reasons) == 1  # one log line through the flicker
 
 
 def test_a_lane_lost_before_real_travel_stays_the_nmpcs_stop():

@@ -133,8 +133,10 @@ class ExitRow(py_trees.behaviour.Behaviour):
         context.coast_realigning = command.state is CoastState.REALIGNING
         reason = coast_reason(command, context.coast_started_off, since_fit,
                               context.row_status.value)
-        if (command.state is CoastState.COASTING and context.row_status.has_lane
-                and context.coast_start is not None and context.nmpc_lane_lost()):
+        # One reason for the whole lane-lost coast, whatever the flickering row status says
+        # (the node logs each change of reason).
+        if (command.state is CoastState.COASTING and context.coast_start is not None
+                and context.nmpc_lane_lost()):
             reason = (f"row end: the NMPC lost the lane after "
                       f"{context.coast_start - context.row_start_travelled:.1f} m, coasting "
                       "along the tracked row")

@@ -61,6 +61,7 @@ from vineyard_nav.tools.evaluation.multirow import (
 
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
 ENTRY_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
+LANE_LOST_COAST = "row end: the NMPC lost the lane"  # the supervisor's reason (ExitRow)
 
 
 @dataclass
@@ -207,6 +208,7 @@ class _Stack(_Pilot):
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
         self.nmpc_states: dict[str, int] = {}  # answers per NMPC state (core.nmpc_status)
+        self.lane_lost_coast = 0  # supervisor ticks coasting on the NMPC's lost lane
         self.last_command_time: float | None = None
         self.row_index = 0
         self.rows = self.context.config.rows_to_traverse
@@ -295,6 +297,7 @@ class _Stack(_Pilot):
         """The supervisor's forward: the active source's fresh command (else zero) through
         the same clamp, guard and odometer as the node."""
         decision, _ = self.supervisor.tick(now)
+        self.lane_lost_coast += int(decision.reason.startswith(LANE_LOST_COAST))
         wanted = (0.0, 0.0)
         if decision.source is not Source.NONE:
             command = self.context.fresh_command(decision.source)
@@ -370,6 +373,7 @@ class _Stack(_Pilot):
                     scenario: Scenario) -> None:
         metrics["guard_states"] = dict(self.guard_states)
         metrics["nmpc_states"] = dict(self.nmpc_states)
+        metrics["lane_lost_coast_ticks"] = self.lane_lost_coast
         metrics["row_statuses"] = self.statuses
         metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
                                               default=float("nan"))
@@ -530,7 +534,8 @@ def describe(result: LockstepResult) -> str:
     refused = m.get("fallback_refused_fits")
     refused = f", fallback refused {refused:.0f} fits" if refused is not None else ""
     lost = m.get("nmpc_states", {}).get("lane_lost")
-    refused += f", NMPC lane lost {lost} answers" if lost else ""
+    refused += (f", NMPC lane lost {lost} answers (coasting on it "
+                f"{m.get('lane_lost_coast_ticks', 0)} ticks)" if lost else "")
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "

@@ -63,12 +63,13 @@ class Drive(py_trees.behaviour.Behaviour):
 class ExitRow(py_trees.behaviour.Behaviour):
     """Coast along the tracked row through a lost view once the rover is well into the row.
 
-    After real travel an empty or lost view is a gap or the row end. The coast drives
-    straight at exit_speed while the rover faces along the row's direction of the last
-    trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short fits at a
-    ragged row end) pivots back onto it first, or stops when that direction is too old to
-    trust (supervision.coast). If the row comes back the NMPC resumes; after exit_distance
-    without it the row is done and the mission complete.
+    After real travel an empty or lost view is a gap or the row end, and so is a lane the
+    NMPC's tracker lost while the row detector still fits one (core.nmpc_status). The
+    coast drives straight at exit_speed while the rover faces along the row's direction of
+    the last trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short
+    fits at a ragged row end) pivots back onto it first, or stops when that direction is too
+    old to trust (supervision.coast). If the row comes back the NMPC resumes; after
+    exit_distance without it the row is done and the mission complete.
     """
 
     def __init__(self, context: SupervisorContext) -> None:

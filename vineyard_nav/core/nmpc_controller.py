@@ -36,6 +36,7 @@ from vineyard_nav.core.nmpc_config import (
 from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
 from vineyard_nav.core.nmpc_problem import (
     PARKED_OBSTACLE,
+    SELECTION_DEPTH_SHARE,
     build_problem,
     circle_centres,
     fixed_parameters,
@@ -187,7 +188,11 @@ class NmpcController:
         if guess is None:
             guess = cold_guess(applied, limits, config, self._layout.constraint_stride)
         radii = obstacle_radii(self.config, points)
-        selection = select_obstacles(config, points, radii, guess.states[1:])
+        # What the selected points keep: R plus the chord depth of their spacing, so that
+        # the points between them keep R too (the check below is against every point).
+        constrained = obstacle_radii(
+            config, points, SELECTION_DEPTH_SHARE * config.obstacle_radius)
+        selection = select_obstacles(config, points, constrained, guess.states[1:])
         lane_weight = lane_weight_for(config, lane, points, limits, bend)
         fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend)
         self._bend = bend
@@ -196,7 +201,7 @@ class NmpcController:
         )
         if success and config.recheck_obstacles and self._violates(solution, points, radii):
             selection = select_obstacles(
-                config, points, radii, guess.states[1:], solution.states[1:]
+                config, points, constrained, guess.states[1:], solution.states[1:]
             )
             solution, status, success, more = self._call_solver(
                 solution, fixed, selection, limits, True

@@ -38,6 +38,14 @@ PARKED_OBSTACLE = (-50.0, 0.0)
 # Stand-in borders when the caller gives none: the keep-in constraint is then inactive.
 PARKED_BORDERS = Lane(Line(0.0, 1.0e3), Line(0.0, -1.0e3))
 ORIGIN_STATE_ROW = np.array([ORIGIN_STATE], dtype=float)
+# Least spacing between the points one stage constrains, as a share of the obstacle radius R
+# (5 cm at 0.3 m, the obstacle voxels' pitch): the slots spread over a box face instead of
+# stacking on one voxel column.
+SELECTION_SPACING_SHARE = 1.0 / 6.0
+# A circle that touches the gap between two constrained points 2 s apart reaches s^2 / (2 R)
+# past R toward the points in it (the chord's depth): the constrained points keep R plus
+# that depth, so every point of a sampled face keeps R (R / 72, 4 mm at 0.3 m).
+SELECTION_DEPTH_SHARE = SELECTION_SPACING_SHARE**2 / 2.0
 # The lane parameter: both lines' slope and intercept, then the bend c they share.
 LANE_SIZE = 5
 
@@ -472,14 +480,16 @@ def footprint_distances(config: NmpcConfig, states: np.ndarray, points: np.ndarr
     return distances.reshape(len(states), config.footprint_circles, -1).min(axis=1)
 
 
-def obstacle_radii(config: NmpcConfig, points: np.ndarray) -> np.ndarray:
-    """Squared clearance per point: rho^2, or the current distance^2 if already inside it.
+def obstacle_radii(config: NmpcConfig, points: np.ndarray, depth: float = 0.0) -> np.ndarray:
+    """Squared clearance per point: (rho + depth)^2, or the current distance^2 if already
+    inside it.
 
     A point already closer than the obstacle radius (a plant brushing the side) would make
     every plan infeasible with the paper's constraint; "get no closer" keeps the rover able
-    to move away from it instead of stopping for good.
+    to move away from it instead of stopping for good. depth: the extra clearance a
+    constrained point keeps for the unconstrained ones beside it (SELECTION_DEPTH_SHARE).
     """
-    radius_squared = config.obstacle_radius**2
+    radius_squared = (config.obstacle_radius + depth) ** 2
     if not len(points):
         return np.zeros(0)
     current = np.min(squared_distances(circle_centres(ORIGIN_STATE_ROW, config.circle_offsets),
@@ -510,10 +520,39 @@ def select_obstacles(config: NmpcConfig, points: np.ndarray, radii: np.ndarray,
     if other_states is not None:
         distances = np.minimum(distances, footprint_distances(config, other_states, points))
     count = min(slots, len(points))
-    nearest = np.argpartition(distances, count - 1, axis=1)[:, :count]
+    nearest = spread_nearest(distances, points, count,
+                             SELECTION_SPACING_SHARE * config.obstacle_radius)
     # Order slots by distance so the shifted duals of slot j meet a similar point.
     order = np.take_along_axis(distances, nearest, axis=1).argsort(axis=1)
     nearest = np.take_along_axis(nearest, order, axis=1)
     parameters[:, :count, 0:2] = points[nearest]
     parameters[:, :count, 2] = radii[nearest]
     return parameters.ravel()
+
+
+def spread_nearest(distances: np.ndarray, points: np.ndarray, count: int, spacing: float
+                   ) -> np.ndarray:
+    """(S, count) point indices per stage: nearest first, each further than `spacing` from
+    those the stage already holds while such points remain, then the nearest left.
+
+    The K plain nearest points of a box face are a few centimetres apart (a voxel column
+    gives the same x, y at every height): a plan then clears them by sliding beside them
+    into the unselected rest of the face, the recheck finds it inside the box, and the step
+    ends in a stop, every step, so the rover stands before an obstacle it has room to
+    approach. Spread over the face, the K slots bound the whole of it.
+    """
+    stages = distances.shape[0]
+    rows = np.arange(stages)
+    left = np.array(distances, dtype=float)
+    open_ = np.ones_like(left, dtype=bool)
+    chosen = np.empty((stages, count), dtype=int)
+    for slot in range(count):
+        pick = np.argmin(np.where(open_, left, np.inf), axis=1)
+        closed = ~open_[rows, pick]
+        if np.any(closed):  # no point beyond the spacing left: the nearest not yet chosen
+            pick[closed] = np.argmin(left[closed], axis=1)
+        chosen[:, slot] = pick
+        left[rows, pick] = np.inf
+        offsets = points[None, :, :] - points[pick][:, None, :]
+        open_ &= np.einsum("ijk,ijk->ij", offsets, offsets) > spacing * spacing
+    return chosen

@@ -13,6 +13,7 @@ from vineyard_nav.core.nmpc_problem import (
     SELECTION_SPACING_SHARE,
     footprint_distances,
     obstacle_radii,
+    reachable_points,
     select_obstacles,
     spread_nearest,
 )
@@ -89,3 +90,12 @@ def test_rover_at_rest_before_a_crate_at_a_row_end_drives_up_to_it(ahead):
         assert distance >= radius - 1e-3
     # It stops before the crate: no plan passes it inside the row.
     assert trajectory[-1, 0] < ahead
+
+
+def test_reachable_points_keep_each_column_once_and_in_order():
+    points = np.vstack([crate_face(3.1), [[40.0, 0.0]]])
+    reachable = reachable_points(FAST, points, FAST.limits)
+    assert len(reachable) == len(points[:-1]) // 6
+    assert len(np.unique(reachable, axis=0)) == len(reachable)
+    assert np.array_equal(reachable, points[:-1:6])
+

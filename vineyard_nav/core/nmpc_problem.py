@@ -421,12 +421,16 @@ def horizon_reach(config: NmpcConfig, limits: VelocityLimits) -> float:
 
 def reachable_points(config: NmpcConfig, points: np.ndarray, limits: VelocityLimits
                      ) -> np.ndarray:
-    """(M, 2) points without those no plan can come near (only in our selective setup)."""
+    """(M, 2) points without those no plan can come near, each x, y once (only in our
+    selective setup): a voxel column arrives as one point per height, and every copy
+    costs the selection and the checks against every point without constraining more."""
     points = points.reshape(-1, 2).astype(float)
     if not config.select_obstacles or not len(points):
         return points
     reach = horizon_reach(config, limits)
-    return points[np.einsum("ij,ij->i", points, points) <= reach**2]
+    near = points[np.einsum("ij,ij->i", points, points) <= reach**2]
+    _, first = np.unique(near, axis=0, return_index=True)
+    return near[np.sort(first)]
 
 
 def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,

@@ -33,6 +33,7 @@ from vineyard_nav.core.nmpc_config import (
     NmpcResult,
     VelocityLimits,
 )
+from vineyard_nav.core.nmpc_passage import find_passage
 from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
 from vineyard_nav.core.nmpc_problem import (
     PARKED_OBSTACLE,
@@ -140,7 +141,14 @@ class NmpcController:
         previous_plan, self._plan = self._plan, None
         try:
             self._plan = shifted_plan(previous_plan, applied, elapsed, self.config)
-            result = self._solve(lane, row_borders, points, applied, limits, bend)
+            # No plan swerves past a cluster the rover does not fit beside: it stops in
+            # front of it (waits for a worker to step aside, for the operator at a crate).
+            passage = find_passage(self.config, points, row_borders, bend)
+            constrained = points if not passage.blocked else np.vstack((points, passage.wall))
+            result = self._solve(lane, row_borders, constrained, applied, limits, bend,
+                                 lane_points=points)
+            if passage.blocked:
+                result = replace(result, status=f"{passage.status()}; {result.status}")
         except Exception as error:  # never raise into the control loop
             result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
         return self._finish(result, limits, started)
@@ -180,8 +188,13 @@ class NmpcController:
                 return INVALID_ELAPSED
         return None
 
-    def _solve(self, lane, row_borders, points, applied, limits, bend: float) -> NmpcResult:
-        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
+    def _solve(self, lane, row_borders, points, applied, limits, bend: float,
+               lane_points: np.ndarray | None = None) -> NmpcResult:
+        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point.
+
+        lane_points: the points that decide K_lane (default: `points`); a stop line added
+        for a blocked lane is no reason to leave the lane centre.
+        """
         config = self.config
         warm = self._plan is not None and config.warm_start
         guess = self._plan if warm else self._previous_solution
@@ -193,7 +206,8 @@ class NmpcController:
         constrained = obstacle_radii(
             config, points, SELECTION_DEPTH_SHARE * config.obstacle_radius)
         selection = select_obstacles(config, points, constrained, guess.states[1:])
-        lane_weight = lane_weight_for(config, lane, points, limits, bend)
+        lane_weight = lane_weight_for(config, lane, points if lane_points is None
+                                      else lane_points, limits, bend)
         fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend)
         self._bend = bend
         solution, status, success, iterations = self._call_solver(
@@ -210,6 +224,11 @@ class NmpcController:
             if success and self._violates(solution, points, radii):
                 success, status = False, OBSTACLE_VIOLATION
         if not success:
+            if guess is self._previous_solution:
+                # A start from the last optimum that failed fails again from rest at every
+                # step (a plan through a worker who has since stepped in front of it): the
+                # next one starts cold.
+                self._previous_solution = None
             capped = self._capped_iterate(solution, status, points, radii, row_borders)
             if capped is not None:
                 self._plan = capped

@@ -61,7 +61,12 @@ def border_clearance(line: Line, bend: float, points: np.ndarray, left: bool) ->
 
 
 def representatives(points: np.ndarray, cell: float) -> np.ndarray:
-    """One point per square cell of side `cell`, in the given order."""
+    """One point per square cell of side `cell`, in the given order.
+
+    Representatives are real points, so two of them closer than 2 rho are a true link and
+    one within R + rho of a border truly reaches its band: the reduction can miss a chain
+    (erring toward the plain NMPC), never invent one.
+    """
     if not len(points):
         return points
     _, first = np.unique(np.floor(points / cell).astype(np.int64), axis=0, return_index=True)

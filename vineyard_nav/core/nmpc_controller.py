@@ -33,9 +33,9 @@ from vineyard_nav.core.nmpc_config import (
     NmpcResult,
     VelocityLimits,
 )
-from vineyard_nav.core.nmpc_passage import find_passage
 from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
 from vineyard_nav.core.nmpc_problem import (
+    NO_TRAVEL_TARGET,
     PARKED_OBSTACLE,
     SELECTION_DEPTH_SHARE,
     build_problem,
@@ -47,6 +47,7 @@ from vineyard_nav.core.nmpc_problem import (
     select_obstacles,
     squared_distances,
 )
+from vineyard_nav.core.passage_memory import PassageMemory
 from vineyard_nav.core.pose import heading_of
 from vineyard_nav.core.unicycle import CONTROL_SIZE
 
@@ -72,10 +73,14 @@ class NmpcController:
         self._standstill_solver = problem.standstill_solver
         self.cap_hits = 0  # solves cut by the wall-time or iteration cap
         self.degraded_solves = 0  # of those, answered by the retry with fewer points
+        # A blocked lane outlives reset(): a frame without a row or a realignment by
+        # another controller is no evidence that the obstacle across it has gone.
+        self.passage_memory = PassageMemory(self.config)
         self.reset()
         if self.config.warm_up:
             self._warm_up()
             self.cap_hits = self.degraded_solves = 0
+            self.passage_memory.forget()
 
     def _warm_up(self) -> None:
         """Solve once on a typical row so that the first real step is not the slow one."""
@@ -89,7 +94,8 @@ class NmpcController:
     # ------------------------------------------------------------------ public API
 
     def reset(self) -> None:
-        """Forget the warm start and the fallback plan (e.g. after another controller drove)."""
+        """Forget the warm start and the fallback plan (e.g. after another controller drove);
+        the passage memory stays (passage_memory.forget() drops it)."""
         self._plan: Plan | None = None
         self._previous_solution: Plan | None = None
         self._last_command = (0.0, 0.0)
@@ -143,10 +149,11 @@ class NmpcController:
             self._plan = shifted_plan(previous_plan, applied, elapsed, self.config)
             # No plan swerves past a cluster the rover does not fit beside: it stops in
             # front of it (waits for a worker to step aside, for the operator at a crate).
-            passage = find_passage(self.config, points, row_borders, bend)
+            passage = self.passage_memory.update(points, given.reshape(-1, 2), row_borders,
+                                                 bend, applied, elapsed)
             constrained = points if not passage.blocked else np.vstack((points, passage.wall))
             result = self._solve(lane, row_borders, constrained, applied, limits, bend,
-                                 lane_points=points)
+                                 lane_points=points, travel_target=passage.target)
             if passage.blocked:
                 result = replace(result, status=f"{passage.status()}; {result.status}")
         except Exception as error:  # never raise into the control loop
@@ -189,11 +196,13 @@ class NmpcController:
         return None
 
     def _solve(self, lane, row_borders, points, applied, limits, bend: float,
-               lane_points: np.ndarray | None = None) -> NmpcResult:
+               lane_points: np.ndarray | None = None,
+               travel_target: float = math.inf) -> NmpcResult:
         """Solve from the shifted plan (or a cold guess); re-solve once on a missed point.
 
         lane_points: the points that decide K_lane (default: `points`); a stop line added
-        for a blocked lane is no reason to leave the lane centre.
+        for a blocked lane is no reason to leave the lane centre. travel_target: where the
+        travel reward stops growing [m along the lane] (before a blocked lane's stop line).
         """
         config = self.config
         warm = self._plan is not None and config.warm_start
@@ -208,7 +217,8 @@ class NmpcController:
         selection = select_obstacles(config, points, constrained, guess.states[1:])
         lane_weight = lane_weight_for(config, lane, points if lane_points is None
                                       else lane_points, limits, bend)
-        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend)
+        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend,
+                                 min(travel_target, NO_TRAVEL_TARGET))
         self._bend = bend
         solution, status, success, iterations = self._call_solver(
             guess, fixed, selection, limits, warm

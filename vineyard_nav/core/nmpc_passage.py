@@ -15,6 +15,10 @@ of the next, reaches from the left band to the right one: no path of the centre 
 a chain (the rover needs R + rho between a point and a border, and 2 rho between two points).
 A blocked lane gets a line of points across the row in front of the chain, so the optimum
 is to drive up to it and stop, not to swerve past.
+
+The test is judged in the lane's frame (along the middle line and across it), not along the
+rover's heading: a rover turned on the spot at a ragged row end still has the same chain
+ahead of it and the same stop line across the lane.
 """
 
 from __future__ import annotations
@@ -36,6 +40,9 @@ REPRESENTATIVE_SHARE = 0.25
 # Spacing of the stop line's points as a share of rho: the obstacle selection's spacing
 # (nmpc_problem.SELECTION_SPACING_SHARE), so that the constrained ones bound the whole line.
 WALL_SPACING_SHARE = 1.0 / 6.0
+# How far short of touching the stop line [m] the NMPC's travel target ends: the plan comes
+# to rest there instead of pressing its last state onto the stop line's constraints.
+STOP_SHORT = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,10 +54,42 @@ class Passage:
     room: float = math.inf  # widest gap beside that chain to a raw border [m]
     needed: float = 0.0  # R + rho [m]
     wall: np.ndarray | None = None  # (W, 2) stop-line points in front of the chain
+    chain: np.ndarray | None = None  # (C, 2) the blocking chain's representative points
+    target: float = math.inf  # travel along the lane [m] the plan stops at (inf: none)
 
     def status(self) -> str:
         return (f"{NO_PASSAGE}: obstacle at {self.depth:.2f} m leaves {self.room:.2f} m of "
                 f"the lane, the rover needs {self.needed:.2f} m")
+
+
+@dataclass(frozen=True, slots=True)
+class LaneFrame:
+    """The lane's own axes in the rover frame: `along` the middle line of the raw borders
+    from the rover's foot on it (`origin`), `across` to the left of it."""
+
+    origin: np.ndarray  # (2,)
+    along: np.ndarray  # (2,) unit
+    across: np.ndarray  # (2,) unit
+
+    @classmethod
+    def of(cls, borders: Lane) -> LaneFrame:
+        middle = borders.middle
+        norm = math.hypot(1.0, middle.slope)
+        along = np.array([1.0, middle.slope]) / norm
+        across = np.array([-middle.slope, 1.0]) / norm
+        # The foot of the perpendicular from the rover (the origin) onto the middle line.
+        return cls(across * (middle.intercept / norm), along, across)
+
+    def to_lane(self, points: np.ndarray) -> np.ndarray:
+        """(M, 2) rover-frame points as (along, across) coordinates."""
+        shifted = np.asarray(points, dtype=float).reshape(-1, 2) - self.origin
+        return np.column_stack((shifted @ self.along, shifted @ self.across))
+
+    def to_rover(self, lane_points: np.ndarray) -> np.ndarray:
+        """(M, 2) (along, across) coordinates as rover-frame points."""
+        lane_points = np.asarray(lane_points, dtype=float).reshape(-1, 2)
+        return (self.origin + lane_points[:, :1] * self.along
+                + lane_points[:, 1:2] * self.across)
 
 
 def border_clearance(line: Line, bend: float, points: np.ndarray, left: bool) -> np.ndarray:
@@ -98,8 +137,10 @@ def find_passage(config: NmpcConfig, points: np.ndarray, row_borders: Lane | Non
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     if row_borders is None or not len(points):
         return Passage(False, needed=needed)
-    # A chain beside or behind the footprint is one the rover is already in or past.
-    ahead = points[points[:, 0] > max(config.circle_offsets)]
+    # A chain beside or behind the footprint (along the lane) is one the rover is already
+    # in or past.
+    frame = LaneFrame.of(row_borders)
+    ahead = points[frame.to_lane(points)[:, 0] > max(config.circle_offsets)]
     left = border_clearance(row_borders.left, bend, ahead, True)
     right = border_clearance(row_borders.right, bend, ahead, False)
     # A point more than rho outside a border links only points that reach that border's
@@ -122,20 +163,26 @@ def find_passage(config: NmpcConfig, points: np.ndarray, row_borders: Lane | Non
     # to a chain but do not tell where the rover must stop); the nearest chain counts.
     inside = blocking & (left >= margin) & (right >= margin)
     chosen = inside if np.any(inside) else blocking
-    nearest = int(np.flatnonzero(chosen)[np.argmin(ahead[chosen, 0])])
+    along = frame.to_lane(ahead)[:, 0]
+    nearest = int(np.flatnonzero(chosen)[np.argmin(along[chosen])])
     chain = chosen & (labels == labels[nearest])
-    depth = float(ahead[nearest, 0])
+    depth = float(along[nearest])
     room = float(max(left[chain].min(), right[chain].min(), 0.0))
-    return Passage(True, depth, room, needed, stop_line(row_borders, bend, depth, radius))
+    wall = stop_line(row_borders, bend, frame, depth, radius)
+    target = max(depth - radius - max(config.circle_offsets) - STOP_SHORT, 0.0)
+    return Passage(True, depth, room, needed, wall,
+                   ahead[blocking & (labels == labels[nearest])], target)
 
 
-def stop_line(borders: Lane, bend: float, depth: float, radius: float) -> np.ndarray:
-    """(W, 2) points across the row at x = depth, from one raw border to the other: passing
-    them needs the centre rho outside a border, which the keep-in penalty never pays for."""
-    curve = bend * depth * depth
-    top = borders.left.y_at(depth) + curve
-    bottom = borders.right.y_at(depth) + curve
+def stop_line(borders: Lane, bend: float, frame: LaneFrame, depth: float,
+              radius: float) -> np.ndarray:
+    """(W, 2) points across the lane `depth` metres along it, from one raw border to the
+    other: passing them needs the centre rho outside a border, which the keep-in penalty
+    never pays for."""
+    foot = frame.to_rover(np.array([[depth, 0.0]]))
+    left = float(border_clearance(borders.left, bend, foot, True)[0])
+    right = float(border_clearance(borders.right, bend, foot, False)[0])
     spacing = WALL_SPACING_SHARE * radius
-    count = max(2, math.ceil(abs(top - bottom) / spacing) + 1)
-    lateral = np.linspace(bottom, top, count)
-    return np.column_stack((np.full(count, depth), lateral))
+    count = max(2, math.ceil(abs(left + right) / spacing) + 1)
+    lateral = np.linspace(-right, left, count)
+    return foot + lateral[:, None] * frame.across

@@ -4,7 +4,7 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 
     minimise   sum_k [ K_lane C_lane(x_k+1) + K_orient C_align(x_k+1)     (Lagrange term)
                        + du_k^T diag(r_v, r_omega) du_k + P s_k+1 ]       (r-term, keep-in slack)
-               - K_travel travel(x_N)                                     (Meyer term)
+               - K_travel min(travel(x_N), L)                             (Meyer term)
     subject to x_k+1 = F(x_k, u_k)  (RK4 of the quaternion unicycle), u_k within the limits,
                |c_j(x_k+1) - o_i|^2 >= rho_i^2 for every footprint circle j and selected point i,
                R inside both raw row borders, up to the slack s_k+1 >= 0.
@@ -12,6 +12,11 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 Multiple shooting keeps every constraint stage-local. All per-step data (lane and border
 lines, the row's bend, K_lane, the previous command, the selected obstacle points and their
 radii) enter as parameters and the limits as bounds, so one build serves every step.
+
+The travel reward saturates (smoothly) at a travel target L along the lane: far away unless
+the lane ahead is blocked (core.nmpc_passage), where L stops the footprint short of the
+stop line. An unbounded reward pressed the plan's last state onto the stop line's hard
+constraints, and the solves ran into their iteration cap while the rover braked.
 
 On a curved row the lane and border lines are the tangents of parabolas y = b + a x + c x^2
 sharing the bend c (rows are planted parallel), and every stage evaluates them at its own
@@ -46,8 +51,14 @@ SELECTION_SPACING_SHARE = 1.0 / 6.0
 # past R toward the points in it (the chord's depth): the constrained points keep R plus
 # that depth, so every point of a sampled face keeps R (R / 72, 4 mm at 0.3 m).
 SELECTION_DEPTH_SHARE = SELECTION_SPACING_SHARE**2 / 2.0
-# The lane parameter: both lines' slope and intercept, then the bend c they share.
-LANE_SIZE = 5
+# The lane parameter: both lines' slope and intercept, the bend c they share, then the
+# travel target L [m along the lane].
+LANE_SIZE = 6
+# L of a lane that is not blocked: beyond any horizon, so the reward never saturates.
+NO_TRAVEL_TARGET = 1.0e3
+# Width [m] of the smooth minimum's knee: min(t, L) is within TRAVEL_KNEE / 2 of the
+# smooth one, and its slope is 1/2 at L.
+TRAVEL_KNEE = 0.05
 
 
 # ------------------------------------------------------------------ the paper's cost terms
@@ -98,6 +109,11 @@ def travel(state, lane):
     return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
 
 
+def saturated(distance, target):
+    """A smooth min(distance, target): the reward for travel stops growing at the target."""
+    return 0.5 * (distance + target - ca.sqrt((distance - target) ** 2 + TRAVEL_KNEE**2))
+
+
 def keep_in_margins(state, borders, margin: float, bend=0.0):
     """Signed clearances to the (bent) row borders shifted inward by R (>= 0 means inside)."""
     curve, turn = bend * state[0] ** 2, 2.0 * bend * state[0]
@@ -132,7 +148,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
     borders = ca.SX.sym("borders", 4)
     obstacles = ca.SX.sym("obstacles", 3 * slots)
     lane_weight = ca.SX.sym("lane_weight")
-    lines, bend = lane[0:4], lane[4]
+    lines, bend, target = lane[0:4], lane[4], lane[5]
 
     change = control - before
     tracking = lane_weight * lane_cost(
@@ -160,7 +176,8 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
         ca.Function("stage_constraints", [state, slack, obstacles, borders, lane],
                     [constraints]),
         discrete_model(config.time_step, config.rk4_substeps),
-        ca.Function("travel", [state, lane], [-config.travel_weight * travel(state, lines)]),
+        ca.Function("travel", [state, lane],
+                    [-config.travel_weight * saturated(travel(state, lines), target)]),
     )
 
 
@@ -394,14 +411,15 @@ def build_problem(config: NmpcConfig) -> NmpcProblem:
 # ------------------------------------------------------------------ per-step parameters
 
 def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
-                     applied, bend: float = 0.0) -> np.ndarray:
-    """Lane lines and the bend, border lines, K_lane and the previous command (the tail: the
-    FATROP layout's initial p_0 is read from there), in the order build_problem declares
-    them."""
+                     applied, bend: float = 0.0,
+                     travel_target: float = NO_TRAVEL_TARGET) -> np.ndarray:
+    """Lane lines, the bend and the travel target, border lines, K_lane and the previous
+    command (the tail: the FATROP layout's initial p_0 is read from there), in the order
+    build_problem declares them."""
     borders = row_borders or PARKED_BORDERS
     return np.concatenate([
         np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept,
-                  bend]),
+                  bend, travel_target]),
         np.array([borders.left.slope, borders.left.intercept, borders.right.slope,
                   borders.right.intercept]),
         [lane_weight],

@@ -9,7 +9,7 @@ from corridor_loop import StraightCorridor, move, world_to_rover
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin, lane_for_mode
 from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, VelocityLimits
 from vineyard_nav.core.nmpc_controller import NmpcController
-from vineyard_nav.core.nmpc_passage import NO_PASSAGE, find_passage
+from vineyard_nav.core.nmpc_passage import NO_PASSAGE, STOP_SHORT, find_passage
 
 # The Jackal at 1.0 m/s as config/jackal.yaml and config/jackal_fast.yaml set it up.
 FAST = NmpcConfig(horizon=32, limits=VelocityLimits(0.0, 1.0, 0.5), obstacle_clearance=0.28,
@@ -125,6 +125,21 @@ def test_a_worker_stepping_into_a_narrow_lane_is_stopped_for_not_swerved_around(
     stopped = min(index for index, result in enumerate(results)
                   if result.status.startswith(NO_PASSAGE))
     assert poses[-1, 0] > poses[stopped + 1, 0] + 0.5
+
+
+def test_before_a_crate_across_the_lane_the_rover_brakes_smoothly_short_of_the_stop_line():
+    """The travel reward ends STOP_SHORT before the stop line: from 1.0 m/s the speed falls
+    step after step to rest there, with converged solves. An unbounded reward pressed the
+    plan onto the line's constraints: the speed dropped to a quarter 2.8 m before the crate
+    and rose again."""
+    crate = block(4.0, 0.0, 0.45)
+    poses, results = drive(lambda time: crate, StraightCorridor(1.1), 100)
+    speeds = np.array([result.command[0] for result in results])
+    assert np.diff(speeds).max() < 0.02
+    touching = 4.0 - FAST.obstacle_radius - max(FAST.circle_offsets)
+    assert touching - 3.0 * STOP_SHORT < poses[-1, 0] < touching - 0.5 * STOP_SHORT
+    assert speeds[-1] < 0.05
+    assert all(result.fallback is FallbackKind.NONE for result in results)
 
 
 @pytest.mark.parametrize("name, corridor, box", [

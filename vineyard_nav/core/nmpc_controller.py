@@ -35,7 +35,6 @@ from vineyard_nav.core.nmpc_config import (
 )
 from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
 from vineyard_nav.core.nmpc_problem import (
-    NO_TRAVEL_TARGET,
     PARKED_OBSTACLE,
     SELECTION_DEPTH_SHARE,
     build_problem,
@@ -217,8 +216,7 @@ class NmpcController:
         selection = select_obstacles(config, points, constrained, guess.states[1:])
         lane_weight = lane_weight_for(config, lane, points if lane_points is None
                                       else lane_points, limits, bend)
-        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend,
-                                 min(travel_target, NO_TRAVEL_TARGET))
+        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend, travel_target)
         self._bend = bend
         solution, status, success, iterations = self._call_solver(
             guess, fixed, selection, limits, warm

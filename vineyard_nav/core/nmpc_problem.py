@@ -52,10 +52,10 @@ SELECTION_SPACING_SHARE = 1.0 / 6.0
 # that depth, so every point of a sampled face keeps R (R / 72, 4 mm at 0.3 m).
 SELECTION_DEPTH_SHARE = SELECTION_SPACING_SHARE**2 / 2.0
 # The lane parameter: both lines' slope and intercept, the bend c they share, then the
-# travel target L [m along the lane].
-LANE_SIZE = 6
-# L of a lane that is not blocked: beyond any horizon, so the reward never saturates.
-NO_TRAVEL_TARGET = 1.0e3
+# travel target L [m along the lane] and whether it applies (1) or not (0).
+LANE_SIZE = 7
+# L of a lane that is not blocked: the reward is the paper's, exactly (the switch is 0).
+NO_TRAVEL_TARGET = math.inf
 # Width [m] of the smooth minimum's knee: min(t, L) is within TRAVEL_KNEE / 2 of the
 # smooth one, and its slope is 1/2 at L.
 TRAVEL_KNEE = 0.05
@@ -109,9 +109,11 @@ def travel(state, lane):
     return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
 
 
-def saturated(distance, target):
-    """A smooth min(distance, target): the reward for travel stops growing at the target."""
-    return 0.5 * (distance + target - ca.sqrt((distance - target) ** 2 + TRAVEL_KNEE**2))
+def saturated(distance, target, switch):
+    """A smooth min(distance, target) where switch is 1, the distance itself where it is 0:
+    the reward for travel stops growing at the target."""
+    excess = 0.5 * (distance - target + ca.sqrt((distance - target) ** 2 + TRAVEL_KNEE**2))
+    return distance - switch * excess
 
 
 def keep_in_margins(state, borders, margin: float, bend=0.0):
@@ -148,7 +150,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
     borders = ca.SX.sym("borders", 4)
     obstacles = ca.SX.sym("obstacles", 3 * slots)
     lane_weight = ca.SX.sym("lane_weight")
-    lines, bend, target = lane[0:4], lane[4], lane[5]
+    lines, bend, target, switch = lane[0:4], lane[4], lane[5], lane[6]
 
     change = control - before
     tracking = lane_weight * lane_cost(
@@ -177,7 +179,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
                     [constraints]),
         discrete_model(config.time_step, config.rk4_substeps),
         ca.Function("travel", [state, lane],
-                    [-config.travel_weight * saturated(travel(state, lines), target)]),
+                    [-config.travel_weight * saturated(travel(state, lines), target, switch)]),
     )
 
 
@@ -419,7 +421,8 @@ def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
     borders = row_borders or PARKED_BORDERS
     return np.concatenate([
         np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept,
-                  bend, travel_target]),
+                  bend] + ([travel_target, 1.0] if math.isfinite(travel_target)
+                           else [0.0, 0.0])),
         np.array([borders.left.slope, borders.left.intercept, borders.right.slope,
                   borders.right.intercept]),
         [lane_weight],

@@ -139,3 +139,17 @@ def test_a_reset_on_a_frame_without_a_row_keeps_the_lane_blocked(controller):
         result.trajectory[:, 1] * math.sin(turned[2])
     assert forward.max() < 2.0 - reach + 0.02
     controller.passage_memory.forget()
+
+
+def test_a_box_seen_in_full_that_leaves_room_reopens_the_lane_at_once():
+    """A box at the side of the row whose chain with a canopy leaf lasted one frame: once the
+    frames show the box whole and room beside it, the rover passes (it used to stop for it
+    at 1.0 m/s in obstacle_in_row while the box stayed in view)."""
+    memory = PassageMemory(FAST)
+    box = crate(2.0, 0.3, 0.3)
+    leaf = np.array([[2.0, 0.0], [2.1, -0.2], [2.2, -0.4]])
+    borders, points = view((0.0, 0.0, 0.0), np.vstack((box, leaf)))
+    assert memory.update(points, points, borders, 0.0, (0.0, 0.0), STEP).blocked
+    borders, points = view((0.0, 0.0, 0.0), box)
+    assert not memory.update(points, points, borders, 0.0, (0.0, 0.0), STEP).blocked
+    assert not memory.holding

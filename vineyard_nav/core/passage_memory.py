@@ -43,6 +43,10 @@ CLEAR_AFTER = 1.5
 # that the row detector's obstacle range ends before it.
 VIEW_HALF_ANGLE = math.radians(35.0)
 VIEW_RANGE = (0.6, 4.0)
+# A remembered point with a step's point this near [m] (two voxels) is seen again; once
+# this share of those in view is, the step's own points judge the lane.
+SEEN_REACH = 0.1
+SEEN_SHARE = 0.75
 # A chain farther than this from the rover [m] is not the one in front of it any more.
 FORGET_DISTANCE = 5.0
 
@@ -58,6 +62,7 @@ class PassageMemory:
         self.chain = np.zeros((0, 2))  # (along, across) [m]
         self.empty_for = 0.0  # seconds of steps that saw the remembered place empty
         self._along: np.ndarray | None = None  # the lane direction at the last step
+        self._seen_open = False  # the last step saw the remembered chain leave a passage
 
     @property
     def holding(self) -> bool:
@@ -89,7 +94,7 @@ class PassageMemory:
             return seen
         remembered = frame.to_rover(self.chain)
         self._weigh(remembered, np.asarray(observed, dtype=float).reshape(-1, 2), elapsed)
-        if not self.holding:
+        if not self.holding or self._seen_open:
             return seen
         return find_passage(self.config, np.vstack((points, remembered)), row_borders, bend)
 
@@ -114,10 +119,18 @@ class PassageMemory:
                    & (distance <= VIEW_RANGE[1]))
         if len(observed):
             gaps = np.linalg.norm(remembered[:, None, :] - observed[None, :, :], axis=2)
-            occupied = gaps.min(axis=1) < self.config.obstacle_radius
+            occupied = gaps.min(axis=1) < SEEN_REACH
         else:
             occupied = np.zeros(len(remembered), dtype=bool)
-        if np.any(occupied):
+        # Nearly all of the remembered place in view seen again, and the step's own points leave
+        # a passage: the obstacle is in full view and the rover fits beside it (a box at the
+        # side of the row whose chain with the canopy lasted a frame). A few points seen is
+        # a detector losing the rest, and keeps the chain.
+        seen = np.count_nonzero(in_view)
+        self._seen_open = bool(seen and np.count_nonzero(occupied & in_view) >= SEEN_SHARE * seen)
+        if self._seen_open:
+            self.forget()
+        elif np.any(occupied):
             self.empty_for = 0.0
         elif np.any(in_view):
             self.empty_for += max(float(elapsed), 0.0)

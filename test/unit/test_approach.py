@@ -667,3 +667,56 @@ def test_config_validation_names_the_bad_field(field_name, value):
     config = dataclasses.replace(TargetApproachConfig(), **{field_name: value})
     with pytest.raises(ValueError, match=field_name):
         config.validate()
+
+
+# ------------------------------------------------------------------------ measured motion
+def _approach_on_a_slipping_drive(measured: bool, executed: float = 0.8) -> tuple[Rover, Box]:
+    """The wheels give `executed` of every command (soft ground, a guard that brakes, a
+    drive's acceleration limit): the commands over-count the motion, odometry does not."""
+    config = TargetApproachConfig()
+    approach = TargetApproach(config)
+    rover = Rover(x=0.0, y=0.2)
+    box = Box(3.0, -0.75)
+    rng = np.random.default_rng(7)
+    command = (ROW_SPEED, 0.0)
+    for step in range(int(40.0 / DT)):
+        before = (rover.x, rover.y, rover.heading)
+        rover.step((executed * command[0], executed * command[1]), DT)
+        local = rover_motion(before, rover)
+        detections = detect(rover, [box], rng) if step % CAMERA_EVERY == 0 else []
+        output = approach.update(step * DT, detections, command, DT,
+                                 measured_motion=local if measured else None)
+        command = output.command if output.active else (ROW_SPEED, 0.0)
+        if output.state is ApproachState.DONE:
+            break
+    return rover, box
+
+
+def rover_motion(before: tuple[float, float, float], rover: Rover) -> tuple[float, float, float]:
+    """The rover's pose now in its frame at `before`, what wheel odometry integrates."""
+    dx, dy = rover.x - before[0], rover.y - before[1]
+    cosine, sine = math.cos(before[2]), math.sin(before[2])
+    return (cosine * dx + sine * dy, -sine * dx + cosine * dy, rover.heading - before[2])
+
+
+def test_measured_motion_keeps_the_blind_stretch_true_where_the_commands_over_count_it():
+    config = TargetApproachConfig()
+    errors = {}
+    for measured in (False, True):
+        rover, box = _approach_on_a_slipping_drive(measured)
+        goal = (box.x, box.y + config.stand_off)
+        errors[measured] = math.hypot(rover.x - goal[0], rover.y - goal[1])
+    # The command model believes the rover came further than it did and stops short.
+    assert errors[False] > 0.08, errors
+    assert errors[True] <= 0.04, errors
+
+
+def test_non_finite_measured_motion_falls_back_to_the_command_model():
+    approach = TargetApproach(TargetApproachConfig())
+    box = Box(3.0, -0.75)
+    rover = Rover()
+    for step in range(10):
+        output = approach.update(step * DT, detect(rover, [box], np.random.default_rng(step)),
+                                 (ROW_SPEED, 0.0), DT,
+                                 measured_motion=(math.nan, 0.0, 0.0))
+        assert all(math.isfinite(value) for value in output.command)

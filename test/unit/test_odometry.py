@@ -71,3 +71,15 @@ def test_a_motion_history_integrates_each_command_until_the_next_and_counts_forw
     assert (x, y, theta) == pytest.approx((1.0, 1.0, 0.5 * math.pi), abs=1e-6)
     assert history.forward_distance(0.0, math.pi + 1.0) == pytest.approx(0.5 * math.pi)
     assert history.motion(-1.0, 0.0) == (0.0, 0.0, 0.0)  # nothing known before the first
+
+
+def test_the_command_delay_shifts_only_the_motion_from_the_commands():
+    """The wheels follow a command 0.1 s after it is sent; odometry measures the wheels."""
+    odometer = Odometer()
+    for step in range(101):
+        odometer.add_command(step / 50.0, 0.4 if step >= 50 else 0.0, 0.0)
+    # Commanded 0.4 m/s from t = 1.0: over [1.0, 1.5] the wheels ran from 1.1 only.
+    assert odometer.motion(1.0, 1.5)[0] == pytest.approx(0.2, abs=1e-6)
+    assert odometer.motion(1.0, 1.5, command_delay=0.1)[0] == pytest.approx(0.16, abs=1e-6)
+    driven(odometer, odometry_speed=0.3, commanded=0.4)
+    assert odometer.motion(1.0, 1.5, command_delay=0.1)[0] == pytest.approx(0.15, abs=1e-6)

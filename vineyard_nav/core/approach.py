@@ -59,7 +59,14 @@ from vineyard_nav.core.approach_geometry import (
     usable_corridor,
 )
 from vineyard_nav.core.geometry import Lane
-from vineyard_nav.core.pose import ORIGIN_POSE, clamp, integrate_pose, point_to_frame, wrap_angle
+from vineyard_nav.core.pose import (
+    ORIGIN_POSE,
+    Pose,
+    clamp,
+    integrate_pose,
+    point_to_frame,
+    wrap_angle,
+)
 from vineyard_nav.core.targets import TargetDetection
 
 
@@ -129,6 +136,7 @@ class TargetApproach:
         dt: float | None = None,
         lane: Lane | None = None,
         corridor: RowCorridor | None = None,
+        measured_motion: Pose | None = None,
     ) -> ApproachOutput:
         """Advance by one control period.
 
@@ -139,11 +147,14 @@ class TargetApproach:
         a frame twice would count it twice. lane, when the row detector has one, aligns the
         stop heading with the row. corridor is a new row view, in the current rover frame;
         pass it once per camera frame (None in between): it is dead-reckoned until the next.
+        measured_motion, when odometry measured it, is the rover's pose now in its frame at
+        the previous update: it replaces the command model, which cannot know how a guard
+        stop, a twist_mux lock or the drive's acceleration limit changed the motion.
         """
         now = self._sanitised_time(now)
         elapsed = self._elapsed(now, dt)
         applied = command_pair(applied_command)
-        self._dead_reckon(self._executed(now, applied), elapsed)
+        self._dead_reckon(self._executed(now, applied), elapsed, measured_motion)
         fresh_view = self._accept_corridor(corridor, now)
         if lane is not None and lane.is_finite() and self._track is not None:
             self._align_with_lane(lane)
@@ -353,22 +364,29 @@ class TargetApproach:
         return history[0][1] if history[0][0] >= executed_at or len(history) == 1 else (
             history[1][1])
 
-    def _dead_reckon(self, applied_command: Sequence[float], elapsed: float) -> None:
+    def _dead_reckon(self, applied_command: Sequence[float], elapsed: float,
+                     measured_motion: Pose | None = None) -> None:
         """Move everything remembered into the new rover frame.
 
-        The applied command is passed through a first-order actuator model: a rover that is
-        told to stop keeps rolling for about one time constant, and ignoring that is a few
-        centimetres of error over the blind stretch.
+        Without a measured motion, the applied command is passed through a first-order
+        actuator model: a rover that is told to stop keeps rolling for about one time
+        constant, and ignoring that is a few centimetres of error over the blind stretch.
         """
-        linear, angular = command_pair(applied_command)
-        time_constant = self.config.actuator_time_constant
-        blend = 1.0 if time_constant <= 0.0 else 1.0 - math.exp(-elapsed / time_constant)
-        previous = self._velocity
-        self._velocity = (previous[0] + blend * (linear - previous[0]),
-                          previous[1] + blend * (angular - previous[1]))
-        if elapsed <= 0.0:
-            return
-        motion = integrate_pose(ORIGIN_POSE, self._velocity[0], self._velocity[1], elapsed)
+        if measured_motion is not None and all(math.isfinite(v) for v in measured_motion):
+            motion = measured_motion
+            if elapsed > 0.0:
+                forward = math.copysign(math.hypot(motion[0], motion[1]), motion[0])
+                self._velocity = (forward / elapsed, motion[2] / elapsed)
+        else:
+            linear, angular = command_pair(applied_command)
+            time_constant = self.config.actuator_time_constant
+            blend = 1.0 if time_constant <= 0.0 else 1.0 - math.exp(-elapsed / time_constant)
+            previous = self._velocity
+            self._velocity = (previous[0] + blend * (linear - previous[0]),
+                              previous[1] + blend * (angular - previous[1]))
+            if elapsed <= 0.0:
+                return
+            motion = integrate_pose(ORIGIN_POSE, self._velocity[0], self._velocity[1], elapsed)
         distance = math.hypot(motion[0], motion[1])
         track = self._track
         if track is not None:

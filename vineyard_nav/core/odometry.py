@@ -150,11 +150,16 @@ class Odometer:
             return "odometry"
         return "commands"
 
-    def motion(self, start: float, end: float) -> Pose:
-        """Pose at `end` in the rover frame at `start`."""
+    def motion(self, start: float, end: float, command_delay: float = 0.0) -> Pose:
+        """Pose at `end` in the rover frame at `start`.
+
+        command_delay: the dead time from a command to the wheels [s]; the motion from the
+        commands is that of the ones sent that much earlier (odometry measures the wheels,
+        so it needs no shift).
+        """
         if self.source(start, end) == "odometry":
             return self._odometry.motion(start, end)
-        return self._commands.motion(start, end)
+        return self._commands.motion(start - command_delay, end - command_delay)
 
     def distance(self, start: float, end: float) -> float:
         """Path length driven forward from start to end [m] (reversing does not count)."""

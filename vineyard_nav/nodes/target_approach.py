@@ -1,8 +1,9 @@
 """target_approach: drive to a stop pose beside a detected target, hold, then hand back.
 
 Subscribes targets/detections (PointCloud2 from target_detector) and targets/point (any
-detector's PointStamped), supervisor/command (the applied command, for dead reckoning once
-the target leaves the camera's view), row/lane, row/borders and row/obstacles (joined by
+detector's PointStamped), odom_topic (the base's odometry, for dead reckoning once
+the target leaves the camera's view; supervisor/command, the applied command, while odometry
+is absent or stalled), row/lane, row/borders and row/obstacles (joined by
 stamp: the lane aligns the stop heading with the row, the borders and obstacle points place
 the stop pose in the row and constrain this node's own NMPC, which drives the approach) and
 supervisor/mission. Publishes approach/cmd_vel (TwistStamped), approach/state
@@ -32,14 +33,15 @@ from vineyard_nav.core.cloud_codec import structured_view
 from vineyard_nav.core.geometry import Lane
 from vineyard_nav.core.lane_tracking import lane_in_frame
 from vineyard_nav.core.nmpc_controller import NmpcController
-from vineyard_nav.core.odometry import MotionHistory
-from vineyard_nav.core.pose import point_to_frame, to_frame
+from vineyard_nav.core.pose import Pose, point_to_frame, to_frame
 from vineyard_nav.core.targets import TargetDetection
 from vineyard_nav.parameters import (
+    MOTION,
     ROBOT,
     build_config,
     dataclass_specs,
     footprint_specs,
+    odometer,
     planner_config,
 )
 from vineyard_nav.ros.messages import make_header, make_twist_stamped
@@ -50,18 +52,20 @@ from vineyard_nav.ros.node_tools import (
     latched_qos,
     run_node,
     stamp_seconds,
+    subscribe_odometry,
 )
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.row_inputs import RowFrame, subscribe_row_frames
 
 LIMITS = {"maximum_linear_speed": "max_linear_speed",
           "maximum_angular_speed": "max_angular_speed", "safety_margin": "safety_margin"}
-SPECS = (*ROBOT, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)), *footprint_specs())
+SPECS = (*ROBOT, *MOTION, *dataclass_specs(TargetApproachConfig, skip=set(LIMITS)),
+         *footprint_specs())
 APPROACH_MISSION = "traverse_and_approach"
 # A detector that publishes targets/detections also publishes its best one on targets/point;
 # while the detections are live [s], the point is the same target again and is ignored.
 POINT_SUPERSEDED_FOR = 1.0
-# Camera frames older than this [s] are dropped: the command history does not reach back.
+# Camera frames older than this [s] are dropped: the motion history does not reach back.
 MAXIMUM_INPUT_AGE = 1.0
 
 
@@ -116,7 +120,9 @@ class TargetApproachNode(GraphNode):
         self.pending: list[tuple[float, TargetDetection]] = []
         self.last_detections_time = -math.inf
         self.applied = (0.0, 0.0)
-        self.motion = MotionHistory()
+        self.odometer = odometer(self.parameters.values)
+        subscribe_odometry(self, self.parameters.values["odom_topic"], self.odometer)
+        self.last_tick: float | None = None
         self.row_frame: RowFrame | None = None
         self.new_row_frame = False
         self.logged_stop_poses: set[tuple[int | None, str]] = set()
@@ -154,7 +160,7 @@ class TargetApproachNode(GraphNode):
         applied = applied_command(self, message)
         if applied is not None:
             self.applied = applied[1:]
-            self.motion.add(*applied)
+            self.odometer.add_command(*applied)
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -165,18 +171,30 @@ class TargetApproachNode(GraphNode):
         self.new_row_frame = usable
 
     def _since(self, stamp: float, now: float) -> tuple[float, float, float] | None:
-        """The rover's motion from a camera stamp to now, from the commands it was sent;
-        None for a stamp too old (or from the future) to be moved.
+        """The rover's motion from a camera stamp to now, from odometry (or the commands it
+        was sent); None for a stamp too old (or from the future) to be moved.
 
         A frame is 100-300 ms old when it is used here; at 0.4 m/s, taking its target as
         where it is now put the stop pose 0.1-0.2 m beyond the target. The wheels follow a
-        command command_delay after it was sent, so the motion is that of the commands sent
-        that much earlier.
+        command command_delay after it was sent, so motion from the commands is that of the
+        ones sent that much earlier.
         """
         if not 0.0 <= now - stamp < MAXIMUM_INPUT_AGE:
             return None
-        delay = self.approach.config.command_delay
-        return self.motion.motion(stamp - delay, now - delay)
+        return self.odometer.motion(stamp, now, self.approach.config.command_delay)
+
+    def _measured_motion(self, now: float) -> Pose | None:
+        """The rover's motion since the last tick from odometry, or None when odometry does
+        not cover it (the approach then models it from the applied commands).
+
+        Integrating the commands drifts with every guard stop and start the drive's
+        acceleration limit shapes: 0.2 m short of the stop pose after a few dozen."""
+        previous, self.last_tick = self.last_tick, now
+        if previous is None or not 0.0 < now - previous < MAXIMUM_INPUT_AGE:
+            return None
+        if self.odometer.source(previous, now) != "odometry":
+            return None
+        return self.odometer.motion(previous, now)
 
     def _row_now(self, now: float) -> tuple[Lane | None, RowCorridor | None]:
         """The last row frame's lane (every tick) and corridor (once), moved to now."""
@@ -221,7 +239,8 @@ class TargetApproachNode(GraphNode):
         now = self._ros_now()
         lane, corridor = self._row_now(now)
         output = self.approach.update(time.monotonic(), self._detections_now(pending, now),
-                                      self.applied, lane=lane, corridor=corridor)
+                                      self.applied, lane=lane, corridor=corridor,
+                                      measured_motion=self._measured_motion(now))
         linear, angular = output.command
         if not (math.isfinite(linear) and math.isfinite(angular)):
             linear, angular = 0.0, 0.0

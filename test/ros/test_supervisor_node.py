@@ -45,14 +45,16 @@ class Rig:
         self.status = self.peer.create_publisher(String, "row/status", 10)
         self.borders = self.peer.create_publisher(PolygonStamped, "row/borders", 10)
         self.nmpc = self.peer.create_publisher(TwistStamped, "nmpc/cmd_vel", 10)
+        self.nmpc_status = self.peer.create_publisher(String, "nmpc/status", 10)
         self.estop = self.peer.create_publisher(Bool, "emergency_stop", 10)
         self.platform_estop = self.peer.create_publisher(Bool, "platform/emergency_stop", 10)
         self.camera = self.peer.create_publisher(PointCloud2, CAMERA_TOPIC, 10)
         self.points, self.rgb, _ = realistic_row_frame()
 
-    def drive(self, seconds: float, linear=0.3, angular=0.1, status="ok", camera=True):
+    def drive(self, seconds: float, linear=0.3, angular=0.1, status="ok", camera=True,
+              nmpc_status=None):
         """Row frames at 15 Hz: the camera's cloud (an open row ahead), the row detector's
-        status and borders, the NMPC's command."""
+        status and borders, the NMPC's command (and its state, when given)."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             now = self.peer.get_clock().now().to_msg()
@@ -63,6 +65,8 @@ class Rig:
             header = make_header("base_link", now)
             self.borders.publish(lane_to_polygon(STRAIGHT_ROW, header))
             self.nmpc.publish(make_twist_stamped(linear, angular, header))
+            if nmpc_status is not None:
+                self.nmpc_status.publish(String(data=nmpc_status))
             spin_until(self.executor, lambda: False, timeout=1 / 15)
 
     def call(self, service: str) -> Trigger.Response:
@@ -98,13 +102,24 @@ def test_forwards_clamped_nmpc_command_only_when_started(executor, ros_context):
 
 def test_without_a_camera_view_the_guard_sends_zero(executor, ros_context):
     """The row detector and NMPC still report a row, but the guard has no frame of its
-    own: never move without seeing."""
-    rig = Rig(executor, ros_context, autostart=True)
+    own: never move without seeing. Then, past the (shortened) row-end travel, the NMPC's
+    lost lane on nmpc/status is the row end: the coast drives on though the NMPC says stop;
+    and its no passage holds the rover though the row detector still reports a row."""
+    rig = Rig(executor, ros_context, autostart=True, end_of_row_min_travel=0.1)
     assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
+    assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/status") > 0)
     rig.drive(0.6, camera=False)
     assert rig.commands and all(c.linear.x == 0.0 for c in rig.commands)
     rig.drive(0.6)
     assert rig.commands[-1].linear.x > 0
+    assert rig.supervisor.state.travelled >= 0.1
+    rig.drive(0.5, linear=0.0, angular=0.0, nmpc_status="lane_lost")
+    assert spin_until(executor, lambda: "exit row" in rig.states, timeout=2.0)
+    rig.drive(0.3, linear=0.0, angular=0.0, nmpc_status="lane_lost")
+    assert rig.commands[-1].linear.x > 0 and rig.commands[-1].angular.z == 0.0
+    rig.drive(0.3, linear=0.0, angular=0.0, nmpc_status="no_passage")
+    assert spin_until(executor, lambda: rig.states[-1] == "no passage", timeout=2.0)
+    assert rig.commands[-1].linear.x == 0.0 and rig.commands[-1].angular.z == 0.0
 
 
 def test_an_empty_cloud_is_blind_and_stops_the_rover(executor, ros_context):

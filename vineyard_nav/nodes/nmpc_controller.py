@@ -2,8 +2,10 @@
 
 Subscribes row/lane, row/borders, row/obstacles (joined by stamp) and supervisor/command
 (what was really applied, for the input-rate term); publishes nmpc/cmd_vel
-(TwistStamped, stamped with the camera frame it answers), nmpc/path (nav_msgs/Path of the
-predicted trajectory) and diagnostics with solve-time statistics. No row, an unusable
+(TwistStamped, stamped with the camera frame it answers), nmpc/status (std_msgs/String, one
+of core.nmpc_status's states, with every answer: the supervisor turns a lost lane into the
+row end and holds at no passage), nmpc/path (nav_msgs/Path of the predicted trajectory) and
+diagnostics with solve-time statistics. No row, an unusable
 row frame or a row estimate older than lane_timeout gives a zero command. A camera faster
 than control_rate has frames skipped, not queued (core.control_pacing).
 """
@@ -17,10 +19,12 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
+from std_msgs.msg import String
 
 from vineyard_nav.core.control_pacing import ControlPacing
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
+from vineyard_nav.core.nmpc_status import NmpcState, result_state
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import (
     MOTION,
@@ -92,6 +96,8 @@ class NmpcControllerNode(GraphNode):
         self.command_publisher = self.create_publisher(TwistStamped, "nmpc/cmd_vel",
                                                        command_qos())
         self.path_publisher = self.create_publisher(Path, "nmpc/path", 1)
+        # Reliable, newest only, with every answer: the supervisor acts on the current one.
+        self.status_publisher = self.create_publisher(String, "nmpc/status", command_qos())
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         subscribe_row_frames(self, self._control)
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
@@ -138,6 +144,7 @@ class NmpcControllerNode(GraphNode):
             self.follower.reset(keep_tracks=True)
             self.pacing.reset()
             self._publish_command(0.0, 0.0, frame.stamp)
+            self._publish_status(result_state(None))
             return
         now = self._ros_now()
         if not self.pacing.admit(now):
@@ -159,6 +166,7 @@ class NmpcControllerNode(GraphNode):
                 throttle_duration_sec=2.0)
         linear, angular = result.command
         self._publish_command(linear, angular, frame.stamp)
+        self._publish_status(result_state(result))
         self.frame_delays.add((self._ros_now() - frame.stamp[0] - frame.stamp[1] * 1e-9) * 1e3)
         if self.path_publisher.get_subscription_count():
             self._publish_path(result, frame.stamp)
@@ -167,6 +175,9 @@ class NmpcControllerNode(GraphNode):
         header = make_header(self.parameters.values["base_frame"])
         header.stamp.sec, header.stamp.nanosec = stamp
         self.command_publisher.publish(make_twist_stamped(linear, angular, header))
+
+    def _publish_status(self, state: NmpcState) -> None:
+        self.status_publisher.publish(String(data=state.value))
 
     def _publish_path(self, result: NmpcResult, stamp: float) -> None:
         path = Path()
@@ -191,6 +202,7 @@ class NmpcControllerNode(GraphNode):
         self.pacing.reset()
         now = self.get_clock().now().to_msg()
         self._publish_command(0.0, 0.0, (now.sec, now.nanosec))
+        self._publish_status(NmpcState.NO_LANE)
 
     def _publish_diagnostics(self) -> None:
         median, p95 = self.solve_times.summary()

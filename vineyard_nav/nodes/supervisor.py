@@ -9,6 +9,11 @@ never fires while a mission runs. When no mission runs (idle, done, stopped, e-s
 sends a few zeros and then falls silent, so other cmd_vel publishers and twist_mux inputs
 take over.
 
+The NMPC's own state arrives on nmpc/status (std_msgs/String, core.nmpc_status): a lane its
+tracker lost after real travel in the row is the row end (the coast along the tracked row
+takes over, through the guard), and no passage (an obstacle across the lane) holds the rover
+at zero; a state older than input_timeout is unknown and changes nothing.
+
 A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end instead of
 ending there: the supervisor generates the turn's pivots and straight drives itself (source
 headland, like the coast out of the row) and sends them through the same clamp and guard;
@@ -48,6 +53,7 @@ from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import VelocityLimits
+from vineyard_nav.core.nmpc_status import parse_nmpc_state
 from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
 from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
@@ -224,6 +230,7 @@ class SupervisorNode(GraphNode):
                 lambda message, source=source: self._on_command(source, message),
                 command_qos())
         self.create_subscription(String, "row/status", self._on_row_status, command_qos())
+        self.create_subscription(String, "nmpc/status", self._on_nmpc_status, command_qos())
         self.create_subscription(PolygonStamped, "row/borders", self._on_borders, command_qos())
         self.create_subscription(TimeReference, "row/frame_arrival", self._on_frame_arrival,
                                  command_qos())
@@ -286,6 +293,14 @@ class SupervisorNode(GraphNode):
                                       throttle_duration_sec=5.0)
             status = RowStatus.INVALID_INPUT
         self.state.note_row_status(status, self._now())
+
+    def _on_nmpc_status(self, message: String) -> None:
+        """The NMPC's own state (core.nmpc_status); a value not understood is unknown."""
+        state = parse_nmpc_state(message.data)
+        if state is None:
+            self.get_logger().warning(f"unknown NMPC status '{message.data}': treated as "
+                                      "unknown", throttle_duration_sec=5.0)
+        self.state.note_nmpc_state(state, self._now())
 
     def _on_borders(self, message: PolygonStamped) -> None:
         """The row width at the rover (how far to coast out of the row) and the row's angle

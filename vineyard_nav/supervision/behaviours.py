@@ -9,6 +9,7 @@ from py_trees.common import Status
 
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.headland import HeadlandPhase
+from vineyard_nav.core.nmpc_status import NmpcState
 from vineyard_nav.supervision.coast import CoastState, coast_command, coast_reason
 from vineyard_nav.supervision.context import Decision, Mission, Source, SupervisorContext
 
@@ -62,12 +63,13 @@ class Drive(py_trees.behaviour.Behaviour):
 class ExitRow(py_trees.behaviour.Behaviour):
     """Coast along the tracked row through a lost view once the rover is well into the row.
 
-    After real travel an empty or lost view is a gap or the row end. The coast drives
-    straight at exit_speed while the rover faces along the row's direction of the last
-    trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short fits at a
-    ragged row end) pivots back onto it first, or stops when that direction is too old to
-    trust (supervision.coast). If the row comes back the NMPC resumes; after exit_distance
-    without it the row is done and the mission complete.
+    After real travel an empty or lost view is a gap or the row end, and so is a lane the
+    NMPC's tracker lost while the row detector still fits one (core.nmpc_status). The
+    coast drives straight at exit_speed while the rover faces along the row's direction of
+    the last trusted fit, dead-reckoned since; a rover turned off it (the NMPC's last short
+    fits at a ragged row end) pivots back onto it first, or stops when that direction is too
+    old to trust (supervision.coast). If the row comes back the NMPC resumes; after
+    exit_distance without it the row is done and the mission complete.
     """
 
     def __init__(self, context: SupervisorContext) -> None:
@@ -78,8 +80,13 @@ class ExitRow(py_trees.behaviour.Behaviour):
         context, config = self.context, self.context.config
         # A perpendicular structure ahead while still facing along the row is the headland
         # (end posts lined up across the view), not a misalignment.
-        lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
+        view_lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
             context.row_status is RowStatus.NEAR_PERPENDICULAR and context.facing_row())
+        # The NMPC's tracker lost the lane while the detector still fits one: at a ragged
+        # row end the detector's short fits are the next row seen through the gaps, which
+        # the tracker refused for its hold distance. After real travel that is the row end
+        # too (before it, the NMPC's stop stands).
+        lost = view_lost or context.nmpc_lane_lost()
         # A pivot back onto the row goes on through the ragged row end's short fits (which
         # turned the rover in the first place) until the rover faces along the tracked row:
         # handing it back to the NMPC mid-pivot drives it on toward the gap. A trusted fit
@@ -127,10 +134,23 @@ class ExitRow(py_trees.behaviour.Behaviour):
         context.coast_realigning = command.state is CoastState.REALIGNING
         reason = coast_reason(command, context.coast_started_off, since_fit,
                               context.row_status.value)
+        # One reason for the whole lane-lost coast, whatever the flickering row status says
+        # (the node logs each change of reason).
+        if (command.state is CoastState.COASTING and context.coast_start is not None
+                and context.nmpc_lane_lost()):
+            reason = (f"row end: the NMPC lost the lane after "
+                      f"{context.coast_start - context.row_start_travelled:.1f} m, coasting "
+                      "along the tracked row")
         source = Source.NONE if command.state is CoastState.STOPPED else Source.COAST
         context.note_command(Source.COAST, command.linear, command.angular, context.now)
         context.decision = Decision(self.name, source, reason)
         return Status.RUNNING
+
+
+def no_passage(context: SupervisorContext) -> bool:
+    """The NMPC sees an obstacle across the lane it does not fit past: nothing may drive
+    past it, neither a coast nor a recovery; the rover waits for the way to clear."""
+    return context.nmpc_state() is NmpcState.NO_PASSAGE
 
 
 class TurnInHeadland(py_trees.behaviour.Behaviour):

@@ -21,12 +21,14 @@ from vineyard_nav.core.headland import (
     TurnSide,
 )
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, tracker_consistency
+from vineyard_nav.core.nmpc_status import NmpcState
 from vineyard_nav.core.pose import Pose, wrap_angle
 from vineyard_nav.core.row_consistency import (
     ConsistencyLimits,
     heading_consistent,
 )
 from vineyard_nav.parameters import check_settings, setting
+from vineyard_nav.supervision.nmpc_watch import NmpcWatch
 
 
 class Mission(StrEnum):
@@ -249,6 +251,7 @@ class SupervisorContext:
     row_widths: list[float] = field(default_factory=list)  # this row's two-sided fits [m]
     turn_reports: list[TurnReport] = field(default_factory=list)
     headland_held_since: float | None = None  # when the guard began holding a turn's move
+    nmpc: NmpcWatch = field(default_factory=NmpcWatch)  # the NMPC's own state (nmpc/status)
 
     def __post_init__(self) -> None:
         self.headland = self.config.headland_turn()
@@ -257,6 +260,20 @@ class SupervisorContext:
         self.status_streak = self.status_streak + 1 if status is self.row_status else 1
         self.row_status = status
         self.row_status_time = now
+
+    def note_nmpc_state(self, state: NmpcState | None, now: float) -> None:
+        """One NMPC answer's state (core.nmpc_status); None for a value not understood."""
+        self.nmpc.note(state, now)
+
+    def nmpc_state(self) -> NmpcState | None:
+        """The NMPC's state, or None when unknown (none, or older than input_timeout)."""
+        return self.nmpc.current(self.now, self.config.input_timeout)
+
+    def nmpc_lane_lost(self) -> bool:
+        """The NMPC's tracker has lost the lane, confirmed over recovery_confirm_frames of its
+        answers (the same few frames that confirm a lost row before a recovery)."""
+        return self.nmpc.lane_lost(self.now, self.config.input_timeout,
+                                   self.config.recovery_confirm_frames)
 
     def note_row_heading(self, angle: float | None, evidence: float) -> None:
         """The row's middle line angle in the rover frame [rad] of a two-sided fit, fitted
@@ -398,6 +415,7 @@ class SupervisorContext:
         self.trusted_heading, self.trusted_heading_travelled = None, float("-inf")
         self.recovering = False
         self.status_streak = 0
+        self.nmpc.reset()  # the last lane's lost state says nothing of this one
         if self.turn_started is not None:
             self.turn_times.append((self.turn_started, self.now))
         self.turn_started = None
@@ -498,6 +516,7 @@ class SupervisorContext:
         self.turn_times, self.turn_started = [], None
         self.row_widths, self.turn_reports = [], []
         self.headland_held_since = None
+        self.nmpc.reset()
         self.headland.cancel()
 
     def _resume(self) -> None:

@@ -8,7 +8,9 @@
   |- mission failed     the headland turn did not find the next lane: stopped, reported
   |- sensor blind       the row detector's view is blind: hold until it sees again
   |- headland turn      between rows of a multi-row mission: exit, pivot, cross, enter
-  |- exit row           after travel, coast through a lost view; complete at the row end
+  |- no passage         the NMPC sees an obstacle across the lane: hold, never drive past it
+  |- exit row           after travel, coast through a lost view (or the NMPC's lost lane);
+  |                     complete at the row end
   |- recover alignment  fallback P-controller until aligned
   |- approach target    the target-approach controller while it works
   |- traverse row       the NMPC
@@ -28,6 +30,7 @@ from vineyard_nav.supervision.behaviours import (
     Recover,
     TurnInHeadland,
     approach_requested,
+    no_passage,
 )
 from vineyard_nav.supervision.context import Decision, Source, SupervisorContext
 
@@ -54,6 +57,9 @@ def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
         _guarded("sensor blind", context, lambda c: c.row_status is RowStatus.BLIND,
                  lambda c: "the sensor cannot see; holding until the view returns"),
         TurnInHeadland(context),
+        _guarded("no passage", context, no_passage,
+                 lambda c: "no passage: the NMPC sees an obstacle across the lane it does "
+                           "not fit past; waiting for the way ahead to clear"),
         ExitRow(context),
         Recover(context),
         py_trees.composites.Sequence("approach", memory=False, children=[

@@ -28,6 +28,7 @@ from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
+from vineyard_nav.core.nmpc_status import result_state
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.odometry import MotionHistory
@@ -60,6 +61,7 @@ from vineyard_nav.tools.evaluation.multirow import (
 
 TRUSTED = (RowStatus.OK, RowStatus.ONE_SIDE_MISSING)
 ENTRY_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
+LANE_LOST_COAST = "row end: the NMPC lost the lane"  # the supervisor's reason (ExitRow)
 
 
 @dataclass
@@ -205,6 +207,8 @@ class _Stack(_Pilot):
         self.guard_stamp: float | None = None
         self.guard_states: dict[str, int] = {}
         self.statuses: list[tuple[float, str]] = []  # (time, row status) of every frame
+        self.nmpc_states: dict[str, int] = {}  # answers per NMPC state (core.nmpc_status)
+        self.lane_lost_coast = 0  # supervisor ticks coasting on the NMPC's lost lane
         self.last_command_time: float | None = None
         self.row_index = 0
         self.rows = self.context.config.rows_to_traverse
@@ -278,17 +282,22 @@ class _Stack(_Pilot):
         if not status.has_lane:
             self.follower.reset(keep_tracks=True)
             self.context.note_command(Source.NMPC, 0.0, 0.0, now)
+            self.context.note_nmpc_state(result_state(None), now)  # as on nmpc/status
             return
         answer = self.follower.step(
             RowFrameInput(result.lane, borders, result.obstacle_points, stamp, seen), now)
         self.fallbacks += int(answer.used_fallback)
         self.solve_times.append(answer.solve_time)
         self.context.note_command(Source.NMPC, *answer.command, now)
+        state = result_state(answer)
+        self.nmpc_states[state.value] = self.nmpc_states.get(state.value, 0) + 1
+        self.context.note_nmpc_state(state, now)
 
     def command(self, now: float) -> tuple[float, float]:
         """The supervisor's forward: the active source's fresh command (else zero) through
         the same clamp, guard and odometer as the node."""
         decision, _ = self.supervisor.tick(now)
+        self.lane_lost_coast += int(decision.reason.startswith(LANE_LOST_COAST))
         wanted = (0.0, 0.0)
         if decision.source is not Source.NONE:
             command = self.context.fresh_command(decision.source)
@@ -363,6 +372,8 @@ class _Stack(_Pilot):
     def add_metrics(self, metrics: dict[str, Any], simulation: Simulation, outcome: str,
                     scenario: Scenario) -> None:
         metrics["guard_states"] = dict(self.guard_states)
+        metrics["nmpc_states"] = dict(self.nmpc_states)
+        metrics["lane_lost_coast_ticks"] = self.lane_lost_coast
         metrics["row_statuses"] = self.statuses
         metrics["min_person_clearance"] = min(simulation.person_clearances().values(),
                                               default=float("nan"))
@@ -522,6 +533,9 @@ def describe(result: LockstepResult) -> str:
     person = f", person clearance {person:.2f} m" if person is not None else ""
     refused = m.get("fallback_refused_fits")
     refused = f", fallback refused {refused:.0f} fits" if refused is not None else ""
+    lost = m.get("nmpc_states", {}).get("lane_lost")
+    refused += (f", NMPC lane lost {lost} answers (coasting on it "
+                f"{m.get('lane_lost_coast_ticks', 0)} ticks)" if lost else "")
     return (f"{result.scenario.name} seed {result.scenario.seed}: {result.outcome}, "
             f"MAE {m['mae']:.3f} m, v_avg {m['v_avg']:.3f} m/s, omega_std "
             f"{m['omega_std']:.3f} rad/s, heading_std {m['heading_std']:.3f} rad, "

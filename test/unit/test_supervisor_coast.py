@@ -178,3 +178,38 @@ def test_a_pivot_back_onto_the_row_goes_on_through_untrusted_fits(status):
             break
     assert decision.source is Source.NMPC
     assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
+
+
+def test_a_near_perpendicular_view_after_real_travel_turned_off_the_row_pivots_back():
+    """At a ragged row end the rover, turned 35 deg off the row, sees the next row's ends
+    across the view (near_perpendicular). The fallback would align it with that and hand it
+    back to the NMPC on a short fit, which turned it away again (a DDS run cycled so for
+    100 s one metre short of its goal): the coast pivots back onto the tracked row, then
+    coasts out along it."""
+    rover = Rover()
+    rover.along_the_row(10.0)
+    rover.turn(-35.0)
+    decision = rover.frame(RowStatus.NEAR_PERPENDICULAR)
+    assert decision.behaviour == "exit row" and decision.source is Source.COAST
+    assert rover.command[0] == 0.0 and rover.command[1] > 0.0
+    behaviours = set()
+    for _ in range(80):
+        behaviours.add(rover.frame(RowStatus.NEAR_PERPENDICULAR).behaviour)
+    assert behaviours == {"exit row"}
+    assert not rover.context.recovering
+    assert rover.command == (rover.context.config.exit_speed, 0.0)
+    assert abs(rover.context.tracked_row_angle()) <= aligned_band(DEFAULT_LIMITS) + 0.05
+
+
+def test_near_perpendicular_with_only_an_old_tracked_direction_is_still_the_fallbacks():
+    """Past the hold distance there is no direction to pivot onto: the view across the row
+    is a misalignment for the fallback, as before."""
+    rover = Rover()
+    rover.along_the_row(10.0)
+    for _ in range(90):
+        rover.frame(RowStatus.ONE_SIDE_MISSING, heading=None)
+    assert rover.context.since_trusted_fit() > DEFAULT_LIMITS.hold_distance
+    rover.turn(-35.0)
+    for _ in range(5):
+        decision = rover.frame(RowStatus.NEAR_PERPENDICULAR)
+    assert decision.behaviour == "recover alignment"

@@ -209,7 +209,10 @@ def test_near_perpendicular_after_travel_recovers_only_when_misaligned(clock):
 
 @pytest.mark.parametrize(("heading_deg", "travel_since", "expected"), [
     (4.0, 1.0, Source.COAST),  # just outside the fallback's 3 degrees: still the headland
-    (30.0, 1.0, Source.FALLBACK),  # the last trusted fit had the row far off the heading
+    # The last trusted fit had the row far off the heading, 1 m back: the coast pivots
+    # back onto that direction (supervision.coast) rather than the fallback aligning the
+    # rover with the view across the row.
+    (30.0, 1.0, Source.COAST),
     (4.0, 3.0, Source.FALLBACK),  # that fit is too far back to vouch for the heading
 ])
 def test_near_perpendicular_at_a_row_end_is_the_headland_while_facing_the_row(

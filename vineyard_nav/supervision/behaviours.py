@@ -79,9 +79,14 @@ class ExitRow(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         context, config = self.context, self.context.config
         # A perpendicular structure ahead while still facing along the row is the headland
-        # (end posts lined up across the view), not a misalignment.
+        # (end posts lined up across the view), not a misalignment. Turned off the row, it
+        # is a row end too while the tracked row's direction can still be pivoted onto: the
+        # coast turns back onto that direction, where the fallback would align the rover
+        # with whatever it sees across the ragged end (the next row through the gaps, the
+        # headland), and the two would hand the rover back and forth.
         view_lost = context.row_status in (RowStatus.EMPTY_VIEW, RowStatus.NO_ROW) or (
-            context.row_status is RowStatus.NEAR_PERPENDICULAR and context.facing_row())
+            context.row_status is RowStatus.NEAR_PERPENDICULAR
+            and (context.facing_row() or context.tracked_row_pivotable()))
         # The NMPC's tracker lost the lane while the detector still fits one: at a ragged
         # row end the detector's short fits are the next row seen through the gaps, which
         # the tracker refused for its hold distance. After real travel that is the row end

@@ -307,6 +307,12 @@ class SupervisorContext:
             return None
         return wrap_angle(self.trusted_heading - (self.turned - self.trusted_heading_turned))
 
+    def tracked_row_pivotable(self) -> bool:
+        """Whether the coast may pivot onto the tracked row's direction: there is one, and
+        the metres since its fit are within the tracker's hold distance (supervision.coast)."""
+        return (self.tracked_row_angle() is not None
+                and self.since_trusted_fit() <= self.consistency.hold_distance)
+
     def since_trusted_fit(self) -> float:
         """Metres driven since the last trusted fit of the row's heading."""
         return self.travelled - self.trusted_heading_travelled

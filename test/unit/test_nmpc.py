@@ -41,6 +41,7 @@ def shared() -> NmpcController:
 @pytest.fixture
 def controller(shared: NmpcController) -> NmpcController:
     shared.reset()
+    shared.passage_memory.forget()  # reset() keeps a blocked lane; each test is a new row
     return shared
 
 

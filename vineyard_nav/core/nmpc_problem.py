@@ -4,7 +4,7 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 
     minimise   sum_k [ K_lane C_lane(x_k+1) + K_orient C_align(x_k+1)     (Lagrange term)
                        + du_k^T diag(r_v, r_omega) du_k + P s_k+1 ]       (r-term, keep-in slack)
-               - K_travel travel(x_N)                                     (Meyer term)
+               - K_travel min(travel(x_N), L)                             (Meyer term)
     subject to x_k+1 = F(x_k, u_k)  (RK4 of the quaternion unicycle), u_k within the limits,
                |c_j(x_k+1) - o_i|^2 >= rho_i^2 for every footprint circle j and selected point i,
                R inside both raw row borders, up to the slack s_k+1 >= 0.
@@ -12,6 +12,11 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 Multiple shooting keeps every constraint stage-local. All per-step data (lane and border
 lines, the row's bend, K_lane, the previous command, the selected obstacle points and their
 radii) enter as parameters and the limits as bounds, so one build serves every step.
+
+The travel reward saturates (smoothly) at a travel target L along the lane: far away unless
+the lane ahead is blocked (core.nmpc_passage), where L stops the footprint short of the
+stop line. An unbounded reward pressed the plan's last state onto the stop line's hard
+constraints, and the solves ran into their iteration cap while the rover braked.
 
 On a curved row the lane and border lines are the tangents of parabolas y = b + a x + c x^2
 sharing the bend c (rows are planted parallel), and every stage evaluates them at its own
@@ -38,8 +43,22 @@ PARKED_OBSTACLE = (-50.0, 0.0)
 # Stand-in borders when the caller gives none: the keep-in constraint is then inactive.
 PARKED_BORDERS = Lane(Line(0.0, 1.0e3), Line(0.0, -1.0e3))
 ORIGIN_STATE_ROW = np.array([ORIGIN_STATE], dtype=float)
-# The lane parameter: both lines' slope and intercept, then the bend c they share.
-LANE_SIZE = 5
+# Least spacing between the points one stage constrains, as a share of the obstacle radius R
+# (5 cm at 0.3 m, the obstacle voxels' pitch): the slots spread over a box face instead of
+# stacking on one voxel column.
+SELECTION_SPACING_SHARE = 1.0 / 6.0
+# A circle that touches the gap between two constrained points 2 s apart reaches s^2 / (2 R)
+# past R toward the points in it (the chord's depth): the constrained points keep R plus
+# that depth, so every point of a sampled face keeps R (R / 72, 4 mm at 0.3 m).
+SELECTION_DEPTH_SHARE = SELECTION_SPACING_SHARE**2 / 2.0
+# The lane parameter: both lines' slope and intercept, the bend c they share, then the
+# travel target L [m along the lane] and whether it applies (1) or not (0).
+LANE_SIZE = 7
+# L of a lane that is not blocked: the reward is the paper's, exactly (the switch is 0).
+NO_TRAVEL_TARGET = math.inf
+# Width [m] of the smooth minimum's knee: min(t, L) is within TRAVEL_KNEE / 2 of the
+# smooth one, and its slope is 1/2 at L.
+TRAVEL_KNEE = 0.05
 
 
 # ------------------------------------------------------------------ the paper's cost terms
@@ -90,6 +109,13 @@ def travel(state, lane):
     return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
 
 
+def saturated(distance, target, switch):
+    """A smooth min(distance, target) where switch is 1, the distance itself where it is 0:
+    the reward for travel stops growing at the target."""
+    excess = 0.5 * (distance - target + ca.sqrt((distance - target) ** 2 + TRAVEL_KNEE**2))
+    return distance - switch * excess
+
+
 def keep_in_margins(state, borders, margin: float, bend=0.0):
     """Signed clearances to the (bent) row borders shifted inward by R (>= 0 means inside)."""
     curve, turn = bend * state[0] ** 2, 2.0 * bend * state[0]
@@ -124,7 +150,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
     borders = ca.SX.sym("borders", 4)
     obstacles = ca.SX.sym("obstacles", 3 * slots)
     lane_weight = ca.SX.sym("lane_weight")
-    lines, bend = lane[0:4], lane[4]
+    lines, bend, target, switch = lane[0:4], lane[4], lane[5], lane[6]
 
     change = control - before
     tracking = lane_weight * lane_cost(
@@ -152,7 +178,8 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
         ca.Function("stage_constraints", [state, slack, obstacles, borders, lane],
                     [constraints]),
         discrete_model(config.time_step, config.rk4_substeps),
-        ca.Function("travel", [state, lane], [-config.travel_weight * travel(state, lines)]),
+        ca.Function("travel", [state, lane],
+                    [-config.travel_weight * saturated(travel(state, lines), target, switch)]),
     )
 
 
@@ -386,14 +413,16 @@ def build_problem(config: NmpcConfig) -> NmpcProblem:
 # ------------------------------------------------------------------ per-step parameters
 
 def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
-                     applied, bend: float = 0.0) -> np.ndarray:
-    """Lane lines and the bend, border lines, K_lane and the previous command (the tail: the
-    FATROP layout's initial p_0 is read from there), in the order build_problem declares
-    them."""
+                     applied, bend: float = 0.0,
+                     travel_target: float = NO_TRAVEL_TARGET) -> np.ndarray:
+    """Lane lines, the bend and the travel target, border lines, K_lane and the previous
+    command (the tail: the FATROP layout's initial p_0 is read from there), in the order
+    build_problem declares them."""
     borders = row_borders or PARKED_BORDERS
     return np.concatenate([
         np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept,
-                  bend]),
+                  bend] + ([travel_target, 1.0] if math.isfinite(travel_target)
+                           else [0.0, 0.0])),
         np.array([borders.left.slope, borders.left.intercept, borders.right.slope,
                   borders.right.intercept]),
         [lane_weight],
@@ -413,12 +442,16 @@ def horizon_reach(config: NmpcConfig, limits: VelocityLimits) -> float:
 
 def reachable_points(config: NmpcConfig, points: np.ndarray, limits: VelocityLimits
                      ) -> np.ndarray:
-    """(M, 2) points without those no plan can come near (only in our selective setup)."""
+    """(M, 2) points without those no plan can come near, each x, y once (only in our
+    selective setup): a voxel column arrives as one point per height, and every copy
+    costs the selection and the checks against every point without constraining more."""
     points = points.reshape(-1, 2).astype(float)
     if not config.select_obstacles or not len(points):
         return points
     reach = horizon_reach(config, limits)
-    return points[np.einsum("ij,ij->i", points, points) <= reach**2]
+    near = points[np.einsum("ij,ij->i", points, points) <= reach**2]
+    _, first = np.unique(near, axis=0, return_index=True)
+    return near[np.sort(first)]
 
 
 def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
@@ -472,14 +505,16 @@ def footprint_distances(config: NmpcConfig, states: np.ndarray, points: np.ndarr
     return distances.reshape(len(states), config.footprint_circles, -1).min(axis=1)
 
 
-def obstacle_radii(config: NmpcConfig, points: np.ndarray) -> np.ndarray:
-    """Squared clearance per point: rho^2, or the current distance^2 if already inside it.
+def obstacle_radii(config: NmpcConfig, points: np.ndarray, depth: float = 0.0) -> np.ndarray:
+    """Squared clearance per point: (rho + depth)^2, or the current distance^2 if already
+    inside it.
 
     A point already closer than the obstacle radius (a plant brushing the side) would make
     every plan infeasible with the paper's constraint; "get no closer" keeps the rover able
-    to move away from it instead of stopping for good.
+    to move away from it instead of stopping for good. depth: the extra clearance a
+    constrained point keeps for the unconstrained ones beside it (SELECTION_DEPTH_SHARE).
     """
-    radius_squared = config.obstacle_radius**2
+    radius_squared = (config.obstacle_radius + depth) ** 2
     if not len(points):
         return np.zeros(0)
     current = np.min(squared_distances(circle_centres(ORIGIN_STATE_ROW, config.circle_offsets),
@@ -510,10 +545,39 @@ def select_obstacles(config: NmpcConfig, points: np.ndarray, radii: np.ndarray,
     if other_states is not None:
         distances = np.minimum(distances, footprint_distances(config, other_states, points))
     count = min(slots, len(points))
-    nearest = np.argpartition(distances, count - 1, axis=1)[:, :count]
+    nearest = spread_nearest(distances, points, count,
+                             SELECTION_SPACING_SHARE * config.obstacle_radius)
     # Order slots by distance so the shifted duals of slot j meet a similar point.
     order = np.take_along_axis(distances, nearest, axis=1).argsort(axis=1)
     nearest = np.take_along_axis(nearest, order, axis=1)
     parameters[:, :count, 0:2] = points[nearest]
     parameters[:, :count, 2] = radii[nearest]
     return parameters.ravel()
+
+
+def spread_nearest(distances: np.ndarray, points: np.ndarray, count: int, spacing: float
+                   ) -> np.ndarray:
+    """(S, count) point indices per stage: nearest first, each further than `spacing` from
+    those the stage already holds while such points remain, then the nearest left.
+
+    The K plain nearest points of a box face are a few centimetres apart (a voxel column
+    gives the same x, y at every height): a plan then clears them by sliding beside them
+    into the unselected rest of the face, the recheck finds it inside the box, and the step
+    ends in a stop, every step, so the rover stands before an obstacle it has room to
+    approach. Spread over the face, the K slots bound the whole of it.
+    """
+    stages = distances.shape[0]
+    rows = np.arange(stages)
+    left = np.array(distances, dtype=float)
+    open_ = np.ones_like(left, dtype=bool)
+    chosen = np.empty((stages, count), dtype=int)
+    for slot in range(count):
+        pick = np.argmin(np.where(open_, left, np.inf), axis=1)
+        closed = ~open_[rows, pick]
+        if np.any(closed):  # no point beyond the spacing left: the nearest not yet chosen
+            pick[closed] = np.argmin(left[closed], axis=1)
+        chosen[:, slot] = pick
+        left[rows, pick] = np.inf
+        offsets = points[None, :, :] - points[pick][:, None, :]
+        open_ &= np.einsum("ijk,ijk->ij", offsets, offsets) > spacing * spacing
+    return chosen

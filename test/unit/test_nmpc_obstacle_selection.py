@@ -8,8 +8,7 @@ import pytest
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, VelocityLimits
 from vineyard_nav.core.nmpc_controller import NmpcController
-from vineyard_nav.core.nmpc_plan import cold_guess
-from vineyard_nav.core.nmpc_problem import (
+from vineyard_nav.core.nmpc_obstacles import (
     SELECTION_SPACING_SHARE,
     footprint_distances,
     obstacle_radii,
@@ -17,6 +16,7 @@ from vineyard_nav.core.nmpc_problem import (
     select_obstacles,
     spread_nearest,
 )
+from vineyard_nav.core.nmpc_plan import cold_guess
 
 # The Jackal at 1.0 m/s as config/jackal.yaml and config/jackal_fast.yaml set it up.
 FAST = NmpcConfig(horizon=32, limits=VelocityLimits(0.0, 1.0, 0.5), obstacle_clearance=0.28,

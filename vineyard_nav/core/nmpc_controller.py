@@ -33,19 +33,17 @@ from vineyard_nav.core.nmpc_config import (
     NmpcResult,
     VelocityLimits,
 )
-from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
-from vineyard_nav.core.nmpc_problem import (
+from vineyard_nav.core.nmpc_obstacles import (
     PARKED_OBSTACLE,
     SELECTION_DEPTH_SHARE,
-    build_problem,
     circle_centres,
-    fixed_parameters,
-    lane_weight_for,
     obstacle_radii,
     reachable_points,
     select_obstacles,
     squared_distances,
 )
+from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
+from vineyard_nav.core.nmpc_problem import build_problem, fixed_parameters, lane_weight_for
 from vineyard_nav.core.passage_memory import PassageMemory
 from vineyard_nav.core.pose import heading_of
 from vineyard_nav.core.unicycle import CONTROL_SIZE

@@ -38,7 +38,7 @@ NO_PASSAGE = "no passage"
 # pairwise distances.
 REPRESENTATIVE_SHARE = 0.25
 # Spacing of the stop line's points as a share of rho: the obstacle selection's spacing
-# (nmpc_problem.SELECTION_SPACING_SHARE), so that the constrained ones bound the whole line.
+# (nmpc_obstacles.SELECTION_SPACING_SHARE), so that the constrained ones bound the whole line.
 WALL_SPACING_SHARE = 1.0 / 6.0
 # How far short of touching the stop line [m] the NMPC's travel target ends: the plan comes
 # to rest there instead of pressing its last state onto the stop line's constraints.

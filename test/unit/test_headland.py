@@ -14,7 +14,7 @@ from vineyard_nav.core.headland import (
     TurnSide,
 )
 from vineyard_nav.core.pose import integrate_pose, wrap_angle
-from vineyard_nav.supervision.context import SupervisorConfig
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 
 DT = 0.05
 CONFIG = SupervisorConfig(headland_turn_radius=0.35, headland_margin=0.3,

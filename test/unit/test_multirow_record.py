@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from vineyard_nav.sim.rover import LOG_DTYPE
-from vineyard_nav.supervision.context import SupervisorConfig
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.tools.evaluation.multirow import from_progress, planned_lanes
 
 

@@ -25,7 +25,7 @@ from vineyard_nav.parameters import (
     setting,
     undescribed_fields,
 )
-from vineyard_nav.supervision.context import SupervisorConfig
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 
 CONFIGS = (RowFitterConfig, ObstacleMemoryConfig, NmpcConfig, LaneTrackerConfig,
            FallbackConfig, TargetApproachConfig, TargetDetectorConfig, SupervisorConfig,

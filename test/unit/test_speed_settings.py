@@ -17,7 +17,7 @@ from vineyard_nav.core.speed_settings import (
     node_parameters,
     speed_settings,
 )
-from vineyard_nav.supervision.context import SupervisorConfig
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 
 
 def test_the_papers_speed_keeps_every_default():

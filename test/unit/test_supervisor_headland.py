@@ -9,7 +9,8 @@ import math
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.headland import HeadlandPhase
 from vineyard_nav.core.pose import integrate_pose
-from vineyard_nav.supervision.context import Source, SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.context import Source, SupervisorContext
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.supervision.tree import Supervisor
 
 DT = 1 / 15

@@ -5,12 +5,8 @@ import math
 import pytest
 
 from vineyard_nav.core.geometry import RowStatus
-from vineyard_nav.supervision.context import (
-    Mission,
-    Source,
-    SupervisorConfig,
-    SupervisorContext,
-)
+from vineyard_nav.supervision.context import Mission, Source, SupervisorContext
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.supervision.tree import Supervisor
 
 

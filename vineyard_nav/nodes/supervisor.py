@@ -93,13 +93,9 @@ from vineyard_nav.ros.node_tools import (
 )
 from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
-from vineyard_nav.supervision.context import (
-    Mission,
-    Source,
-    SupervisorConfig,
-    SupervisorContext,
-)
+from vineyard_nav.supervision.context import Mission, Source, SupervisorContext
 from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.supervision.tree import Supervisor
 
 NODE = (

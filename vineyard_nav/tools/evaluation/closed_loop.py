@@ -371,7 +371,7 @@ def _evaluate(scenario: Scenario, simulator, diagnostics, events) -> ClosedLoopR
 def _add_multirow(result: ClosedLoopResult, simulator, progress: list, output: Path) -> None:
     """The multi-row measures and top view, from the ground truth and supervisor/progress
     (its receipt times moved onto the simulator's clock)."""
-    from vineyard_nav.supervision.context import SupervisorConfig
+    from vineyard_nav.supervision.supervisor_config import SupervisorConfig
     from vineyard_nav.tools.evaluation.multirow import (
         from_progress,
         multirow_metrics,

@@ -24,7 +24,7 @@ from vineyard_nav.core.collision_guard import CollisionGuard
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
-from vineyard_nav.core.lane_tracking import LaneTrackerConfig
+from vineyard_nav.core.lane_tracking import LaneTrackerConfig, tracker_consistency
 from vineyard_nav.core.metrics import run_metrics
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
@@ -43,13 +43,9 @@ from vineyard_nav.core.transforms import transform_points
 from vineyard_nav.sim.faults import NO_FAULTS, SensorFaults
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.sim.simulation import Simulation
-from vineyard_nav.supervision.context import (
-    Source,
-    SupervisorConfig,
-    SupervisorContext,
-    tracker_consistency,
-)
+from vineyard_nav.supervision.context import Source, SupervisorContext
 from vineyard_nav.supervision.forwarding import CommandForwarder
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.supervision.tree import Supervisor
 from vineyard_nav.tools.evaluation.closed_loop import ground_truth_log, resolve_scenario
 from vineyard_nav.tools.evaluation.multirow import (

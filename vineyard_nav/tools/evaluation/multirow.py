@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from vineyard_nav.sim.scenario import Scenario
-from vineyard_nav.supervision.context import SupervisorConfig, SupervisorContext
+from vineyard_nav.supervision.context import SupervisorContext
+from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 
 ENTRY_DEPTH = 2.0  # [m] into a new lane where its entry is judged
 STOP_WITHIN = 4.0  # [m] past the last row's end the mission must have stopped

@@ -34,7 +34,6 @@ import json
 import math
 import threading
 import time
-from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -47,29 +46,20 @@ from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from vineyard_nav.core.collision_guard import CollisionGuard
-from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.geometry import RowStatus
 from vineyard_nav.core.guard_frame_rate import GuardFrameRate, at_ease
-from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
-from vineyard_nav.core.nmpc_config import VelocityLimits
 from vineyard_nav.core.nmpc_status import parse_nmpc_state
-from vineyard_nav.core.sensor_model import SensorModel, SensorModelConfig
-from vineyard_nav.core.visibility import VisibilityConfig
 from vineyard_nav.parameters import (
     CAMERA,
     MOTION,
     ROBOT,
     ROW_CONSISTENCY,
     ROW_END_HOLD,
-    ParameterSpec,
-    build_config,
-    camera_mount,
     consistency_limits,
     dataclass_specs,
     odometer,
 )
-from vineyard_nav.ros.diagnostics import RollingTimes, diagnostic_array
+from vineyard_nav.ros.diagnostics import ForwardLatencies, diagnostic_array
 from vineyard_nav.ros.extrinsics import SensorExtrinsics
 from vineyard_nav.ros.messages import (
     make_header,
@@ -95,64 +85,26 @@ from vineyard_nav.ros.parameters import ParameterSet
 from vineyard_nav.ros.sensor_input import SENSOR_INPUT, SensorFrame, SensorInput
 from vineyard_nav.supervision.context import Mission, Source, SupervisorContext
 from vineyard_nav.supervision.forwarding import CommandForwarder, Forwarded
+from vineyard_nav.supervision.parameter_groups import (
+    GUARD,
+    GUARD_PREFIX,
+    MOVING,
+    NODE,
+    SENSOR,
+    VIEW,
+    collision_guard,
+    command_limits,
+    supervisor_config,
+    validate_values,
+)
+from vineyard_nav.supervision.status_report import guard_status, mission_status
 from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 from vineyard_nav.supervision.tree import Supervisor
 
-NODE = (
-    ParameterSpec("autostart", False, "Start traversing as soon as the node is up."),
-    ParameterSpec("mission", "traverse", "Traverse the row, or traverse and approach targets.",
-                  choices=tuple(m.value for m in Mission)),
-    ParameterSpec("cmd_vel_topic", "cmd_vel", "The robot's velocity command topic."),
-    ParameterSpec("cmd_vel_stamped", False,
-                  "Publish TwistStamped (Clearpath Jazzy) instead of Twist (simulators)."),
-    ParameterSpec("publish_rate", 20.0, "Minimum command rate [Hz] (twist_mux wants >= 10).",
-                  10.0, 100.0),
-    ParameterSpec("row_detector_node", "row_detector",
-                  "Node whose lane_mode follows this node's lane_mode; relative names resolve "
-                  "in this node's namespace (the robot's, e.g. /j100_0000)."),
-    ParameterSpec("platform_emergency_stop_topic", "platform/emergency_stop",
-                  "The base's own e-stop (std_msgs/Bool, Clearpath twist_mux lock), watched "
-                  "like emergency_stop; empty to ignore."),
-    ParameterSpec("stop_zeros", 5,
-                  "Zero commands sent when a mission stops, before falling silent so other "
-                  "cmd_vel publishers take over.", 1, 100),
-    ParameterSpec("blocked_after", 1.0,
-                  "Standing still this long [s] in front of an obstacle, with a controller "
-                  "in charge, is reported as blocked.", 0.1, 60.0),
-    ParameterSpec("resume_delay", 1.0,
-                  "After the guard stops the rover for an obstacle, every command is held "
-                  "at zero until the way straight ahead has been free beyond the stop zone "
-                  "at top speed this long [s] (core.obstacle_hold).", 0.0, 30.0),
-)
-GUARD_PREFIX, SENSOR_PREFIX, VIEW_PREFIX = "guard_", "sensor_", "view_"
-MOVING_PREFIX = "moving_obstacle_"
-GUARD = dataclass_specs(CollisionGuardConfig, prefix=GUARD_PREFIX)
-MOVING = dataclass_specs(MovingObstacleConfig, prefix=MOVING_PREFIX)
-SENSOR = dataclass_specs(SensorModelConfig, prefix=SENSOR_PREFIX)
-VIEW = dataclass_specs(VisibilityConfig, prefix=VIEW_PREFIX)
 SPECS = (*ROBOT, *MOTION, *CAMERA, *QOS, *SENSOR_INPUT, *dataclass_specs(SupervisorConfig),
          *GUARD, *MOVING, *SENSOR, *VIEW, *ROW_CONSISTENCY, *ROW_END_HOLD, *NODE)
-LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 CONTROLLER_TOPICS = {Source.NMPC: "nmpc/cmd_vel", Source.FALLBACK: "fallback/cmd_vel",
                      Source.APPROACH: "approach/cmd_vel"}
-
-
-def supervisor_config(values: dict[str, Any]) -> SupervisorConfig:
-    return build_config(SupervisorConfig, values)
-
-
-def _validate(values: dict[str, Any]) -> None:
-    supervisor_config(values)
-    consistency_limits(values)
-    build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX)
-    build_config(MovingObstacleConfig, values, prefix=MOVING_PREFIX)
-    build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX)
-    build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
-
-
-def command_limits(values: dict[str, Any]) -> VelocityLimits:
-    return VelocityLimits(float(values["min_linear_speed"]), float(values["max_linear_speed"]),
-                         float(values["max_angular_speed"]))
 
 
 def sensor_to_base(extrinsics: SensorExtrinsics, frame_id: str) -> np.ndarray | None:
@@ -161,19 +113,10 @@ def sensor_to_base(extrinsics: SensorExtrinsics, frame_id: str) -> np.ndarray | 
     return extrinsics.sensor_to_base(frame_id)
 
 
-def collision_guard(values: dict[str, Any]) -> CollisionGuard:
-    """The guard with the sensor's geometry (body axes) from the mount parameters."""
-    body = camera_mount(values).matrix(optical=False)
-    sensor = SensorModel(build_config(SensorModelConfig, values, prefix=SENSOR_PREFIX), body)
-    return CollisionGuard(build_config(CollisionGuardConfig, values, prefix=GUARD_PREFIX),
-                          sensor, build_config(VisibilityConfig, values, prefix=VIEW_PREFIX),
-                          build_config(MovingObstacleConfig, values, prefix=MOVING_PREFIX))
-
-
 class SupervisorNode(GraphNode):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("supervisor", **node_options)
-        self.parameters = ParameterSet(self, SPECS, _validate)
+        self.parameters = ParameterSet(self, SPECS, validate_values)
         self.parameters.on_change(self._on_parameters)
         values = self.parameters.values
         self.state = SupervisorContext(config=supervisor_config(values),
@@ -256,9 +199,7 @@ class SupervisorNode(GraphNode):
         # Relative: the row detector shares the supervisor's robot namespace.
         self.lane_client = self.create_client(
             SetParameters, f"{values['row_detector_node']}/set_parameters")
-        self.latency = RollingTimes(size=3000)  # a whole 20 m row at 20 Hz
-        self.pipeline_latency = RollingTimes(size=3000)
-        self.publications: OrderedDict[int, float] = OrderedDict()  # frame stamp [ns] -> [s]
+        self.latencies = ForwardLatencies(size=3000)  # a whole 20 m row at 20 Hz
         self.last_sent = float("-inf")
         self.last_linear = 0.0
         self.forwarded = 0
@@ -305,26 +246,12 @@ class SupervisorNode(GraphNode):
             borders = polygon_to_lane(message)
         except ValueError:
             return
-        if borders is not None and self.state.row_status is RowStatus.OK:
-            self.state.note_row_width(borders)
-        extent = polygon_extent(message)
-        evidence = extent[1] - extent[0] if extent is not None else 0.0
-        self.state.note_row_heading(borders.middle.angle if borders is not None else None,
-                                    evidence)
-        # Where the row ends (the headland turn's exit) and the lane the turn enters.
-        self.state.note_row_extent(extent)
-        middle = borders.middle if borders is not None else None
-        trusted = (middle is not None and evidence >= LANE_EVIDENCE
-                   and self.state.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING))
-        self.state.note_lane(trusted, middle.angle if middle else None,
-                             middle.intercept * math.cos(middle.angle) if middle else None)
+        self.state.note_borders(borders, polygon_extent(message))
 
     def _on_frame_arrival(self, message: TimeReference) -> None:
         """When the driver published the frame with this stamp (row/frame_arrival)."""
-        self.publications[stamp_nanoseconds(message.time_ref)] = stamp_seconds(
-            message.header.stamp)
-        while len(self.publications) > 64:  # a few seconds of frames
-            self.publications.popitem(last=False)
+        self.latencies.note_publication(stamp_nanoseconds(message.time_ref),
+                                        stamp_seconds(message.header.stamp))
 
     def _on_command(self, source: Source, message: TwistStamped) -> None:
         linear, angular = message.twist.linear.x, message.twist.angular.z
@@ -338,13 +265,9 @@ class SupervisorNode(GraphNode):
         decision, _ = self._tick()
         if decision.source is source:
             self._send(linear, angular)
-            now = self.get_clock().now().nanoseconds * 1e-9
-            age = now - stamp_seconds(message.header.stamp)
-            if 0.0 <= age < 10.0:
-                self.latency.add(age * 1e3)
-            published = self.publications.get(stamp_nanoseconds(message.header.stamp))
-            if published is not None and 0.0 <= now - published < 10.0:
-                self.pipeline_latency.add((now - published) * 1e3)
+            self.latencies.note_forwarded(self.get_clock().now().nanoseconds * 1e-9,
+                                          stamp_nanoseconds(message.header.stamp),
+                                          stamp_seconds(message.header.stamp))
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -448,14 +371,9 @@ class SupervisorNode(GraphNode):
             self.progress_publisher.publish(String(data=progress))
         return decision, changed
 
-    def _mission_running(self) -> bool:
-        state = self.state
-        return (state.started and not state.mission_complete and not state.emergency_stop
-                and not state.mission_failed)
-
     def _on_timer(self) -> None:
         decision, _ = self._tick()
-        if not self._mission_running():
+        if not self.state.mission_running():
             # Silent once the few stop zeros are out, so other publishers take over.
             if self.zeros_left > 0:
                 self._send(0.0, 0.0)
@@ -472,7 +390,7 @@ class SupervisorNode(GraphNode):
 
     def _send(self, linear: float, angular: float) -> None:
         values = self.parameters.values
-        running = self._mission_running()
+        running = self.state.mission_running()
         if running:
             self.zeros_left = values["stop_zeros"]
         elif self.zeros_left <= 0:
@@ -527,44 +445,22 @@ class SupervisorNode(GraphNode):
                 self.state_publisher.publish(String(data=self.state.decision.behaviour))
 
     def _publish_diagnostics(self) -> None:
-        median, p95 = self.latency.summary()
-        pipeline_median, pipeline_p95 = self.pipeline_latency.summary()
+        median, p95 = self.latencies.capture.summary()
+        pipeline_median, pipeline_p95 = self.latencies.pipeline.summary()
         decision = self.state.decision
         level = "ok" if decision.source is not Source.NONE else "warn"
+        now = self._ros_now()
         self.diagnostics_publisher.publish(diagnostic_array(
             self.get_clock().now().to_msg(), "vineyard_nav: supervisor", "robot", level,
             f"{decision.behaviour}: {decision.reason}", {
-                "behaviour": decision.behaviour, "source": decision.source.value,
-                "mission": self.state.mission.value,
-                "mission_complete": self.state.mission_complete,
-                "travelled_m": self.state.travelled, "commands_sent": self.forwarded,
-                **{f"mission_{key}": value for key, value in self.state.progress().items()
-                   if not key.startswith("mission")},
-                "mission_failed": self.state.mission_failed,
+                **mission_status(self.state, self.forwarded),
                 "latency_median_ms": median, "latency_p95_ms": p95,
                 "pipeline_latency_median_ms": pipeline_median,
                 "pipeline_latency_p95_ms": pipeline_p95,
-                **self._guard_diagnostics(),
+                **guard_status(self.forwarder.last_decision, self.guard.view,
+                               self.forwarder.blocked, self.odometer.odometry_fresh(now),
+                               self.odometer.rejected, self.guard_frame_rate.skipped, now),
             }))
-
-    def _guard_diagnostics(self) -> dict[str, object]:
-        last = self.forwarder.last_decision
-        view = self.guard.view
-        now = self._ros_now()
-        return {
-            "guard_state": last.state.value if last is not None else "none",
-            "guard_reason": last.reason if last is not None else "",
-            "guard_free_distance_m": last.free_distance if last is not None else math.inf,
-            "guard_nearest_m": last.nearest_distance if last is not None else math.inf,
-            "guard_view_age_s": now - view.stamp if view is not None else math.inf,
-            "guard_view_blind": view.view.blind if view is not None else True,
-            "guard_obstacle_points": len(view.obstacles) if view is not None else 0,
-            "blocked": self.forwarder.blocked,
-            "motion_source": ("odometry" if self.odometer.odometry_fresh(now)
-                              else "commands"),
-            "odometry_rejected": self.odometer.rejected,
-            "guard_frames_skipped": self.guard_frame_rate.skipped,
-        }
 
 
 def main(args: list[str] | None = None) -> None:

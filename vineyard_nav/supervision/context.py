@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from vineyard_nav.core.geometry import RowStatus
+from vineyard_nav.core.geometry import Lane, RowStatus
 from vineyard_nav.core.headland import (
     HeadlandPhase,
     HeadlandTurn,
@@ -60,6 +60,7 @@ class Command:
     received: float
 
 
+LANE_EVIDENCE = 1.0  # metres of row a fit must rest on to count for the headland's entry
 HELD_SPEED = 0.02  # [m/s, rad/s] a command below this in both is a standstill
 MAX_ROW_WIDTHS = 600  # the last 40 s of fits at 15 Hz: the crossing's width is their median
 
@@ -176,6 +177,23 @@ class SupervisorContext:
         if extent is not None and self.row_status in (RowStatus.OK,
                                                       RowStatus.ONE_SIDE_MISSING):
             self.row_seen_until, self.row_seen_travelled = extent[1], self.travelled
+
+    def note_borders(self, borders: Lane | None, extent: tuple[float, float] | None) -> None:
+        """One row/borders message: the row width at the rover (how far to coast out of the
+        row), the row's angle to the rover's heading (a misaligned start goes to the
+        fallback), where the row ends (the headland turn's exit) and the lane the turn
+        enters."""
+        if borders is not None and self.row_status is RowStatus.OK:
+            self.note_row_width(borders)
+        evidence = extent[1] - extent[0] if extent is not None else 0.0
+        self.note_row_heading(borders.middle.angle if borders is not None else None,
+                              evidence)
+        self.note_row_extent(extent)
+        middle = borders.middle if borders is not None else None
+        trusted = (middle is not None and evidence >= LANE_EVIDENCE
+                   and self.row_status in (RowStatus.OK, RowStatus.ONE_SIDE_MISSING))
+        self.note_lane(trusted, middle.angle if middle else None,
+                       middle.intercept * math.cos(middle.angle) if middle else None)
 
     def note_lane(self, trusted: bool, heading: float | None, offset: float | None) -> None:
         """One fitted frame for the headland turn's entry (see LaneObservation)."""
@@ -344,6 +362,11 @@ class SupervisorContext:
 
     def row_is_stale(self) -> bool:
         return self.now - self.row_status_time > self.config.input_timeout
+
+    def mission_running(self) -> bool:
+        """Started, and neither complete, e-stopped nor failed: the commands flow."""
+        return (self.started and not self.mission_complete and not self.emergency_stop
+                and not self.mission_failed)
 
     def resumable(self) -> bool:
         """A multi-row mission stopped (or e-stopped) past its first row end, neither

@@ -79,6 +79,7 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
     from vineyard_nav.core.row_following import RowFollower, RowFrameInput
     from vineyard_nav.nodes import nmpc_controller, row_detector, supervisor
     from vineyard_nav.parameters import camera_mount
+    from vineyard_nav.supervision.parameter_groups import GUARD_PREFIX, collision_guard
     from vineyard_nav.tools.bags.cloud_cdr import POINTCLOUD2
     from vineyard_nav.tools.replay.publish import _message_class
 
@@ -98,9 +99,9 @@ def frame_costs(case, frames: list, types: dict[str, str]) -> dict[str, float]:
     times: dict[str, list[float]] = {}
     try:
         node = rclpy.create_node("frame_costs", context=context)
-        guard = supervisor.collision_guard(guard_values)
+        guard = collision_guard(guard_values)
         guard_reader = _Reader(node, guard_values,
-                               guard_values[supervisor.GUARD_PREFIX + "traversable_vegetation"],
+                               guard_values[GUARD_PREFIX + "traversable_vegetation"],
                                guard.config.max_points)
         fitter = row_detector.row_fitter(detector_values)
         detector_reader = _Reader(node, detector_values,

@@ -6,11 +6,8 @@ import json
 
 from closed_loop_runs import shortened
 from vineyard_nav.cli import main as cli_main
-from vineyard_nav.tools.evaluation.lockstep import (
-    LockstepOptions,
-    describe,
-    run_baseline_lockstep,
-)
+from vineyard_nav.tools.evaluation.lockstep import describe, run_baseline_lockstep
+from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
 
 
 def test_lockstep_baseline_reaches_the_end_of_a_short_straight_row():

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from closed_loop_runs import shortened
-from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep import describe, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
 
 
 @pytest.mark.parametrize("name", ["straight_1p5", "misaligned_start"])

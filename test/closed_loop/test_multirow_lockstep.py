@@ -13,7 +13,8 @@ import numpy as np
 
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import ObstacleSettings, Scenario
-from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep import run_lockstep
+from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
 from vineyard_nav.tools.evaluation.multirow import describe_multirow
 
 ENTRY_OFFSET = 0.10  # [m] 2 m into each new lane, the targets

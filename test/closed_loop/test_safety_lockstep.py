@@ -11,7 +11,8 @@ import numpy as np
 from vineyard_nav.paths import scenario_file
 from vineyard_nav.sim.scenario import Scenario
 from vineyard_nav.tools.evaluation.evaluate import lockstep_faults
-from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep import describe, run_lockstep
+from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
 
 
 def scenario_near(name: str, start_along: float, length: float | None = None) -> Scenario:

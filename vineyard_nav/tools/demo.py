@@ -27,7 +27,8 @@ def _progress_bar():
 
 def lockstep_demo(arguments: argparse.Namespace) -> int:
     """The core in simulated time: the whole mission, with the multi-row measures and plot."""
-    from vineyard_nav.tools.evaluation.lockstep import LockstepOptions, describe, run_lockstep
+    from vineyard_nav.tools.evaluation.lockstep import describe, run_lockstep
+    from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
     from vineyard_nav.tools.evaluation.multirow import describe_multirow
 
     started = time.monotonic()

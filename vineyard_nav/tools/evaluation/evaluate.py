@@ -58,11 +58,8 @@ def run_controller(scenario: str | Scenario, seed: int, controller: str, output:
     settings = speed_settings(speed) if speed is not None else None
     name = scenario if isinstance(scenario, str) else scenario.name
     if lockstep:
-        from vineyard_nav.tools.evaluation.lockstep import (
-            LockstepOptions,
-            run_baseline_lockstep,
-            run_lockstep,
-        )
+        from vineyard_nav.tools.evaluation.lockstep import run_baseline_lockstep, run_lockstep
+        from vineyard_nav.tools.evaluation.lockstep_options import LockstepOptions
 
         run = run_baseline_lockstep if controller == "baseline" else run_lockstep
         result = run(LockstepOptions(scenario=scenario, seed=seed,

@@ -47,10 +47,9 @@ def test_a_worker_on_the_centre_line_of_a_narrow_lane_closes_it():
     assert np.diff(passage.wall[:, 1]).max() <= FAST.obstacle_radius / 6.0 + 1e-9
 
 
-@pytest.mark.parametrize("spare, blocked", [(0.03, False), (-0.01, False), (-0.04, True)])
+@pytest.mark.parametrize("spare, blocked", [(0.03, False), (-0.03, True)])
 def test_the_room_beside_a_box_decides_against_r_plus_rho(spare, blocked):
-    """A 0.3 m box whose right face leaves R + rho + spare to the right border; within
-    half a voxel short of it the gap is no proof of a blocked lane."""
+    """A 0.3 m box whose right face leaves R + rho + spare to the right border."""
     face = -0.55 + NEEDED + spare
     passage = find_passage(FAST, block(2.0, face + 0.15, 0.3), NARROW)
     assert passage.blocked is blocked

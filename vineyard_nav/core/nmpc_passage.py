@@ -40,12 +40,6 @@ REPRESENTATIVE_SHARE = 0.25
 # Spacing of the stop line's points as a share of rho: the obstacle selection's spacing
 # (nmpc_obstacles.SELECTION_SPACING_SHARE), so that the constrained ones bound the whole line.
 WALL_SPACING_SHARE = 1.0 / 6.0
-# A clearance measured on the row detector's 0.05 m voxels is known to about half a voxel
-# [m]: a gap that short of R + rho is no proof of a blocked lane, and the NMPC's own hard
-# obstacle constraint (and the guard) still keep the footprint off the points. A box that
-# left "0.60 m of the lane, the rover needs 0.60 m" held obstacle_in_row at 1.0 m/s beside it
-# until the time limit. Re-measured by test/unit/test_nmpc_passage.py.
-CLEARANCE_RESOLUTION = 0.025
 # How far short of touching the stop line [m] the NMPC's travel target ends: the plan comes
 # to rest there instead of pressing its last state onto the stop line's constraints.
 STOP_SHORT = 0.1
@@ -160,9 +154,8 @@ def find_passage(config: NmpcConfig, points: np.ndarray, row_borders: Lane | Non
     labels = components(ahead, 2.0 * radius)
     touches_left = np.zeros(len(ahead), dtype=bool)
     touches_right = np.zeros(len(ahead), dtype=bool)
-    closes = needed - CLEARANCE_RESOLUTION
-    np.logical_or.at(touches_left, labels, left < closes)
-    np.logical_or.at(touches_right, labels, right < closes)
+    np.logical_or.at(touches_left, labels, left < needed)
+    np.logical_or.at(touches_right, labels, right < needed)
     blocking = touches_left[labels] & touches_right[labels]
     if not np.any(blocking):
         return Passage(False, needed=needed)

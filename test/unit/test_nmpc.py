@@ -22,8 +22,7 @@ from vineyard_nav.core import nmpc_config
 from vineyard_nav.core.geometry import Lane, LaneMode, Line, apply_safety_margin
 from vineyard_nav.core.nmpc_config import FallbackKind, NmpcConfig, VelocityLimits, naive_config
 from vineyard_nav.core.nmpc_controller import NmpcController, fewer_obstacles
-from vineyard_nav.core.nmpc_obstacles import PARKED_OBSTACLE
-from vineyard_nav.core.nmpc_problem import alignment_cost, lane_cost
+from vineyard_nav.core.nmpc_problem import PARKED_OBSTACLE, alignment_cost, lane_cost
 
 # A generous wall-time cap: on two shared cores a busy moment must not turn an optimum into
 # the shifted plan and make a closed-loop assertion flaky. The cap itself is tested below.
@@ -42,7 +41,6 @@ def shared() -> NmpcController:
 @pytest.fixture
 def controller(shared: NmpcController) -> NmpcController:
     shared.reset()
-    shared.passage_memory.forget()  # reset() keeps a blocked lane; each test is a new row
     return shared
 
 

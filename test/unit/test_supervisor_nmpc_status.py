@@ -169,19 +169,14 @@ def test_the_nmpc_finding_the_lane_again_takes_over_from_the_coast():
 def test_no_passage_holds_and_never_starts_a_coast_or_a_recovery(status):
     """An obstacle across the lane: whatever the row detector says (a view lost behind the
     obstacle would otherwise start the row-end coast into it, a near-perpendicular one a
-    recovery), only the NMPC's stop short of it is forwarded, and without a fresh NMPC
-    command the rover holds at zero and says why."""
+    recovery), the rover holds at zero and says why."""
     rover = Rover()
     rover.along_the_row(10.0)
     for _ in range(30):
         decision = rover.frame(status, NmpcState.NO_PASSAGE, nmpc=(0.0, 0.0))
-        assert decision.behaviour == "no passage" and decision.source is Source.NMPC
+        assert decision.behaviour == "no passage" and decision.source is Source.NONE
+        assert "waiting for the way ahead to clear" in decision.reason
         assert rover.command == (0.0, 0.0)
-    rover.context.commands.pop(Source.NMPC, None)
-    rover.context.note_nmpc_state(NmpcState.NO_PASSAGE, rover.now)
-    decision, _ = rover.supervisor.tick(rover.now)
-    assert decision.behaviour == "no passage" and decision.source is Source.NONE
-    assert "waiting for the way ahead to clear" in decision.reason
     assert not rover.context.recovering and rover.context.coast_start is None
     assert not rover.context.mission_complete
 
@@ -191,21 +186,8 @@ def test_no_passage_stops_a_coast_under_way():
     rover.along_the_row(10.0)
     rover.frame(RowStatus.EMPTY_VIEW, NmpcState.NO_LANE)
     assert rover.context.decision.source is Source.COAST
-    decision = rover.frame(RowStatus.EMPTY_VIEW, NmpcState.NO_PASSAGE, nmpc=(0.0, 0.0))
-    assert decision.behaviour == "no passage" and decision.source is Source.NMPC
-    assert rover.command == (0.0, 0.0)
-
-
-def test_no_passage_forwards_the_nmpc_braking_to_its_stop_line():
-    """The NMPC sees the blocked lane metres ahead and plans to rest short of it: the rover
-    keeps driving on the NMPC's plan (a zero hold there stopped crate_in_headland at 1.0 m/s
-    short of its goal), and no coast takes over at the row end behind it."""
-    rover = Rover()
-    rover.along_the_row(10.0)
-    for _ in range(10):
-        decision = rover.frame(RowStatus.EMPTY_VIEW, NmpcState.NO_PASSAGE, nmpc=(0.3, 0.05))
-        assert decision.behaviour == "no passage" and rover.command == (0.3, 0.05)
-    assert rover.context.coast_start is None
+    decision = rover.frame(RowStatus.EMPTY_VIEW, NmpcState.NO_PASSAGE)
+    assert decision.behaviour == "no passage" and rover.command == (0.0, 0.0)
 
 
 def test_a_stale_or_missing_nmpc_state_is_unknown():

@@ -33,18 +33,18 @@ from vineyard_nav.core.nmpc_config import (
     NmpcResult,
     VelocityLimits,
 )
-from vineyard_nav.core.nmpc_obstacles import (
+from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
+from vineyard_nav.core.nmpc_problem import (
     PARKED_OBSTACLE,
-    SELECTION_DEPTH_SHARE,
+    build_problem,
     circle_centres,
+    fixed_parameters,
+    lane_weight_for,
     obstacle_radii,
     reachable_points,
     select_obstacles,
     squared_distances,
 )
-from vineyard_nav.core.nmpc_plan import Plan, cold_guess, rollout, shifted_plan, young
-from vineyard_nav.core.nmpc_problem import build_problem, fixed_parameters, lane_weight_for
-from vineyard_nav.core.passage_memory import PassageMemory
 from vineyard_nav.core.pose import heading_of
 from vineyard_nav.core.unicycle import CONTROL_SIZE
 
@@ -70,14 +70,10 @@ class NmpcController:
         self._standstill_solver = problem.standstill_solver
         self.cap_hits = 0  # solves cut by the wall-time or iteration cap
         self.degraded_solves = 0  # of those, answered by the retry with fewer points
-        # A blocked lane outlives reset(): a frame without a row or a realignment by
-        # another controller is no evidence that the obstacle across it has gone.
-        self.passage_memory = PassageMemory(self.config)
         self.reset()
         if self.config.warm_up:
             self._warm_up()
             self.cap_hits = self.degraded_solves = 0
-            self.passage_memory.forget()
 
     def _warm_up(self) -> None:
         """Solve once on a typical row so that the first real step is not the slow one."""
@@ -91,8 +87,7 @@ class NmpcController:
     # ------------------------------------------------------------------ public API
 
     def reset(self) -> None:
-        """Forget the warm start and the fallback plan (e.g. after another controller drove);
-        the passage memory stays (passage_memory.forget() drops it)."""
+        """Forget the warm start and the fallback plan (e.g. after another controller drove)."""
         self._plan: Plan | None = None
         self._previous_solution: Plan | None = None
         self._last_command = (0.0, 0.0)
@@ -144,15 +139,7 @@ class NmpcController:
         previous_plan, self._plan = self._plan, None
         try:
             self._plan = shifted_plan(previous_plan, applied, elapsed, self.config)
-            # No plan swerves past a cluster the rover does not fit beside: it stops in
-            # front of it (waits for a worker to step aside, for the operator at a crate).
-            passage = self.passage_memory.update(points, given.reshape(-1, 2), row_borders,
-                                                 bend, applied, elapsed)
-            constrained = points if not passage.blocked else np.vstack((points, passage.wall))
-            result = self._solve(lane, row_borders, constrained, applied, limits, bend,
-                                 lane_points=points, travel_target=passage.target)
-            if passage.blocked:
-                result = replace(result, status=f"{passage.status()}; {result.status}")
+            result = self._solve(lane, row_borders, points, applied, limits, bend)
         except Exception as error:  # never raise into the control loop
             result = self._fall_back(f"{SOLVER_EXCEPTION}: {error}", 0, points)
         return self._finish(result, limits, started)
@@ -192,36 +179,24 @@ class NmpcController:
                 return INVALID_ELAPSED
         return None
 
-    def _solve(self, lane, row_borders, points, applied, limits, bend: float,
-               lane_points: np.ndarray | None = None,
-               travel_target: float = math.inf) -> NmpcResult:
-        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point.
-
-        lane_points: the points that decide K_lane (default: `points`); a stop line added
-        for a blocked lane is no reason to leave the lane centre. travel_target: where the
-        travel reward stops growing [m along the lane] (before a blocked lane's stop line).
-        """
+    def _solve(self, lane, row_borders, points, applied, limits, bend: float) -> NmpcResult:
+        """Solve from the shifted plan (or a cold guess); re-solve once on a missed point."""
         config = self.config
         warm = self._plan is not None and config.warm_start
         guess = self._plan if warm else self._previous_solution
         if guess is None:
             guess = cold_guess(applied, limits, config, self._layout.constraint_stride)
         radii = obstacle_radii(self.config, points)
-        # What the selected points keep: R plus the chord depth of their spacing, so that
-        # the points between them keep R too (the check below is against every point).
-        constrained = obstacle_radii(
-            config, points, SELECTION_DEPTH_SHARE * config.obstacle_radius)
-        selection = select_obstacles(config, points, constrained, guess.states[1:])
-        lane_weight = lane_weight_for(config, lane, points if lane_points is None
-                                      else lane_points, limits, bend)
-        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend, travel_target)
+        selection = select_obstacles(config, points, radii, guess.states[1:])
+        lane_weight = lane_weight_for(config, lane, points, limits, bend)
+        fixed = fixed_parameters(lane, row_borders, lane_weight, applied, bend)
         self._bend = bend
         solution, status, success, iterations = self._call_solver(
             guess, fixed, selection, limits, warm
         )
         if success and config.recheck_obstacles and self._violates(solution, points, radii):
             selection = select_obstacles(
-                config, points, constrained, guess.states[1:], solution.states[1:]
+                config, points, radii, guess.states[1:], solution.states[1:]
             )
             solution, status, success, more = self._call_solver(
                 solution, fixed, selection, limits, True
@@ -230,11 +205,6 @@ class NmpcController:
             if success and self._violates(solution, points, radii):
                 success, status = False, OBSTACLE_VIOLATION
         if not success:
-            if guess is self._previous_solution:
-                # A start from the last optimum that failed fails again from rest at every
-                # step (a plan through a worker who has since stepped in front of it): the
-                # next one starts cold.
-                self._previous_solution = None
             capped = self._capped_iterate(solution, status, points, radii, row_borders)
             if capped is not None:
                 self._plan = capped

@@ -4,7 +4,7 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 
     minimise   sum_k [ K_lane C_lane(x_k+1) + K_orient C_align(x_k+1)     (Lagrange term)
                        + du_k^T diag(r_v, r_omega) du_k + P s_k+1 ]       (r-term, keep-in slack)
-               - K_travel min(travel(x_N), L)                             (Meyer term)
+               - K_travel travel(x_N)                                     (Meyer term)
     subject to x_k+1 = F(x_k, u_k)  (RK4 of the quaternion unicycle), u_k within the limits,
                |c_j(x_k+1) - o_i|^2 >= rho_i^2 for every footprint circle j and selected point i,
                R inside both raw row borders, up to the slack s_k+1 >= 0.
@@ -12,11 +12,6 @@ Over a horizon of N stages in the CURRENT rover frame (rover at the origin headi
 Multiple shooting keeps every constraint stage-local. All per-step data (lane and border
 lines, the row's bend, K_lane, the previous command, the selected obstacle points and their
 radii) enter as parameters and the limits as bounds, so one build serves every step.
-
-The travel reward saturates (smoothly) at a travel target L along the lane: far away unless
-the lane ahead is blocked (core.nmpc_passage), where L stops the footprint short of the
-stop line. An unbounded reward pressed the plan's last state onto the stop line's hard
-constraints, and the solves ran into their iteration cap while the rover braked.
 
 On a curved row the lane and border lines are the tangents of parabolas y = b + a x + c x^2
 sharing the bend c (rows are planted parallel), and every stage evaluates them at its own
@@ -35,19 +30,16 @@ import numpy as np
 
 from vineyard_nav.core.geometry import Lane, Line
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
-from vineyard_nav.core.nmpc_obstacles import horizon_reach
 from vineyard_nav.core.unicycle import CONTROL_SIZE, ORIGIN_STATE, STATE_SIZE, discrete_model
 
+# Unused obstacle slots sit this far behind the rover: out of reach of any plan, yet close
+# enough that their constraint gradients (2 * distance) do not distort IPOPT's scaling.
+PARKED_OBSTACLE = (-50.0, 0.0)
 # Stand-in borders when the caller gives none: the keep-in constraint is then inactive.
 PARKED_BORDERS = Lane(Line(0.0, 1.0e3), Line(0.0, -1.0e3))
-# The lane parameter: both lines' slope and intercept, the bend c they share, then the
-# travel target L [m along the lane] and whether it applies (1) or not (0).
-LANE_SIZE = 7
-# L of a lane that is not blocked: the reward is the paper's, exactly (the switch is 0).
-NO_TRAVEL_TARGET = math.inf
-# Width [m] of the smooth minimum's knee: min(t, L) is within TRAVEL_KNEE / 2 of the
-# smooth one, and its slope is 1/2 at L.
-TRAVEL_KNEE = 0.05
+ORIGIN_STATE_ROW = np.array([ORIGIN_STATE], dtype=float)
+# The lane parameter: both lines' slope and intercept, then the bend c they share.
+LANE_SIZE = 5
 
 
 # ------------------------------------------------------------------ the paper's cost terms
@@ -98,13 +90,6 @@ def travel(state, lane):
     return (state[0] + slope * state[1]) / ca.sqrt(1.0 + slope**2)
 
 
-def saturated(distance, target, switch):
-    """A smooth min(distance, target) where switch is 1, the distance itself where it is 0:
-    the reward for travel stops growing at the target."""
-    excess = 0.5 * (distance - target + ca.sqrt((distance - target) ** 2 + TRAVEL_KNEE**2))
-    return distance - switch * excess
-
-
 def keep_in_margins(state, borders, margin: float, bend=0.0):
     """Signed clearances to the (bent) row borders shifted inward by R (>= 0 means inside)."""
     curve, turn = bend * state[0] ** 2, 2.0 * bend * state[0]
@@ -139,7 +124,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
     borders = ca.SX.sym("borders", 4)
     obstacles = ca.SX.sym("obstacles", 3 * slots)
     lane_weight = ca.SX.sym("lane_weight")
-    lines, bend, target, switch = lane[0:4], lane[4], lane[5], lane[6]
+    lines, bend = lane[0:4], lane[4]
 
     change = control - before
     tracking = lane_weight * lane_cost(
@@ -167,8 +152,7 @@ def stage_functions(config: NmpcConfig) -> StageFunctions:
         ca.Function("stage_constraints", [state, slack, obstacles, borders, lane],
                     [constraints]),
         discrete_model(config.time_step, config.rk4_substeps),
-        ca.Function("travel", [state, lane],
-                    [-config.travel_weight * saturated(travel(state, lines), target, switch)]),
+        ca.Function("travel", [state, lane], [-config.travel_weight * travel(state, lines)]),
     )
 
 
@@ -402,21 +386,39 @@ def build_problem(config: NmpcConfig) -> NmpcProblem:
 # ------------------------------------------------------------------ per-step parameters
 
 def fixed_parameters(lane: Lane, row_borders: Lane | None, lane_weight: float,
-                     applied, bend: float = 0.0,
-                     travel_target: float = NO_TRAVEL_TARGET) -> np.ndarray:
-    """Lane lines, the bend and the travel target, border lines, K_lane and the previous
-    command (the tail: the FATROP layout's initial p_0 is read from there), in the order
-    build_problem declares them."""
+                     applied, bend: float = 0.0) -> np.ndarray:
+    """Lane lines and the bend, border lines, K_lane and the previous command (the tail: the
+    FATROP layout's initial p_0 is read from there), in the order build_problem declares
+    them."""
     borders = row_borders or PARKED_BORDERS
     return np.concatenate([
         np.array([lane.left.slope, lane.left.intercept, lane.right.slope, lane.right.intercept,
-                  bend] + ([travel_target, 1.0] if math.isfinite(travel_target)
-                           else [0.0, 0.0])),
+                  bend]),
         np.array([borders.left.slope, borders.left.intercept, borders.right.slope,
                   borders.right.intercept]),
         [lane_weight],
         np.asarray(applied, dtype=float),
     ])
+
+
+def horizon_reach(config: NmpcConfig, limits: VelocityLimits) -> float:
+    """How far from base_link a point can matter to any plan of this horizon [m]."""
+    return (
+        limits.linear_reach * config.horizon * config.time_step
+        + config.obstacle_radius
+        + max(abs(offset) for offset in config.circle_offsets)
+        + config.obstacle_reach_margin
+    )
+
+
+def reachable_points(config: NmpcConfig, points: np.ndarray, limits: VelocityLimits
+                     ) -> np.ndarray:
+    """(M, 2) points without those no plan can come near (only in our selective setup)."""
+    points = points.reshape(-1, 2).astype(float)
+    if not config.select_obstacles or not len(points):
+        return points
+    reach = horizon_reach(config, limits)
+    return points[np.einsum("ij,ij->i", points, points) <= reach**2]
 
 
 def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
@@ -445,3 +447,73 @@ def lane_weight_for(config: NmpcConfig, lane: Lane, points: np.ndarray,
         relative = min(1.0, config.centring_width / width) if width > 0.0 else 1.0
         return config.obstacle_lane_weight * relative**2
     return config.lane_weight
+
+
+def circle_centres(states: np.ndarray, offsets: tuple[float, ...]) -> np.ndarray:
+    """(S * C, 2) footprint circle centres of (S, 4) states, stage-major."""
+    states = np.asarray(states, float).reshape(-1, STATE_SIZE)
+    cosine = states[:, 2] ** 2 - states[:, 3] ** 2
+    sine = 2.0 * states[:, 2] * states[:, 3]
+    offsets = np.asarray(offsets)
+    x = states[:, 0:1] + offsets[None, :] * cosine[:, None]
+    y = states[:, 1:2] + offsets[None, :] * sine[:, None]
+    return np.stack([x.ravel(), y.ravel()], axis=1)
+
+
+def squared_distances(positions: np.ndarray, points: np.ndarray) -> np.ndarray:
+    difference = positions[:, None, :] - points[None, :, :]
+    return np.einsum("ijk,ijk->ij", difference, difference)
+
+
+def footprint_distances(config: NmpcConfig, states: np.ndarray, points: np.ndarray
+                        ) -> np.ndarray:
+    """(S, M) squared distance from each stage's nearest footprint circle to each point."""
+    distances = squared_distances(circle_centres(states, config.circle_offsets), points)
+    return distances.reshape(len(states), config.footprint_circles, -1).min(axis=1)
+
+
+def obstacle_radii(config: NmpcConfig, points: np.ndarray) -> np.ndarray:
+    """Squared clearance per point: rho^2, or the current distance^2 if already inside it.
+
+    A point already closer than the obstacle radius (a plant brushing the side) would make
+    every plan infeasible with the paper's constraint; "get no closer" keeps the rover able
+    to move away from it instead of stopping for good.
+    """
+    radius_squared = config.obstacle_radius**2
+    if not len(points):
+        return np.zeros(0)
+    current = np.min(squared_distances(circle_centres(ORIGIN_STATE_ROW, config.circle_offsets),
+                                       points), axis=0)
+    return np.minimum(radius_squared, 0.999 * current)
+
+
+def select_obstacles(config: NmpcConfig, points: np.ndarray, radii: np.ndarray,
+                     states: np.ndarray, other_states: np.ndarray | None = None
+                     ) -> np.ndarray:
+    """(N * K * 3) obstacle parameters: per stage the K points nearest its footprint.
+
+    other_states (N, 4), if given, rank points by distance to the nearer of the two
+    trajectories, so a re-solve keeps the points that mattered to both.
+    """
+    horizon, slots = config.horizon, config.obstacles_per_stage
+    parameters = np.empty((horizon, slots, 3))
+    parameters[:, :, 0:2] = PARKED_OBSTACLE
+    parameters[:, :, 2] = config.obstacle_radius**2
+    if slots == 0 or not len(points):
+        return parameters.ravel()
+    if not config.select_obstacles:
+        count = min(slots, len(points))
+        parameters[:, :count, 0:2] = points[:count]
+        parameters[:, :count, 2] = radii[:count]
+        return parameters.ravel()
+    distances = footprint_distances(config, states, points)
+    if other_states is not None:
+        distances = np.minimum(distances, footprint_distances(config, other_states, points))
+    count = min(slots, len(points))
+    nearest = np.argpartition(distances, count - 1, axis=1)[:, :count]
+    # Order slots by distance so the shifted duals of slot j meet a similar point.
+    order = np.take_along_axis(distances, nearest, axis=1).argsort(axis=1)
+    nearest = np.take_along_axis(nearest, order, axis=1)
+    parameters[:, :count, 0:2] = points[nearest]
+    parameters[:, :count, 2] = radii[nearest]
+    return parameters.ravel()

@@ -19,10 +19,9 @@ from __future__ import annotations
 from enum import StrEnum
 
 from vineyard_nav.core.nmpc_config import FallbackKind, NmpcResult
-from vineyard_nav.core.nmpc_passage import NO_PASSAGE
 
 LANE_LOST_PREFIX = "lane lost"
-NO_PASSAGE_PREFIX = NO_PASSAGE  # core.nmpc_passage's status for a blocked lane
+NO_PASSAGE_PREFIX = "no passage"
 
 
 class NmpcState(StrEnum):

@@ -80,14 +80,11 @@ class RowFollower:
 
         A frame without a row (the statuses flicker at a row end) keeps the tracks: they
         time out on their own, and restarting from the next short-based fit is what swings
-        the rover. It keeps a blocked lane's passage memory too, which lives in the tracked
-        lane's frame. Stale input forgets everything: a chain remembered in one lane must
-        not become a false stop line in the next.
+        the rover. Stale input forgets everything.
         """
         self.controller.reset()
         self.last_step = None
         if not keep_tracks:
-            self.controller.passage_memory.forget()
             self.lane_tracker.reset()
             self.border_tracker.reset()
             self.bend_estimator.reset()

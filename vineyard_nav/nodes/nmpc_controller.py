@@ -24,7 +24,6 @@ from std_msgs.msg import String
 from vineyard_nav.core.control_pacing import ControlPacing
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, NmpcResult
-from vineyard_nav.core.nmpc_passage import NO_PASSAGE
 from vineyard_nav.core.nmpc_status import NmpcState, result_state
 from vineyard_nav.core.row_following import RowFollower, RowFrameInput
 from vineyard_nav.parameters import (
@@ -109,7 +108,7 @@ class NmpcControllerNode(GraphNode):
         self.solve_times = RollingTimes()
         self.frame_delays = RollingTimes()
         self.counts = {"steps": 0, "failures": 0, "fallbacks": 0, "zero_no_row": 0,
-                       "frames_skipped": 0, "no_passage": 0}
+                       "frames_skipped": 0}
         self.last_result: NmpcResult | None = None
         self._configure(self.parameters.values)
         self.create_timer(0.1, self._watchdog)
@@ -160,10 +159,6 @@ class NmpcControllerNode(GraphNode):
         self.solve_times.add(result.solve_time * 1e3)
         if not result.success:
             self.counts["failures"] += 1
-        if result.status.startswith(NO_PASSAGE):  # stopping in front of it, by design
-            self.counts["no_passage"] += 1
-            self.get_logger().info(f"NMPC {result.status}: stopping in front of it",
-                                   throttle_duration_sec=2.0)
         if result.used_fallback:
             self.counts["fallbacks"] += 1
             self.get_logger().warning(

@@ -8,8 +8,7 @@
   |- mission failed     the headland turn did not find the next lane: stopped, reported
   |- sensor blind       the row detector's view is blind: hold until it sees again
   |- headland turn      between rows of a multi-row mission: exit, pivot, cross, enter
-  |- no passage         the NMPC sees an obstacle across the lane: only its stop short of
-  |                     it, never a coast or recovery past it
+  |- no passage         the NMPC sees an obstacle across the lane: hold, never drive past it
   |- exit row           after travel, coast through a lost view (or the NMPC's lost lane);
   |                     complete at the row end
   |- recover alignment  fallback P-controller until aligned
@@ -43,23 +42,6 @@ def _guarded(name: str, context: SupervisorContext, predicate,
         Check(f"{name}?", context, predicate), Hold(name, context, reason)])
 
 
-def _no_passage(context: SupervisorContext) -> py_trees.behaviour.Behaviour:
-    """An obstacle across the lane the NMPC does not fit past: only the NMPC drives, its plan
-    braking to rest short of the obstacle (core.nmpc_passage), through the guard; no coast
-    or recovery starts past it, and without a fresh NMPC command the rover holds."""
-    return py_trees.composites.Sequence("no passage", memory=False, children=[
-        Check("no passage?", context, no_passage),
-        py_trees.composites.Selector("stop short", memory=False, children=[
-            Drive("no passage", context, Source.NMPC,
-                  "no passage: the NMPC stops short of an obstacle across the lane it does "
-                  "not fit past"),
-            Hold("no passage", context,
-                 lambda c: "no passage: the NMPC sees an obstacle across the lane it does "
-                           "not fit past; waiting for the way ahead to clear"),
-        ]),
-    ])
-
-
 def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
     root = py_trees.composites.Selector("supervisor", memory=False, children=[
         _guarded("emergency stop", context, lambda c: c.emergency_stop,
@@ -75,7 +57,9 @@ def build_tree(context: SupervisorContext) -> py_trees.trees.BehaviourTree:
         _guarded("sensor blind", context, lambda c: c.row_status is RowStatus.BLIND,
                  lambda c: "the sensor cannot see; holding until the view returns"),
         TurnInHeadland(context),
-        _no_passage(context),
+        _guarded("no passage", context, no_passage,
+                 lambda c: "no passage: the NMPC sees an obstacle across the lane it does "
+                           "not fit past; waiting for the way ahead to clear"),
         ExitRow(context),
         Recover(context),
         py_trees.composites.Sequence("approach", memory=False, children=[

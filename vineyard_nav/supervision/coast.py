@@ -55,6 +55,13 @@ def aligned_band(limits: ConsistencyLimits) -> float:
     return 0.5 * limits.heading_wobble
 
 
+def pivotable(tracked: float | None, since_fit: float, limits: ConsistencyLimits) -> bool:
+    """Whether the tracked row's direction may be pivoted onto: there is one, and it rests
+    on no more than the tracker's hold distance of dead reckoning since its fit."""
+    return tracked is not None and math.isfinite(tracked) and (
+        since_fit <= limits.hold_distance)
+
+
 def coast_command(tracked: float | None, since_fit: float, evidence: float, realigning: bool,
                   limits: ConsistencyLimits, speed: float,
                   angular_max: float) -> CoastCommand:
@@ -70,7 +77,7 @@ def coast_command(tracked: float | None, since_fit: float, evidence: float, real
              else coast_heading_limit(limits, since_fit, evidence))
     if off <= limit:
         return CoastCommand(CoastState.COASTING, speed, 0.0, tracked)
-    if since_fit > limits.hold_distance:
+    if not pivotable(tracked, since_fit, limits):
         return CoastCommand(CoastState.STOPPED, 0.0, 0.0, tracked)
     angular = clamp(COAST_HEADING_GAIN * tracked, -angular_max, angular_max)
     return CoastCommand(CoastState.REALIGNING, 0.0, angular, tracked)

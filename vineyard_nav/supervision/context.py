@@ -26,6 +26,7 @@ from vineyard_nav.core.row_consistency import (
     ConsistencyLimits,
     heading_consistent,
 )
+from vineyard_nav.supervision.coast import pivotable
 from vineyard_nav.supervision.nmpc_watch import NmpcWatch
 from vineyard_nav.supervision.supervisor_config import SupervisorConfig
 
@@ -169,10 +170,8 @@ class SupervisorContext:
         return wrap_angle(self.trusted_heading - (self.turned - self.trusted_heading_turned))
 
     def tracked_row_pivotable(self) -> bool:
-        """Whether the coast may pivot onto the tracked row's direction: there is one, and
-        the metres since its fit are within the tracker's hold distance (supervision.coast)."""
-        return (self.tracked_row_angle() is not None
-                and self.since_trusted_fit() <= self.consistency.hold_distance)
+        """Whether the coast may pivot onto the tracked row's direction (supervision.coast)."""
+        return pivotable(self.tracked_row_angle(), self.since_trusted_fit(), self.consistency)
 
     def since_trusted_fit(self) -> float:
         """Metres driven since the last trusted fit of the row's heading."""

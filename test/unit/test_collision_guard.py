@@ -227,6 +227,27 @@ def test_the_guard_never_adds_speed_and_never_answers_nan(linear, angular, xs, y
     assert (nan.linear, nan.angular) == (0.0, 0.0)
 
 
+@pytest.mark.parametrize("gap, stops", [(0.005, True), (JACKAL.side_margin + 0.03, False)])
+def test_the_side_margin_holds_for_a_face_whose_voxel_centres_lie_half_a_voxel_inside_it(
+        gap, stops):
+    """A box face `gap` m beside the body, from the rear bumper to 1 m ahead, whose surface
+    lies just past a voxel boundary: its centres sit half a voxel inside the box. A 5 mm gap
+    is a touch waiting to happen and stops the rover; one wider than the side margin plus a
+    voxel is driven past."""
+    half_voxel = 0.5 * JACKAL.voxel_size
+    face = 0.5 * JACKAL.rover_width + gap
+    along = np.arange(JACKAL.footprint_rear, 1.0, JACKAL.voxel_size)
+    centres = np.column_stack([along, np.full(len(along), face + half_voxel)])
+    guard = CollisionGuard(JACKAL, SensorModel(SensorModelConfig(horizontal_fov_deg=360.0),
+                                                np.eye(4)))
+    guard.view = _view(centres)
+    decision = guard.limit(0.4, 0.0, now=0.0)
+    if stops:
+        assert decision.state is GuardState.STOPPED, decision
+    else:
+        assert decision.state is GuardState.CLEAR, decision
+
+
 def test_the_first_contact_follows_the_arc():
     config = CollisionGuardConfig()
     poses = arc_poses(0.4, 0.4, 2.0, 0.05)  # radius 1 m to the left

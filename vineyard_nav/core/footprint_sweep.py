@@ -29,15 +29,23 @@ def arc_poses(linear: float, angular: float, distance: float, step: float) -> np
 
 def _inside_footprint(points: np.ndarray, poses: np.ndarray, config: CollisionGuardConfig,
                       front_margin: float, side_margin: float) -> np.ndarray:
-    """(S, M): whether each point lies in the expanded footprint at each pose."""
+    """(S, M): whether each point lies in the expanded footprint at each pose.
+
+    The points are voxel centres, each standing for surface up to half a voxel from it along
+    each axis: a box face on a voxel boundary has its centres half a voxel inside it, so every
+    margin is widened by that much (without it the 0.02 m side margin let a Jackal touch a
+    box's corner it crept past).
+    """
+    quantisation = 0.5 * config.voxel_size
     dx = points[None, :, 0] - poses[:, 0:1]
     dy = points[None, :, 1] - poses[:, 1:2]
     cosine, sine = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
     forward = cosine * dx + sine * dy
     left = -sine * dx + cosine * dy
+    front_margin += quantisation
     return ((forward <= config.footprint_front + front_margin)
             & (forward >= config.footprint_rear - front_margin)
-            & (np.abs(left) <= 0.5 * config.rover_width + side_margin))
+            & (np.abs(left) <= 0.5 * config.rover_width + side_margin + quantisation))
 
 
 def first_contact(points: np.ndarray, linear: float, angular: float, reach: float,
@@ -47,7 +55,8 @@ def first_contact(points: np.ndarray, linear: float, angular: float, reach: floa
     if not len(points):
         return math.inf
     radius = reach + math.hypot(max(abs(config.footprint_front), abs(config.footprint_rear)),
-                                0.5 * config.rover_width) + config.side_margin
+                                0.5 * config.rover_width) + config.side_margin \
+        + config.voxel_size
     points = points[np.hypot(points[:, 0], points[:, 1]) <= radius]
     if not len(points):
         return math.inf

@@ -25,9 +25,8 @@ class CollisionGuardConfig:
         0.0, "x of the footprint's centre in base_link [m] (0 for Clearpath bases).",
         minimum=-2.0, maximum=2.0)
     stop_margin: float = setting(
-        0.05, "Margin [m] around the footprint and beyond the braking distance (plus half a "
-        "voxel, the uncertainty of a voxel centre): an obstacle point this close to the swept "
-        "footprint stops the rover.", minimum=0.0, maximum=1.0)
+        0.05, "Margin [m] around the footprint and beyond the braking distance: an obstacle "
+        "point this close to the swept footprint stops the rover.", minimum=0.0, maximum=1.0)
     side_margin: float = setting(
         0.02, "Margin [m] beside the footprint, beyond the half voxel by which a voxel centre "
         "can lie inside the surface it stands for: small, because canopy leaves brush the "

@@ -234,12 +234,23 @@ def test_commands_are_forwarded_while_the_guard_observes_a_frame(ros_context):
 
     executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
     rig = Rig(executor, ros_context, autostart=True)
+    release = threading.Event()
+
+    def drive_until_moving(timeout: float = 5.0) -> bool:
+        """Frames until a forwarded command moves: the best-effort camera cloud (1.4 MB) can
+        lose a frame on a loaded loopback, and a guard view gone stale forwards zero."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            rig.drive(0.2)
+            if rig.commands and rig.commands[-1].linear.x > 0:
+                return True
+        return False
+
     try:
         assert spin_until(executor, lambda: rig.peer.count_subscribers("nmpc/cmd_vel") > 0)
-        rig.drive(0.5)
-        assert rig.commands and rig.commands[-1].linear.x > 0
-        observe, entered, release = rig.supervisor.observer.observe, threading.Event(), \
-            threading.Event()
+        assert spin_until(executor, lambda: rig.peer.count_subscribers(CAMERA_TOPIC) > 0)
+        assert drive_until_moving(), rig.commands[-3:]
+        observe, entered = rig.supervisor.observer.observe, threading.Event()
 
         def held_observe(*arguments, **options):
             entered.set()
@@ -260,8 +271,7 @@ def test_commands_are_forwarded_while_the_guard_observes_a_frame(ros_context):
         assert forwarded_while_observing >= 3
         # The held frame is then observed and the rover goes on.
         rig.supervisor.observer.observe = observe
-        rig.drive(0.4)
-        assert rig.commands[-1].linear.x > 0
+        assert drive_until_moving(), rig.commands[-3:]
     finally:
         release.set()
         for node in list(executor.get_nodes()):

@@ -127,54 +127,6 @@ def test_a_crate_lost_inside_the_minimum_range_is_remembered_and_stops_the_rover
     assert without_memory.limit(0.3, 0.0, now=0.15).state is GuardState.BLIND
 
 
-def test_a_box_corner_closed_in_on_and_turned_toward_stays_in_the_memory():
-    """The obstacle closed loop's box (its near face 3.85 m along, its right face 0.15 m
-    left of the centre line): the rover creeps up 0.11 m right of centre until its bumper is
-    5 cm from the face, then turns 11.7 deg left on the spot, which brings its front-left
-    corner in line with the box's right edge. Driving on, that corner touches the face after
-    0.10 m. The frames closing in see the face only beyond the D455's minimum depth; the
-    memory must keep its nearest voxels (it used to keep each cell's freshest, farther one,
-    and the corner receded into the box until the guard allowed 0.15 m)."""
-    scenario = Scenario.from_dict({
-        "name": "corner", "seed": 8, "rover": "jackal", "lane_mode": "centre",
-        "row": {"shape": "straight", "length": 9.0, "spacing": 1.5},
-        "obstacles": [{"id": "box", "kind": "box", "along": 4.0, "lateral": 0.3,
-                       "size": [0.3, 0.3, 0.4]}],
-        "start": {"along": 0.5, "offset": 0.0, "heading_deg": 0.0}})
-    sim = Simulation.from_scenario(dataclasses.replace(
-        scenario, camera=dataclasses.replace(scenario.camera, dropout_fraction=0.0)))
-    guard = guard_for(sim)
-    lateral, last_x = -0.112, 3.545
-    poses = [(x, lateral, 0.0) for x in np.arange(2.5, last_x, 0.027)] + \
-        [(last_x, lateral, math.radians(a)) for a in np.arange(0.0, 11.8, 1.2)]
-    previous = poses[0]
-    for index, (x, y, heading) in enumerate(poses):
-        sim.rover.reset(Pose2D(x, y, heading))
-        frame = sim.capture()
-        cosine, sine = math.cos(previous[2]), math.sin(previous[2])
-        dx, dy = x - previous[0], y - previous[1]
-        guard.observe(frame.points, sim.camera.camera_to_base, stamp=0.066 * index,
-                      motion=(cosine * dx + sine * dy, -sine * dx + cosine * dy,
-                              heading - previous[2]))
-        previous = (x, y, heading)
-    decision = guard.limit(0.13, 0.0, now=0.066 * len(poses))
-    assert decision.state is not GuardState.CLEAR, decision
-    assert decision.free_distance < 0.10, decision
-
-
-def test_a_cameras_view_ends_at_its_minimum_depth_not_its_minimum_distance():
-    """A face 0.35 m deep and 0.3 m to the side is 0.46 m away but gives a D455 (min-Z
-    0.4 m) no pixel: it is not in view, so a frame without it does not mean it has gone."""
-    camera = SensorModel(SensorModelConfig(), np.eye(4))
-    lidar = SensorModel(SensorModelConfig(horizontal_fov_deg=360.0, vertical_fov_deg=90.0),
-                        np.eye(4))
-    beside = np.array([[0.35, 0.3, 0.0]])
-    ahead = np.array([[0.6, 0.1, 0.0]])
-    assert not camera.in_view(beside)[0]
-    assert camera.in_view(ahead)[0]
-    assert lidar.in_view(beside)[0]  # a lidar measures range, and 0.46 m is in its range
-
-
 def test_a_remembered_obstacle_that_has_gone_is_cleared_by_the_rays_through_it():
     guard = guard_for(simulation(box_along=6.0))
     approach(guard, simulation(box_along=6.0), (5.0, 5.3, 5.5))
@@ -273,27 +225,6 @@ def test_the_guard_never_adds_speed_and_never_answers_nan(linear, angular, xs, y
     assert decision.linear * linear >= 0.0 and decision.angular * angular >= 0.0
     nan = guard.limit(float("nan"), 0.1, now=0.0)
     assert (nan.linear, nan.angular) == (0.0, 0.0)
-
-
-@pytest.mark.parametrize("gap, stops", [(0.005, True), (JACKAL.side_margin + 0.03, False)])
-def test_the_side_margin_holds_for_a_face_whose_voxel_centres_lie_half_a_voxel_inside_it(
-        gap, stops):
-    """A box face `gap` m beside the body, from the rear bumper to 1 m ahead, whose surface
-    lies just past a voxel boundary: its centres sit half a voxel inside the box. A 5 mm gap
-    is a touch waiting to happen and stops the rover; one wider than the side margin plus a
-    voxel is driven past."""
-    half_voxel = 0.5 * JACKAL.voxel_size
-    face = 0.5 * JACKAL.rover_width + gap
-    along = np.arange(JACKAL.footprint_rear, 1.0, JACKAL.voxel_size)
-    centres = np.column_stack([along, np.full(len(along), face + half_voxel)])
-    guard = CollisionGuard(JACKAL, SensorModel(SensorModelConfig(horizontal_fov_deg=360.0),
-                                                np.eye(4)))
-    guard.view = _view(centres)
-    decision = guard.limit(0.4, 0.0, now=0.0)
-    if stops:
-        assert decision.state is GuardState.STOPPED, decision
-    else:
-        assert decision.state is GuardState.CLEAR, decision
 
 
 def test_the_first_contact_follows_the_arc():

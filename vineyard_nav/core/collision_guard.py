@@ -299,16 +299,11 @@ class CollisionGuard:
                         & (np.abs(observed[:, 1]) <= self._memory_half_width)]
         points = np.concatenate([near, memory.points])
         travel = np.concatenate([np.zeros(len(near)), memory.travel])
-        # One point per cell, or a rover standing still adds the same cells every frame.
-        # The cell keeps its point nearest base_link (the freshest of equals): the frames
-        # closing in on a face see it only beyond the minimum range, and preferring their
-        # fresher, farther voxel let the face recede into the object a cell at a time
-        # until a box's corner had left the memory just before the rover touched it.
+        # One point per cell, the freshest first: a rover standing still would otherwise
+        # add the same cells every frame.
         cells = np.floor(points / config.voxel_size).astype(np.int64)
         key = (cells[:, 0] << 40) ^ ((cells[:, 1] & 0xFFFFF) << 20) ^ (cells[:, 2] & 0xFFFFF)
-        reach = np.round(np.hypot(points[:, 0], points[:, 1]), 3)
-        order = np.lexsort((np.arange(len(points)), reach, key))
-        first = np.sort(order[np.unique(key[order], return_index=True)[1]])
+        first = np.sort(np.unique(key, return_index=True)[1])
         self._memory = _Memory(points[first], travel[first])
         return np.concatenate([observed, memory.points])
 

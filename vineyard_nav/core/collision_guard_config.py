@@ -28,9 +28,8 @@ class CollisionGuardConfig:
         0.05, "Margin [m] around the footprint and beyond the braking distance: an obstacle "
         "point this close to the swept footprint stops the rover.", minimum=0.0, maximum=1.0)
     side_margin: float = setting(
-        0.02, "Margin [m] beside the footprint, beyond the half voxel by which a voxel centre "
-        "can lie inside the surface it stands for: small, because canopy leaves brush the "
-        "sides of a rover in a narrow row without being obstacles.", minimum=0.0, maximum=0.5)
+        0.02, "Margin [m] beside the footprint: small, because canopy leaves brush the sides "
+        "of a rover in a narrow row without being obstacles.", minimum=0.0, maximum=0.5)
     deceleration: float = setting(
         0.8, "Braking the guard counts on [m/s^2], below the platform's (Jackal 1.5, Husky "
         "1.0) so a stop fits on wet grass.", minimum=0.05, maximum=10.0)

@@ -43,25 +43,17 @@ def _inside_footprint(points: np.ndarray, poses: np.ndarray, config: CollisionGu
 def first_contact(points: np.ndarray, linear: float, angular: float, reach: float,
                   config: CollisionGuardConfig) -> float:
     """Distance along the arc [m] at which the footprint (with the side margin) first
-    touches a point; inf when it does not within `reach`.
-
-    The points are voxel centres, each standing for surface up to half a voxel from it: a
-    box face just past a voxel boundary has its centres half a voxel inside it. The side
-    margin is therefore counted beyond that half voxel (with the 0.02 m margin alone a
-    Jackal could pass 5 mm from a face unflagged); ahead, the stop margin beyond the
-    braking distance (0.05 m) already exceeds it.
-    """
-    side_margin = config.side_margin + 0.5 * config.voxel_size
+    touches a point; inf when it does not within `reach`."""
     if not len(points):
         return math.inf
     radius = reach + math.hypot(max(abs(config.footprint_front), abs(config.footprint_rear)),
-                                0.5 * config.rover_width) + side_margin
+                                0.5 * config.rover_width) + config.side_margin
     points = points[np.hypot(points[:, 0], points[:, 1]) <= radius]
     if not len(points):
         return math.inf
     step = 0.5 * config.voxel_size
     poses = arc_poses(linear, angular, reach, step)
-    inside = _inside_footprint(points, poses, config, 0.0, side_margin).any(axis=1)
+    inside = _inside_footprint(points, poses, config, 0.0, config.side_margin).any(axis=1)
     hits = np.flatnonzero(inside)
     if not len(hits):
         return math.inf

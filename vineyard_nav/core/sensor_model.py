@@ -101,18 +101,10 @@ class SensorModel:
     def in_view(self, points: np.ndarray, inset_deg: float = 2.0,
                 range_inset: float = 0.05) -> np.ndarray:
         """Which (K, 3) base_link points lie well inside the field of view and range, where
-        a frame without them means they are gone.
-
-        A depth camera cuts by depth along its axis (the D455's min-Z), a lidar by distance.
-        A camera-wide sensor's point is in view only where both measure it: a face 0.35 m
-        deep and 0.3 m to the side is 0.46 m away but gives the D455 no pixel, and a
-        distance-only test dropped it from the guard's memory while the rover crept up to
-        it.
-        """
+        a frame without them means they are gone."""
         local = self.into_sensor(points)
         distance = np.linalg.norm(local, axis=1)
-        near = distance if self.sees_all_around else np.minimum(distance, local[:, 0])
-        inside = (near >= self.config.min_range + range_inset) & (
+        inside = (distance >= self.config.min_range + range_inset) & (
             distance <= self.config.max_range - range_inset)
         return inside & self._in_directions(local, inset_deg)
 

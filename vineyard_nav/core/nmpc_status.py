@@ -1,17 +1,17 @@
 """What the NMPC's answer means to the supervisor, in a few words it can act on.
 
 The supervisor chooses a command source from the row detector's status, but the row
-detector cannot tell two of the NMPC's own stops apart from following the row: at a ragged
-row end the detector still reports a lane (short fits of the next row seen through the gaps)
-while the NMPC's lane tracker has lost the lane, and an obstacle across the lane stops the
-NMPC while the row is fitted well. The NMPC node publishes this state on nmpc/status (a
-std_msgs/String carrying the value, so no custom interface is needed) and the lock-step loop
-hands it over directly; the supervisor turns a lane lost after real travel into the row end
-and holds in front of no passage.
+detector cannot tell the NMPC's own stop apart from following the row: at a ragged row end
+the detector still reports a lane (short fits of the next row seen through the gaps) while
+the NMPC's lane tracker has lost the lane. The NMPC node publishes this state on
+nmpc/status (a std_msgs/String carrying the value, so no custom interface is needed) and
+the lock-step loop hands it over directly; the supervisor turns a lane lost after real
+travel into the row end and holds in front of no passage.
 
 The NMPC's status strings are classified by their prefix, the contract with the NMPC core:
-"lane lost" is the lane tracker's lost state (core.row_following), "no passage" an obstacle
-across the lane the plan does not fit past.
+"lane lost" is the lane tracker's lost state (core.row_following). "no passage" (an obstacle
+across the lane the plan does not fit past) is part of the contract the supervisor holds on,
+but the NMPC core does not send it: it has no passage test.
 """
 
 from __future__ import annotations

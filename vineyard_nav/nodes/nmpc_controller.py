@@ -4,7 +4,7 @@ Subscribes row/lane, row/borders, row/obstacles (joined by stamp) and supervisor
 (what was really applied, for the input-rate term); publishes nmpc/cmd_vel
 (TwistStamped, stamped with the camera frame it answers), nmpc/status (std_msgs/String, one
 of core.nmpc_status's states, with every answer: the supervisor turns a lost lane into the
-row end and holds at no passage), nmpc/path (nav_msgs/Path of the predicted trajectory) and
+row end), nmpc/path (nav_msgs/Path of the predicted trajectory) and
 diagnostics with solve-time statistics. No row, an unusable
 row frame or a row estimate older than lane_timeout gives a zero command. A camera faster
 than control_rate has frames skipped, not queued (core.control_pacing).

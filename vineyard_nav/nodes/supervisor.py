@@ -11,8 +11,9 @@ take over.
 
 The NMPC's own state arrives on nmpc/status (std_msgs/String, core.nmpc_status): a lane its
 tracker lost after real travel in the row is the row end (the coast along the tracked row
-takes over, through the guard), and no passage (an obstacle across the lane) holds the rover
-at zero; a state older than input_timeout is unknown and changes nothing.
+takes over, through the guard), and no passage (an obstacle across the lane, a state this
+package's NMPC does not send) holds the rover at zero; a state older than input_timeout is
+unknown and changes nothing.
 
 A multi-row mission (rows_to_traverse > 1) turns in the headland at each row end instead of
 ending there: the supervisor generates the turn's pivots and straight drives itself (source

@@ -154,6 +154,26 @@ def test_gaps_with_the_next_row_visible_do_not_pull_the_lines():
     assert reach.min() < true_borders(scene)[1].intercept - 1.0
 
 
+@pytest.mark.parametrize("missing, status", [
+    (tuple(range(3, 9)), RowStatus.OK),  # the near row's first plants still in view
+    (tuple(range(0, 9)), RowStatus.ONE_SIDE_MISSING),  # nothing of the near row in view
+], ids=["near_plants_left", "all_gap"])
+def test_a_long_gap_does_not_make_the_next_row_a_border(missing, status):
+    """Through a gap of several plants most slices of that side see the next row out; with
+    a width remembered, the border stays on the near row (or is synthesised from it)."""
+    gap = Vineyard(missing_left=missing)
+    truth = true_borders(gap)[0]
+    fitter = RowFitter()
+    assert fitter.fit(cloud(Vineyard())).status is RowStatus.OK
+    result = fitter.fit(cloud(gap))
+    assert result.status is status
+    assert_line_near(result.left_border, truth, "left border")
+    assert fitter.last_row_width == pytest.approx(2.0 * gap.half_width, abs=0.1)
+    # Without a width to hold it to, the next row outnumbers the near plants.
+    fresh = RowFitter().fit(cloud(gap))
+    assert fresh.left_border.intercept > truth.intercept + 1.5
+
+
 def test_grass_below_z_min_is_not_a_border_or_an_obstacle():
     scene = Vineyard(grass_height=0.12)
     result = fit(scene)

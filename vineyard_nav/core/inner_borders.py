@@ -307,15 +307,20 @@ def _within_width(sides: _Sides, config: RowFitterConfig,
     Through a gap of a few plants, most slices of that side see the next row out, and its
     band outnumbers the near row's last plants. A two-sided fit more than WIDTH_JUMP times
     the remembered width is such a fit; its border farther from the rover (which drives
-    between its two borders) is the wrong one. It is fitted again on the candidates near
-    where the remembered width puts it, parallel to the other border, or dropped (the lane
-    is then synthesised from the other side, as for a missing side).
+    between its two borders) is the wrong one, and lies more than a width from the rover.
+    It is fitted again on the candidates near where the remembered width puts it, parallel
+    to the other border, or dropped (the lane is then synthesised from the other side, as
+    for a missing side). A border within a width of the rover means the width itself was
+    remembered wrong (a narrower block before), and the fit stands.
     """
     if remembered_width is None or sides.left is None or sides.right is None:
         return sides
     left, right = sides.left.line, sides.right.line
     x_middle = 0.5 * (config.x_min + config.x_max)
     if _perpendicular_width(left, right, x_middle) <= WIDTH_JUMP * remembered_width:
+        return sides
+    farther = max(abs(left.y_at(0.0)), abs(right.y_at(0.0)))
+    if farther <= remembered_width:
         return sides
     if abs(left.y_at(0.0)) >= abs(right.y_at(0.0)):
         near = _near_band(sides.gathered.left, right.shifted(remembered_width),

@@ -275,6 +275,17 @@ def test_wide_row_coasts_its_width_plus_a_margin(clock):
     assert clock.frame(RowStatus.EMPTY_VIEW).behaviour == "mission complete"
 
 
+def test_a_wide_rows_coast_keeps_its_width_when_the_last_fits_read_narrow(clock):
+    """The last fits before a 4 m row's end see its thinning end plants only."""
+    from vineyard_nav.core.geometry import Lane, Line
+
+    context = clock.supervisor.context
+    for _ in range(5):
+        context.note_row_width(Lane(Line(0.0, 1.8), Line(0.0, -1.8)))
+    context.note_row_width(Lane(Line(0.0, 1.1), Line(0.0, -1.1)))
+    assert context.exit_distance() == pytest.approx(3.6 + context.config.exit_beyond_width)
+
+
 def test_without_a_row_width_the_configured_exit_distance_is_used(clock):
     from vineyard_nav.core.geometry import Lane, Line
 

@@ -353,11 +353,15 @@ class SupervisorContext:
             self.row_widths.append(width)
 
     def exit_distance(self) -> float:
-        """How far to coast blind out of the row: longer in wide rows (see the config)."""
+        """How far to coast blind out of the row: longer in wide rows (see the config).
+
+        The width is this row's (lane_width), not the last fit's: the last fits before a
+        wide row's end rest on its thinning end plants and read narrow, and a coast on them
+        stops short of the row end."""
         config = self.config
         if self.row_width is None:
             return config.exit_distance
-        return max(config.exit_distance, self.row_width + config.exit_beyond_width)
+        return max(config.exit_distance, self.lane_width() + config.exit_beyond_width)
 
     def fresh_command(self, source: Source) -> Command | None:
         command = self.commands.get(source)

@@ -213,3 +213,27 @@ def test_near_perpendicular_with_only_an_old_tracked_direction_is_still_the_fall
     for _ in range(5):
         decision = rover.frame(RowStatus.NEAR_PERPENDICULAR)
     assert decision.behaviour == "recover alignment"
+
+
+def test_a_coast_through_a_view_across_the_row_runs_to_the_row_end_past_the_hold_distance():
+    """The last fits at a ragged row end put the row 22 deg off (not facing it), and the
+    view goes near-perpendicular. The coast that starts on the tracked direction goes on
+    to the row end even once that direction is older than the hold distance: handing the
+    rover to the fallback there aligned it with the headland and started the coast over,
+    so a four-row serpentine drove toward the headland fence."""
+    rover = Rover()
+    context = rover.context
+    context.row_width, context.row_widths = 1.5, [1.5]
+    rover.along_the_row(10.0)
+    rover.frame(RowStatus.OK, heading=math.radians(22.0), evidence=5.0)
+    assert not context.facing_row()
+    assert context.exit_distance() > DEFAULT_LIMITS.hold_distance
+    behaviours = []
+    for _ in range(400):
+        decision = rover.frame(RowStatus.NEAR_PERPENDICULAR)
+        behaviours.append(decision.behaviour)
+        if context.mission_complete:
+            break
+    assert context.mission_complete
+    assert set(behaviours[:-1]) == {"exit row"} and not context.recovering
+    assert context.since_trusted_fit() > DEFAULT_LIMITS.hold_distance

@@ -170,8 +170,15 @@ class SupervisorContext:
         return wrap_angle(self.trusted_heading - (self.turned - self.trusted_heading_turned))
 
     def tracked_row_pivotable(self) -> bool:
-        """Whether the coast may pivot onto the tracked row's direction (supervision.coast)."""
-        return pivotable(self.tracked_row_angle(), self.since_trusted_fit(), self.consistency)
+        """Whether the coast may pivot onto the tracked row's direction (supervision.coast).
+
+        A coast under way keeps the answer it began with, as facing_row does: past the hold
+        distance the coast itself stops a rover that is off that direction, while handing
+        it to the fallback mid-coast would align it with the view across the headland and
+        start the coast over from there."""
+        since = (self.since_trusted_fit() if self.coast_start is None
+                 else self.coast_start - self.trusted_heading_travelled)
+        return pivotable(self.tracked_row_angle(), since, self.consistency)
 
     def since_trusted_fit(self) -> float:
         """Metres driven since the last trusted fit of the row's heading."""

@@ -154,6 +154,50 @@ def test_gaps_with_the_next_row_visible_do_not_pull_the_lines():
     assert reach.min() < true_borders(scene)[1].intercept - 1.0
 
 
+@pytest.mark.parametrize("missing, status", [
+    (tuple(range(3, 9)), RowStatus.OK),  # the near row's first plants still in view
+    (tuple(range(0, 9)), RowStatus.ONE_SIDE_MISSING),  # nothing of the near row in view
+], ids=["near_plants_left", "all_gap"])
+def test_a_long_gap_does_not_make_the_next_row_a_border(missing, status):
+    """Through a gap of several plants most slices of that side see the next row out; with
+    a width remembered, the border stays on the near row (or is synthesised from it)."""
+    gap = Vineyard(missing_left=missing)
+    truth = true_borders(gap)[0]
+    fitter = RowFitter()
+    assert fitter.fit(cloud(Vineyard())).status is RowStatus.OK
+    result = fitter.fit(cloud(gap))
+    assert result.status is status
+    assert_line_near(result.left_border, truth, "left border")
+    assert fitter.last_row_width == pytest.approx(2.0 * gap.half_width, abs=0.1)
+    # Without a width to hold it to, the next row outnumbers the near plants.
+    fresh = RowFitter().fit(cloud(gap))
+    assert fresh.left_border.intercept > truth.intercept + 1.5
+
+
+def test_a_wider_row_with_both_borders_within_a_width_is_taken_as_it_is():
+    """A border less than the remembered width from the rover is no next row: the width
+    was remembered wrong (a narrower block before), and the new one is measured."""
+    fitter = RowFitter()
+    assert fitter.fit(cloud(Vineyard(half_width=0.5))).status is RowStatus.OK
+    wider = Vineyard()  # 1.82 m against the 1.0 m remembered
+    assert_borders(fitter.fit(cloud(wider)), wider)
+    assert fitter.last_row_width == pytest.approx(2.0 * wider.half_width, abs=0.1)
+
+
+@pytest.mark.parametrize("passing", [
+    Vineyard(half_width=0.25),  # narrower than the rover's 2 safety_margin
+    Vineyard(half_width=0.7, rows_start=2.0, rows_end=3.2),  # borders on 1.15 m of row
+], ids=["too_narrow", "short_borders"])
+def test_a_passing_view_does_not_replace_the_remembered_width(passing):
+    """A headland turn's views can fit two borders close together or on a plant or two; a
+    width remembered from them would squeeze the next lane (see the test above)."""
+    fitter = RowFitter()
+    assert fitter.fit(cloud(Vineyard())).status is RowStatus.OK
+    remembered = fitter.last_row_width
+    assert fitter.fit(cloud(passing)).status is RowStatus.OK
+    assert fitter.last_row_width == remembered
+
+
 def test_grass_below_z_min_is_not_a_border_or_an_obstacle():
     scene = Vineyard(grass_height=0.12)
     result = fit(scene)

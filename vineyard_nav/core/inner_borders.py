@@ -43,6 +43,12 @@ from vineyard_nav.core.row_fitter_config import RowFitterConfig
 from vineyard_nav.core.visibility import ViewCheck
 from vineyard_nav.core.voxel_filter import GroundPlane, StageTimer
 
+# A two-sided fit this many times the remembered row width has taken the next row, seen
+# through a gap in the near one, for a border: the next row's inner edge lies a whole row
+# spacing (the width plus a canopy) beyond the near row's, so such a fit is over twice as
+# wide, while a row's own width changes by far less along one row.
+WIDTH_JUMP = 1.5
+
 
 @dataclass(frozen=True, slots=True)
 class RowFitResult:
@@ -177,7 +183,7 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
     width = remembered_width or config.nominal_row_width
     borders = occupied & tall_columns(frame.centres, origin, config.grid_resolution,
                                       config.grid_shape, config.border_min_height)
-    sides = _gather_and_fit(borders, origin, config, direction, width)
+    sides = _gather_and_fit(borders, origin, config, direction, width, remembered_width)
     timer.lap("borders")
     frame.counts["left_candidates"], frame.counts["right_candidates"] = sides.candidates
     grid = OccupancyGrid(occupied, sides.gathered.free(), origin, config.grid_resolution)
@@ -190,14 +196,19 @@ def _rows(frame: _Survivors, config: RowFitterConfig, timer: StageTimer,
 
 
 def _gather_and_fit(occupied: np.ndarray, origin: tuple[float, float],
-                    config: RowFitterConfig, direction: float, width: float) -> _Sides:
+                    config: RowFitterConfig, direction: float, width: float,
+                    remembered_width: float | None = None) -> _Sides:
     """Two passes: from a centre line through the rover along the row direction, then from
     the middle of what the first pass fitted (skipped when it would find the same cells);
-    with curved borders, a third from the middle of the curves the straight fits seed."""
-    sides = _fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0))
+    with curved borders, a third from the middle of the curves the straight fits seed.
+    Each pass is held to the remembered width (see _within_width) before its middle seeds
+    the next: the middle of a border on the next row lies beyond the near row's plants."""
+    sides = _within_width(_fit_sides(occupied, origin, config, Line(math.tan(direction), 0.0)),
+                          config, remembered_width)
     centre = _centre_from(sides, width)
     if centre is not None and not sides.gathered.same_for(centre):
-        second = _fit_sides(occupied, origin, config, centre)
+        second = _within_width(_fit_sides(occupied, origin, config, centre), config,
+                               remembered_width)
         if second.fitted >= sides.fitted:
             sides = second
     sides = _consistent(sides, config)
@@ -287,6 +298,57 @@ def _fit_sides(occupied: np.ndarray, origin: tuple[float, float], config: RowFit
                            config.min_border_cells, config.min_border_extent)
 
     return _Sides(fit(left), fit(right), gathered, (len(left), len(right)))
+
+
+def _within_width(sides: _Sides, config: RowFitterConfig,
+                  remembered_width: float | None) -> _Sides:
+    """The near row back as a border when a gap in it let the fit take the next row.
+
+    Through a gap of a few plants, most slices of that side see the next row out, and its
+    band outnumbers the near row's last plants. A two-sided fit more than WIDTH_JUMP times
+    the remembered width is such a fit; its border farther from the rover (which drives
+    between its two borders) is the wrong one, and lies more than a width from the rover.
+    It is fitted again on the candidates near where the remembered width puts it, parallel
+    to the other border, or dropped (the lane is then synthesised from the other side, as
+    for a missing side). A border within a width of the rover means the width itself was
+    remembered wrong (a narrower block before), and the fit stands.
+    """
+    if remembered_width is None or sides.left is None or sides.right is None:
+        return sides
+    left, right = sides.left.line, sides.right.line
+    x_middle = 0.5 * (config.x_min + config.x_max)
+    if _perpendicular_width(left, right, x_middle) <= WIDTH_JUMP * remembered_width:
+        return sides
+    farther = max(abs(left.y_at(0.0)), abs(right.y_at(0.0)))
+    if farther <= remembered_width:
+        return sides
+    if abs(left.y_at(0.0)) >= abs(right.y_at(0.0)):
+        near = _near_band(sides.gathered.left, right.shifted(remembered_width),
+                          remembered_width, config)
+        return replace(sides, left=near)
+    near = _near_band(sides.gathered.right, left.shifted(-remembered_width),
+                      remembered_width, config)
+    return replace(sides, right=near)
+
+
+def _near_band(cells: np.ndarray, expected: Line, remembered_width: float,
+               config: RowFitterConfig) -> BorderFit | None:
+    """A border parallel to `expected` on the candidates within half a width of it.
+
+    The next row's cells lie a row spacing (more than a width) out, so half a width keeps
+    them out whatever the rover's place in the lane; the slope is the other border's, which
+    rests on a whole side of row while the near band is often one or two plants.
+    """
+    if len(cells) == 0:
+        return None
+    offsets = expected.signed_distance(cells[:, 0], cells[:, 1])
+    band = np.abs(offsets) <= 0.5 * remembered_width
+    if np.count_nonzero(band) < config.min_border_cells:
+        return None
+    inliers = band & (np.abs(offsets - np.median(offsets[band])) <= config.border_tolerance)
+    if np.count_nonzero(inliers) < config.min_border_cells:
+        return None
+    return BorderFit(expected.shifted(float(np.mean(offsets[inliers]))), cells[inliers])
 
 
 def _centre_from(sides: _Sides, width: float) -> Line | None:

@@ -155,8 +155,9 @@ class RowFitterConfig:
         "any two-sided fit is remembered (about 1.5 m in the paper's simulated vineyard).",
         minimum=0.5, maximum=10.0)
     remember_row_width: bool = setting(
-        True, "Synthesise a missing side from the width of the last two-sided fit (state "
-        "kept by RowFitter, cleared by reset()) instead of the nominal width.")
+        True, "Synthesise a missing side from the width of the last two-sided fit on enough "
+        "row (state kept by RowFitter, cleared by reset()) instead of the nominal width, and "
+        "hold a border seen through a gap to the near row by it (core.inner_borders).")
     min_lane_width: float = setting(
         0.1, "Narrowest lane [m] the safety margin may leave; narrower rows collapse onto "
         "their middle line instead of inverting the lane.", minimum=0.01, maximum=2.0)

@@ -140,7 +140,7 @@ class RowFitter:
         frame = _Survivors(centres, fraction, counts, level, occupied)
         width = self.last_row_width if self.config.remember_row_width else None
         result = _fit_rows(frame, self.config, timer, width)
-        if result.status is RowStatus.OK:
+        if _rememberable(result, self.config):
             self.last_row_width = result.row_width
         if self.config.traversable_vegetation:
             result = self._without_vegetation(result, cropped, colours, points, level,
@@ -276,6 +276,24 @@ def _levelled(points: np.ndarray, matrix: np.ndarray, config: RowFitterConfig,
 
 
 # The paper's literal order, for comparison ---------------------------------------------------
+# [m] Row each border must rest on for a fit's width to be remembered: the widths of a
+# headland turn's passing views (a hedge at an angle, two end plants) rest on less.
+REMEMBER_EXTENT = 1.5
+
+
+def _rememberable(result: RowFitResult, config: RowFitterConfig) -> bool:
+    """Whether a fit's width is the row's: two sides seen, each along REMEMBER_EXTENT of
+    row, and wide enough for the rover (2 safety_margin). The remembered width synthesises
+    missing sides and holds the borders to the near row through gaps (core.inner_borders),
+    so a narrow width from a passing view would squeeze the next lanes."""
+    if result.status is not RowStatus.OK or result.row_width is None:
+        return False
+    if result.row_width < 2.0 * config.safety_margin:
+        return False
+    return all(len(cells) and float(np.ptp(cells[:, 0])) >= REMEMBER_EXTENT
+               for cells in (result.left_border_cells, result.right_border_cells))
+
+
 def baseline_fit(points_base: np.ndarray, config: RowFitterConfig | None = None) -> RowFitResult:
     """The paper's order with Open3D: voxels and statistical filter of the whole cloud, crop.
 

@@ -315,3 +315,40 @@ def test_sensor_input_drops_the_origin_points_of_an_ordered_cloud(simulated_fram
     with pytest.raises(ValueError, match="input must be one of"):
         SensorInput(_QuietNode(), {"input": "colour", "qos_reliability": "reliable",
                                    "qos_depth": 5}, frames.append, print)
+
+
+def test_row_detector_remembers_a_width_only_in_a_row(executor, ros_context, row_frame):
+    """supervisor/progress's phase reaches the fitter over DDS (latched, as the supervisor
+    publishes it): a headland turn forgets the width, and a message not understood is
+    logged and changes nothing."""
+    from vineyard_nav.nodes.row_detector import progress_in_row
+    from vineyard_nav.ros.node_tools import latched_qos
+
+    assert progress_in_row('{"row_index": 1, "phase": "in_row"}') is True
+    assert progress_in_row('{"row_index": 1, "phase": "turning"}') is False
+    for bad in ("", "not json", "[1, 2]", '{"row_index": 1}', '{"phase": 3}'):
+        assert progress_in_row(bad) is None
+    points, rgb = row_frame
+    detector = RowDetector(context=ros_context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in CAMERA.items()])
+    executor.add_node(detector)
+    peer = Peer(executor, ros_context)
+    peer.listen(String, "row/status")
+    cloud_publisher = peer.node.create_publisher(PointCloud2, "/camera/camera/depth/color/points",
+                                                 10)
+    progress = peer.node.create_publisher(String, "supervisor/progress", latched_qos())
+    assert spin_until(executor, lambda: cloud_publisher.get_subscription_count() > 0)
+    header = make_header("camera_depth_optical_frame", peer.node.get_clock().now().to_msg())
+    cloud_publisher.publish(realsense_cloud(points, rgb, header))
+    assert peer.wait("row/status") and peer.received["row/status"][-1].data == "ok"
+    assert detector.fitter.last_row_width is not None
+    progress.publish(String(data='{"row_index": 0, "phase": "turning"}'))
+    assert spin_until(executor, lambda: not detector.fitter.in_row)
+    assert detector.fitter.last_row_width is None
+    progress.publish(String(data="garbage"))
+    progress.publish(String(data='{"row_index": 1, "phase": "in_row"}'))
+    assert spin_until(executor, lambda: detector.fitter.in_row)
+    header = make_header("camera_depth_optical_frame", peer.node.get_clock().now().to_msg())
+    cloud_publisher.publish(realsense_cloud(points, rgb, header))
+    assert peer.wait("row/status", count=2)
+    assert detector.fitter.last_row_width is not None

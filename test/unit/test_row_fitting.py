@@ -497,6 +497,24 @@ def test_one_side_missing_is_synthesised_from_the_nominal_width():
     assert result.lane is not None
 
 
+def test_a_headland_turn_forgets_the_width_and_remembers_none():
+    """The supervisor's phase reaches the fitter: in a turn no width is remembered, and
+    each change of phase forgets it, so the next row starts from its own fits."""
+    fitter = RowFitter()
+    assert fitter.fit(cloud(Vineyard())).status is RowStatus.OK
+    assert fitter.last_row_width is not None
+    fitter.set_in_row(False)
+    assert fitter.last_row_width is None
+    assert fitter.fit(cloud(Vineyard())).status is RowStatus.OK
+    assert fitter.last_row_width is None
+    fitter.set_in_row(True)
+    narrow = Vineyard(half_width=0.5)
+    assert fitter.fit(cloud(narrow)).status is RowStatus.OK
+    assert fitter.last_row_width == pytest.approx(2.0 * narrow.half_width, abs=0.1)
+    fitter.set_in_row(True)  # no change of phase: the width stays
+    assert fitter.last_row_width == pytest.approx(2.0 * narrow.half_width, abs=0.1)
+
+
 def test_one_side_missing_uses_the_remembered_row_width():
     two_sided = Vineyard(half_width=1.21)
     one_sided = dataclasses.replace(two_sided, left_row=False, next_rows=False)

@@ -70,6 +70,7 @@ class RowFitter:
         self._lattice = VoxelLattice.over(self._box, self.config.voxel_size,
                                           neighbour_radius(self.config.noise_neighbours))
         self.last_row_width: float | None = None
+        self.in_row = True  # widths are remembered only in a row (see set_in_row)
         self._slots: np.ndarray | None = None  # scratch for the vegetation test, on demand
         self._ground: GroundPlane | None = None  # last frame's, tried before RANSAC
 
@@ -77,6 +78,15 @@ class RowFitter:
         """Forget the remembered row width and ground (new row, new vineyard block)."""
         self.last_row_width = None
         self._ground = None
+
+    def set_in_row(self, in_row: bool) -> None:
+        """Whether the rover is in a row or in a headland turn (the supervisor's phase).
+        Each change forgets the remembered width, and none is remembered in a turn: the
+        width holds a border seen through a gap to the near row, and one from the turn's
+        passing views or from the last row would hold the next lane's to the wrong width."""
+        if in_row != self.in_row:
+            self.last_row_width = None
+        self.in_row = in_row
 
     def fit(self, points_base: np.ndarray, colours: np.ndarray | None = None,
             pixels: int | None = None) -> RowFitResult:
@@ -140,7 +150,7 @@ class RowFitter:
         frame = _Survivors(centres, fraction, counts, level, occupied)
         width = self.last_row_width if self.config.remember_row_width else None
         result = _fit_rows(frame, self.config, timer, width)
-        if _rememberable(result, self.config):
+        if self.in_row and _rememberable(result, self.config):
             self.last_row_width = result.row_width
         if self.config.traversable_vegetation:
             result = self._without_vegetation(result, cropped, colours, points, level,

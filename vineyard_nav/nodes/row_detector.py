@@ -13,11 +13,15 @@ Publishes, all stamped with the source frame's stamp in base_link:
                                                (time_ref): the supervisor's cloud-to-command
                                                latency starts here
   diagnostics    diagnostic_msgs/DiagnosticArray (1 Hz)
+Subscribes, besides the sensor: supervisor/command (the rover's motion, for the obstacle
+memory) and supervisor/progress (the mission's phase: the fitter remembers a row's width only
+in a row, and forgets it at each headland turn).
 An empty polygon means "no row": downstream nodes stop rather than guess.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from typing import Any
 
@@ -30,6 +34,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.headland import HeadlandPhase
 from vineyard_nav.core.obstacle_evidence import ObstacleEvidence, ObstacleEvidenceConfig
 from vineyard_nav.core.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from vineyard_nav.core.row_fitting import (
@@ -63,6 +68,7 @@ from vineyard_nav.ros.node_tools import (
     GraphNode,
     applied_command,
     command_qos,
+    latched_qos,
     run_node,
     stamp_seconds,
     subscribe_odometry,
@@ -111,6 +117,18 @@ def _validate(values: dict[str, Any]) -> None:
     build_config(VisibilityConfig, values, prefix=VIEW_PREFIX)
 
 
+def progress_in_row(text: str) -> bool | None:
+    """Whether supervisor/progress's JSON puts the rover in a row (phase in_row) rather
+    than in a headland turn; None for a message without a phase."""
+    try:
+        phase = json.loads(text).get("phase")
+    except (ValueError, AttributeError):
+        return None
+    if not isinstance(phase, str):
+        return None
+    return phase == HeadlandPhase.IN_ROW.value
+
+
 def row_fitter(values: dict[str, Any], body: np.ndarray | None = None) -> RowFitter:
     """The fitter with the sensor's geometry, so a blind view is told from an empty one;
     body is the sensor's body-frame pose (from tf2), else the camera_* mount's."""
@@ -138,6 +156,10 @@ class RowDetector(GraphNode):
         # What the supervisor really sent: the rover's motion for the obstacle memory.
         self.create_subscription(TwistStamped, "supervisor/command", self._on_applied,
                                  command_qos())
+        # The mission's phase: a row's width is remembered only in that row.
+        self.in_row = True
+        self.create_subscription(String, "supervisor/progress", self._on_progress,
+                                 latched_qos())
         self.markers_publisher = self.create_publisher(MarkerArray, "row/markers", 1)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.total_times = RollingTimes()
@@ -175,6 +197,7 @@ class RowDetector(GraphNode):
         """The fitter and the obstacle memory for a sensor whose body sits at `body`."""
         self.body = body
         self.fitter = row_fitter(values, body)
+        self.fitter.set_in_row(getattr(self, "in_row", True))
         optical = body.copy()
         optical[:3, :3] = body[:3, :3] @ OPTICAL_TO_BODY
         self.memory = ObstacleMemory(optical, memory_config(values))
@@ -198,6 +221,17 @@ class RowDetector(GraphNode):
         if applied is not None:
             self.odometer.add_command(*applied)
             self.last_command_time = applied[0]
+
+    def _on_progress(self, message: String) -> None:
+        """supervisor/progress: in a row or in a headland turn (see RowFitter.set_in_row).
+        A message not understood changes nothing."""
+        in_row = progress_in_row(message.data)
+        if in_row is None:
+            self.get_logger().warning(f"supervisor/progress not understood: "
+                                      f"{message.data[:80]!r}", throttle_duration_sec=5.0)
+            return
+        self.in_row = in_row
+        self.fitter.set_in_row(in_row)
 
     # Inputs -------------------------------------------------------------------------------
     def _on_frame(self, frame: SensorFrame) -> None:

@@ -21,6 +21,7 @@ from vineyard_nav.core.collision_guard import CollisionGuard
 from vineyard_nav.core.collision_guard_config import CollisionGuardConfig
 from vineyard_nav.core.fallback import FallbackConfig, FallbackController
 from vineyard_nav.core.geometry import Lane, LaneMode, RowStatus
+from vineyard_nav.core.headland import HeadlandPhase
 from vineyard_nav.core.lane_tracking import LaneTrackerConfig, tracker_consistency
 from vineyard_nav.core.moving_obstacles import MovingObstacleConfig
 from vineyard_nav.core.nmpc_config import NmpcConfig, VelocityLimits
@@ -262,6 +263,8 @@ class NodeStack(Pilot):
         if self.context.row_index != self.row_index:  # a new lane: the old tracks are gone
             self.row_index = self.context.row_index
             self.follower.reset()
+        # supervisor/progress's phase, as the row detector hears it.
+        self.fitter.set_in_row(self.context.headland_phase() is HeadlandPhase.IN_ROW)
         state = "blocked" if sent.blocked else sent.guard.state.value
         self.guard_states[state] = self.guard_states.get(state, 0) + 1
         return sent.linear, sent.angular

@@ -285,7 +285,6 @@ def _levelled(points: np.ndarray, matrix: np.ndarray, config: RowFitterConfig,
     return _Levelling(ground, levelling, levelling @ matrix)
 
 
-# The paper's literal order, for comparison ---------------------------------------------------
 # [m] Row each border must rest on for a fit's width to be remembered: the widths of a
 # headland turn's passing views (a hedge at an angle, two end plants) rest on less.
 REMEMBER_EXTENT = 1.5
@@ -304,6 +303,7 @@ def _rememberable(result: RowFitResult, config: RowFitterConfig) -> bool:
                for cells in (result.left_border_cells, result.right_border_cells))
 
 
+# The paper's literal order, for comparison ---------------------------------------------------
 def baseline_fit(points_base: np.ndarray, config: RowFitterConfig | None = None) -> RowFitResult:
     """The paper's order with Open3D: voxels and statistical filter of the whole cloud, crop.
 

@@ -197,7 +197,7 @@ class RowDetector(GraphNode):
         """The fitter and the obstacle memory for a sensor whose body sits at `body`."""
         self.body = body
         self.fitter = row_fitter(values, body)
-        self.fitter.set_in_row(getattr(self, "in_row", True))
+        self.fitter.set_in_row(self.in_row)  # a rebuilt fitter keeps the phase
         optical = body.copy()
         optical[:3, :3] = body[:3, :3] @ OPTICAL_TO_BODY
         self.memory = ObstacleMemory(optical, memory_config(values))

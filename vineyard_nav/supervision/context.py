@@ -176,13 +176,17 @@ class SupervisorContext:
         distance the coast itself stops a rover that is off that direction, while handing
         it to the fallback mid-coast would align it with the view across the headland and
         start the coast over from there."""
-        since = (self.since_trusted_fit() if self.coast_start is None
-                 else self.coast_start - self.trusted_heading_travelled)
-        return pivotable(self.tracked_row_angle(), since, self.consistency)
+        return pivotable(self.tracked_row_angle(), self.since_trusted_fit_at_coast_start(),
+                         self.consistency)
 
     def since_trusted_fit(self) -> float:
         """Metres driven since the last trusted fit of the row's heading."""
         return self.travelled - self.trusted_heading_travelled
+
+    def since_trusted_fit_at_coast_start(self) -> float:
+        """since_trusted_fit as it was when the coast under way began (now without one)."""
+        since = self.coast_start if self.coast_start is not None else self.travelled
+        return since - self.trusted_heading_travelled
 
     def note_row_extent(self, extent: tuple[float, float] | None) -> None:
         """The stretch of row the last trusted fit rested on: where the row ends, ahead."""
@@ -333,9 +337,8 @@ class SupervisorContext:
         if self.fallback_aligned:
             return True
         config = self.config
-        since = self.coast_start if self.coast_start is not None else self.travelled
         return (self.trusted_heading is not None
-                and since - self.trusted_heading_travelled <= config.headland_heading_travel
+                and self.since_trusted_fit_at_coast_start() <= config.headland_heading_travel
                 and abs(self.trusted_heading) <= math.radians(config.recovery_heading_deg))
 
     def awaiting_heading_check(self) -> bool:
